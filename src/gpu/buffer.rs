@@ -1,0 +1,159 @@
+//! Typed buffers that free themselves.
+
+use std::marker::PhantomData;
+use std::sync::Arc;
+
+use ash::vk;
+use bytemuck::Pod;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+
+use super::{Bind, Bindable, Context};
+use crate::error::{Error, Result, VkContext};
+
+/// Where a buffer lives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Memory {
+    /// Device-local: kernels read and write it.
+    Device,
+    /// Host-visible, written by the host and copied to the device (staging).
+    Upload,
+    /// Host-visible, copied into by the device and read by the host.
+    Readback,
+}
+
+/// A buffer of `len` elements of `T`. It holds its context and destroys itself on drop.
+pub struct Buffer<T: Pod> {
+    ctx: Arc<Context>,
+    raw: vk::Buffer,
+    allocation: Option<Allocation>,
+    len: usize,
+    memory: Memory,
+    _t: PhantomData<T>,
+}
+
+impl<T: Pod> Buffer<T> {
+    /// Creates a buffer of `len` elements (at least one). `name` appears in errors.
+    pub fn new(ctx: &Arc<Context>, name: &str, len: usize, memory: Memory) -> Result<Self> {
+        let size = (len.max(1) * std::mem::size_of::<T>()) as u64;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::TRANSFER_SRC
+            | vk::BufferUsageFlags::TRANSFER_DST;
+        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let location = match memory {
+            Memory::Device => MemoryLocation::GpuOnly,
+            Memory::Upload => MemoryLocation::CpuToGpu,
+            Memory::Readback => MemoryLocation::GpuToCpu,
+        };
+        // SAFETY: valid device and create info.
+        let raw = unsafe { ctx.device.create_buffer(&info, None) }.vk(&format!("vkCreateBuffer({name})"))?;
+        // SAFETY: raw is a valid buffer.
+        let requirements = unsafe { ctx.device.get_buffer_memory_requirements(raw) };
+        let allocation = ctx
+            .allocator
+            .lock()
+            .map_err(|_| Error::Internal("allocator lock poisoned".into()))?
+            .allocate(&AllocationCreateDesc {
+                name,
+                requirements,
+                location,
+                linear: true,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            });
+        let allocation = match allocation {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: the buffer is unused.
+                unsafe { ctx.device.destroy_buffer(raw, None) };
+                return Err(Error::Internal(format!("cannot allocate {size} bytes for {name}: {e}")));
+            }
+        };
+        // SAFETY: memory and offset come from the allocator for this buffer.
+        unsafe { ctx.device.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) }
+            .vk(&format!("vkBindBufferMemory({name})"))?;
+        Ok(Buffer { ctx: ctx.clone(), raw, allocation: Some(allocation), len: len.max(1), memory, _t: PhantomData })
+    }
+
+    /// A host-visible buffer holding a copy of `data`.
+    pub fn from_slice(ctx: &Arc<Context>, name: &str, data: &[T]) -> Result<Self> {
+        let mut b = Self::new(ctx, name, data.len(), Memory::Upload)?;
+        b.write(data)?;
+        Ok(b)
+    }
+
+    /// The raw handle.
+    pub fn raw(&self) -> vk::Buffer {
+        self.raw
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the buffer is empty (never: a buffer holds at least one element).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Size in bytes.
+    pub fn size_bytes(&self) -> u64 {
+        (self.len * std::mem::size_of::<T>()) as u64
+    }
+
+    /// Where the buffer lives.
+    pub fn memory(&self) -> Memory {
+        self.memory
+    }
+
+    fn mapped_bytes(&self) -> Result<&[u8]> {
+        let a = self.allocation.as_ref().unwrap();
+        let bytes = a
+            .mapped_slice()
+            .ok_or_else(|| Error::Internal("buffer is not host-visible".into()))?;
+        Ok(&bytes[..self.size_bytes() as usize])
+    }
+
+    /// The contents of a host-visible buffer (valid after the submit that wrote it finished).
+    pub fn read(&self) -> Result<&[T]> {
+        Ok(bytemuck::cast_slice(self.mapped_bytes()?))
+    }
+
+    /// Writes `data` at the start of a host-visible buffer.
+    pub fn write(&mut self, data: &[T]) -> Result<()> {
+        if data.len() > self.len {
+            return Err(Error::Internal(format!("write of {} elements into a buffer of {}", data.len(), self.len)));
+        }
+        let size = self.size_bytes() as usize;
+        let a = self.allocation.as_mut().unwrap();
+        let bytes = a
+            .mapped_slice_mut()
+            .ok_or_else(|| Error::Internal("buffer is not host-visible".into()))?;
+        let src: &[u8] = bytemuck::cast_slice(data);
+        bytes[..src.len()].copy_from_slice(src);
+        debug_assert!(src.len() <= size);
+        Ok(())
+    }
+}
+
+impl<T: Pod> Bindable for Buffer<T> {
+    fn bind(&self) -> Bind<'_> {
+        Bind::Buffer(self.raw, self.size_bytes())
+    }
+}
+
+impl<T: Pod> Drop for Buffer<T> {
+    fn drop(&mut self) {
+        // Skip the destroy while panicking, so a failing test reports its own error.
+        if std::thread::panicking() {
+            return;
+        }
+        if let Some(a) = self.allocation.take() {
+            if let Ok(mut alloc) = self.ctx.allocator.lock() {
+                let _ = alloc.free(a);
+            }
+        }
+        // SAFETY: the submit that used this buffer has completed (every submit waits).
+        unsafe { self.ctx.device.destroy_buffer(self.raw, None) };
+    }
+}

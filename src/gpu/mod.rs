@@ -1,0 +1,44 @@
+//! Vulkan through ash: the context (instance, device, queue, allocator), buffers and images
+//! that free themselves, compute kernels checked against their SPIR-V, command recording with
+//! barriers, and the timestamp profiler.
+
+mod buffer;
+mod command;
+mod context;
+mod image;
+mod kernel;
+mod profiler;
+mod reflect;
+
+pub use buffer::{Buffer, Memory};
+pub use command::Recorder;
+pub use context::{Context, ContextOptions, DeviceInfo};
+pub use image::Image;
+pub use kernel::{Binding, Kernel};
+pub use profiler::{FrameTimings, Profiler, ScopeTiming};
+
+/// The SPIR-V of a kernel compiled by build.rs from `glsl/<name>.comp`.
+#[macro_export]
+macro_rules! spirv {
+    ($name:literal) => {
+        include_bytes!(concat!(env!("OUT_DIR"), "/", $name, ".spv")).as_slice()
+    };
+}
+
+/// Something that can be bound to a kernel's descriptor slot.
+pub enum Bind<'a> {
+    Buffer(ash::vk::Buffer, u64),
+    Image(ash::vk::ImageView),
+    #[doc(hidden)]
+    _Phantom(std::marker::PhantomData<&'a ()>),
+}
+
+/// Anything that can be bound (a [`Buffer`] or an [`Image`]).
+pub trait Bindable {
+    fn bind(&self) -> Bind<'_>;
+}
+
+/// Workgroup count covering `n` items with groups of `local`.
+pub fn groups(n: u32, local: u32) -> u32 {
+    n.div_ceil(local)
+}

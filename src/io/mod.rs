@@ -1,0 +1,84 @@
+//! Frame sources (synthetic, tum, oni, openni) and writers (png, csv, json, tum).
+
+use glam::DMat4;
+
+use crate::error::Result;
+
+/// Pinhole intrinsics in pixels of the depth image (depth and colour are registered).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Intrinsics {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+impl Intrinsics {
+    /// The Kinect v1 colour camera's nominal intrinsics (DESIGN.md, intrinsics rule 5).
+    pub const KINECT_V1: Intrinsics = Intrinsics { fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 };
+
+    /// Parses `fx,fy,cx,cy` (comma- or space-separated, four positive finite numbers).
+    pub fn parse(text: &str) -> std::result::Result<Intrinsics, String> {
+        let v: Vec<f64> = text
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse::<f64>().map_err(|_| format!("'{s}' is not a number")))
+            .collect::<std::result::Result<_, _>>()?;
+        if v.len() != 4 {
+            return Err(format!("expected 4 numbers fx,fy,cx,cy, got {}", v.len()));
+        }
+        if v.iter().any(|x| !x.is_finite()) || v[0] <= 0.0 || v[1] <= 0.0 {
+            return Err("expected finite numbers with fx > 0 and fy > 0".into());
+        }
+        Ok(Intrinsics { fx: v[0], fy: v[1], cx: v[2], cy: v[3] })
+    }
+}
+
+/// One RGB-D frame as a source yields it.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Index of the frame in the run, from 0.
+    pub index: usize,
+    /// Timestamp of the depth image, in seconds.
+    pub timestamp: f64,
+    pub width: u32,
+    pub height: u32,
+    /// Depth in metres along the camera's z axis, row-major; 0 = missing.
+    pub depth: Vec<f32>,
+    /// sRGB 8-bit colour, RGB interleaved, row-major, registered to the depth.
+    pub colour: Vec<u8>,
+    pub intrinsics: Intrinsics,
+    /// Ground-truth camera-to-world pose `T_wc`, where the source has one.
+    pub ground_truth: Option<DMat4>,
+}
+
+/// How the source paired its depth and colour streams (for `report.json`).
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct PairingStats {
+    pub depth: usize,
+    pub colour: usize,
+    pub paired: usize,
+    pub unpaired_depth: usize,
+    pub unpaired_colour: usize,
+}
+
+/// A source of RGB-D frames.
+pub trait FrameSource {
+    /// A short description for `report.json` (`synthetic`, `tum:DIR`, ...).
+    fn describe(&self) -> String;
+    /// Image size in pixels (every frame has it).
+    fn size(&self) -> (u32, u32);
+    /// The intrinsics every frame carries.
+    fn intrinsics(&self) -> Intrinsics;
+    /// The number of frames, when known up front (for the progress bar).
+    fn len(&self) -> Option<usize>;
+    /// How depth and colour were paired.
+    fn pairing(&self) -> PairingStats;
+    /// The next frame, or `None` at the end of the sequence.
+    fn next_frame(&mut self) -> Result<Option<Frame>>;
+}
+
+#[cfg(feature = "openni")]
+pub mod oni;
+pub mod record;
+pub mod trajectory;
