@@ -1,11 +1,17 @@
 //! arlight: stereoscopic augmented reality with pseudo-realistic global illumination effects
 //! (de Sorbier & Saito), as a headless Vulkan compute engine.
 
+pub mod config;
+pub mod cpu;
 pub mod error;
+pub mod eval;
+pub mod frame;
 pub mod gpu;
 pub mod io;
-
-pub use error::{Error, Result};
-pub mod eval;
 #[cfg(feature = "openni")]
 pub mod openni;
+pub mod report;
+pub mod run;
+pub mod stages;
+
+pub use error::{Error, Result};

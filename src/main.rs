@@ -1,1 +1,170 @@
-fn main() {}
+//! The arlight command line: run, devices, bench.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+use arlight::config::Config;
+use arlight::io::Intrinsics;
+use arlight::run::{BenchOptions, Input, RunOptions};
+use arlight::{Error, Result};
+
+#[derive(Parser)]
+#[command(name = "arlight", version, about = "Stereoscopic AR with pseudo-realistic global illumination (headless Vulkan compute)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    /// Frame source: synthetic, tum:DIR, oni:FILE, openni or openni:URI.
+    #[arg(long, default_value = "synthetic")]
+    input: Input,
+    /// A TOML config file (absent keys keep their defaults).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config value: section.key=value (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
+    /// Camera intrinsics in pixels of the depth image: fx,fy,cx,cy.
+    #[arg(long, value_parser = Intrinsics::parse)]
+    intrinsics: Option<Intrinsics>,
+    /// TUM depth PNG units per metre (default 5000).
+    #[arg(long)]
+    depth_scale: Option<f64>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run every stage on the input and write the outputs.
+    Run {
+        #[command(flatten)]
+        common: Common,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Stop after N frames.
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Print the effective config as TOML and exit.
+        #[arg(long)]
+        print_config: bool,
+        /// Present the views in a window (needs a display).
+        #[arg(long, conflicts_with = "headless")]
+        present: bool,
+        /// Never present, even when a display is available.
+        #[arg(long)]
+        headless: bool,
+    },
+    /// List the Vulkan devices (and OpenNI2 sensors).
+    Devices,
+    /// Median GPU milliseconds per stage.
+    Bench {
+        #[command(flatten)]
+        common: Common,
+        /// Frames to run (the first 5 are warm-up).
+        #[arg(long, default_value_t = 60)]
+        frames: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn load_config(common: &Common) -> Result<Config> {
+    let mut config = match &common.config {
+        Some(path) => Config::from_file(path)?,
+        None => Config::default(),
+    };
+    for s in &common.set {
+        config.set(s)?;
+    }
+    if let Some(scale) = common.depth_scale {
+        config.set(&format!("source.depth_scale={scale:?}"))?;
+    }
+    config.validate()?;
+    Ok(config)
+}
+
+fn devices() -> Result<()> {
+    let list = arlight::gpu::list_devices()?;
+    println!("Vulkan devices:");
+    for d in &list {
+        let usable = match &d.usable {
+            Ok(()) => "usable".to_string(),
+            Err(why) => format!("not usable: {why}"),
+        };
+        println!("  {} ({}, Vulkan {}, {}) - {usable}", d.name, d.kind, d.api, d.driver);
+    }
+    if list.is_empty() {
+        println!("  none");
+    }
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Run { common, out, frames, print_config, present, headless: _ } => {
+            let config = load_config(&common)?;
+            if print_config {
+                print!("{}", config.to_toml());
+                return Ok(());
+            }
+            if present {
+                return Err(Error::input("--present: this build has no swapchain presenter yet; use --headless"));
+            }
+            let options = RunOptions { input: common.input, out, frames, config, intrinsics: common.intrinsics, progress: true };
+            let summary = arlight::run::run(&options)?;
+            println!(
+                "arlight: {} frames on {} -> {} (report.json, timings.csv, trace.json, depth/)",
+                summary.frames.processed,
+                summary.device.name,
+                summary.out.display()
+            );
+            Ok(())
+        }
+        Command::Devices => devices(),
+        Command::Bench { common, frames, json } => {
+            let config = load_config(&common)?;
+            let options = BenchOptions { input: common.input, frames, warmup: 5, config, intrinsics: common.intrinsics };
+            let report = arlight::run::bench(&options)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(e.to_string()))?);
+            } else {
+                println!("{} ({}), {} {}x{}, {} frames after {} warm-up:", report.device.name, report.device.driver, report.input, report.width, report.height, report.frames - report.warmup, report.warmup);
+                for (name, s) in &report.stages {
+                    println!("  {name:<12} median {:8.3} ms   p10 {:8.3}   p90 {:8.3}", s.median_ms, s.p10_ms, s.p90_ms);
+                }
+                println!("  {:<12} median {:8.3} ms", "frame", report.frame_median_ms);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() => {
+            // One line: clap's first line names the value and what was expected.
+            let text = e.render().to_string();
+            let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("bad arguments");
+            eprintln!("arlight: {}", line.trim_start_matches("error: "));
+            return ExitCode::from(2);
+        }
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("arlight: {}", e.to_string().replace('\n', " "));
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

@@ -255,6 +255,12 @@ fn create_instance(entry: &ash::Entry, validation: bool, messages: *mut Messages
     })?;
     let debug = if validation {
         let loader = ash::ext::debug_utils::Instance::new(entry, &instance);
+        // A fresh create info: the one above was chained into the instance's pNext list.
+        let messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+            .message_severity(severity)
+            .message_type(types)
+            .pfn_user_callback(Some(debug_callback))
+            .user_data(messages as *mut c_void);
         // SAFETY: valid instance; the callback data outlives the messenger (freed in Drop).
         let messenger = unsafe { loader.create_debug_utils_messenger(&messenger_info, None) }
             .vk("vkCreateDebugUtilsMessengerEXT")?;

@@ -12,7 +12,7 @@ mod reflect;
 
 pub use buffer::{Buffer, Memory};
 pub use command::Recorder;
-pub use context::{Context, ContextOptions, DeviceInfo};
+pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceListing};
 pub use image::Image;
 pub use kernel::{Binding, Kernel};
 pub use profiler::{FrameTimings, Profiler, ScopeTiming};

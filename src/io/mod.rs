@@ -80,5 +80,8 @@ pub trait FrameSource {
 
 #[cfg(feature = "openni")]
 pub mod oni;
+pub mod png;
 pub mod record;
+pub mod synthetic;
+pub mod tum;
 pub mod trajectory;

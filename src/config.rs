@@ -1,0 +1,173 @@
+//! The whole configuration: one struct per stage, read from TOML, with defaults in code.
+//! Every field's comment gives its unit. `--set section.key=value` overrides one value.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// Frame source settings (stage 1, `source`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SourceConfig {
+    /// TUM depth PNG units per metre.
+    pub depth_scale: f64,
+    /// Largest |dt| between a paired depth and colour frame, in seconds (TUM associate.py).
+    pub max_pair_dt: f64,
+}
+
+impl Default for SourceConfig {
+    fn default() -> Self {
+        SourceConfig { depth_scale: 5000.0, max_pair_dt: 0.02 }
+    }
+}
+
+/// The built-in synthetic room.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SyntheticConfig {
+    /// Frames in the camera path (at 30 Hz).
+    pub frames: usize,
+    /// Image width, in pixels.
+    pub width: u32,
+    /// Image height, in pixels.
+    pub height: u32,
+    /// Kinect-like depth noise and missing pixels (false: exact depth).
+    pub noise: bool,
+    /// Seed of the noise.
+    pub seed: u32,
+}
+
+impl Default for SyntheticConfig {
+    fn default() -> Self {
+        SyntheticConfig { frames: 120, width: 640, height: 480, noise: true, seed: 1 }
+    }
+}
+
+/// Stage 2, `bilateral`: the missing-aware depth filter.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct BilateralConfig {
+    /// Radius of the disc of taps, in pixels (3: the 29 taps of OpenCV's d = 7).
+    pub radius: u32,
+    /// Spatial sigma, in pixels.
+    pub sigma_space: f32,
+    /// Range sigma, in metres; neighbours more than 3 sigma away get no weight.
+    pub sigma_range: f32,
+}
+
+impl Default for BilateralConfig {
+    fn default() -> Self {
+        BilateralConfig { radius: 3, sigma_space: 4.5, sigma_range: 0.03 }
+    }
+}
+
+/// Output settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// Write `depth/%06d.png` (raw and filtered depth, false colour).
+    pub depth_png: bool,
+    /// Far end of the false-colour depth scale, in metres.
+    pub depth_png_max: f32,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig { depth_png: true, depth_png_max: 5.0 }
+    }
+}
+
+/// The whole configuration.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub source: SourceConfig,
+    pub synthetic: SyntheticConfig,
+    pub bilateral: BilateralConfig,
+    pub output: OutputConfig,
+}
+
+impl Config {
+    /// Reads a TOML config file; absent keys keep their defaults.
+    pub fn from_file(path: &std::path::Path) -> Result<Config> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read config: {e}")))?;
+        let config: Config = toml::from_str(&text).map_err(|e| Error::file(path, format!("not a valid config: {}", one_line(&e.to_string()))))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Applies `section.key=value` (the value parsed as TOML, else taken as a string).
+    pub fn set(&mut self, assignment: &str) -> Result<()> {
+        let (path, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| Error::input(format!("--set {assignment}: expected section.key=value")))?;
+        let (section, key) = path
+            .trim()
+            .split_once('.')
+            .ok_or_else(|| Error::input(format!("--set {assignment}: expected section.key=value")))?;
+        let value = value.trim();
+        let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(value.to_string()));
+        let mut table = toml::Table::try_from(&*self).map_err(|e| Error::Internal(e.to_string()))?;
+        let sect = table
+            .get_mut(section)
+            .and_then(|s| s.as_table_mut())
+            .ok_or_else(|| Error::input(format!("--set {assignment}: no config section [{section}]")))?;
+        let old = sect
+            .get(key)
+            .ok_or_else(|| Error::input(format!("--set {assignment}: section [{section}] has no key '{key}'")))?;
+        let parsed = match (old, parsed) {
+            // An integer where a float is expected is fine: `--set bilateral.sigma_space=4`.
+            (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+            (_, p) => p,
+        };
+        if old.type_str() != parsed.type_str() {
+            return Err(Error::input(format!(
+                "--set {assignment}: {section}.{key} expects a {}, got a {}",
+                old.type_str(),
+                parsed.type_str()
+            )));
+        }
+        sect.insert(key.to_string(), parsed);
+        let new: Config = table.try_into().map_err(|e: toml::de::Error| Error::input(format!("--set {assignment}: {}", one_line(&e.to_string()))))?;
+        new.validate()?;
+        *self = new;
+        Ok(())
+    }
+
+    /// Checks every value's range; errors name the key and what is expected.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, want: &str| Err(Error::input(format!("config {key}: expected {want}")));
+        if !(self.source.depth_scale > 0.0 && self.source.depth_scale.is_finite()) {
+            return bad("source.depth_scale", "a positive number of units per metre");
+        }
+        if !(self.source.max_pair_dt >= 0.0) {
+            return bad("source.max_pair_dt", "seconds >= 0");
+        }
+        if self.bilateral.radius > 8 {
+            return bad("bilateral.radius", "a radius of 0 to 8 pixels");
+        }
+        if !(self.bilateral.sigma_space > 0.0) || !(self.bilateral.sigma_range > 0.0) {
+            return bad("bilateral.sigma_space / sigma_range", "positive sigmas");
+        }
+        let s = &self.synthetic;
+        if s.frames == 0 || s.width < 16 || s.height < 16 || s.width > 4096 || s.height > 4096 {
+            return bad("synthetic.frames / width / height", "at least 1 frame and 16..4096 pixels");
+        }
+        if !(self.output.depth_png_max > 0.0) {
+            return bad("output.depth_png_max", "a positive distance in metres");
+        }
+        Ok(())
+    }
+
+    /// The effective configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}

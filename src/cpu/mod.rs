@@ -1,0 +1,3 @@
+//! Plain-Rust references of every kernel, with the same names as `stages/`, used by tests.
+
+pub mod bilateral;

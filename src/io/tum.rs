@@ -1,0 +1,245 @@
+//! The TUM RGB-D reader (`--input tum:DIR`): rgb.txt and depth.txt associated as TUM's
+//! `associate.py` does, 16-bit depth PNGs, intrinsics by DESIGN.md's rule, ground truth from
+//! `groundtruth.txt` when present.
+
+use std::path::{Path, PathBuf};
+
+use super::trajectory::Trajectory;
+use super::{Frame, FrameSource, Intrinsics, PairingStats};
+use crate::config::SourceConfig;
+use crate::error::{Error, Result};
+
+/// Largest gap between two ground-truth samples to interpolate across, in seconds.
+const MAX_GROUND_TRUTH_GAP: f64 = 0.1;
+
+/// One line of rgb.txt or depth.txt: timestamp (s) and a path relative to the folder.
+#[derive(Clone, Debug)]
+pub struct ListEntry {
+    pub timestamp: f64,
+    pub file: String,
+}
+
+/// Reads a TUM list file (`timestamp filename` per line, `#` comments).
+pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let mut parts = line.split_whitespace();
+        let (Some(t), Some(f)) = (parts.next(), parts.next()) else {
+            return Err(Error::file(path, format!("line {}: expected 'timestamp filename'", n + 1)));
+        };
+        let timestamp: f64 = t
+            .parse()
+            .ok()
+            .filter(|t: &f64| t.is_finite())
+            .ok_or_else(|| Error::file(path, format!("line {}: '{t}' is not a timestamp", n + 1)))?;
+        out.push(ListEntry { timestamp, file: f.to_string() });
+    }
+    Ok(out)
+}
+
+/// Pairs `a` and `b` by timestamp as TUM's associate.py: every pair with |dt| < `max_dt`,
+/// taken greedily from the smallest |dt|, each entry used once. Returns index pairs sorted by
+/// `a`'s timestamp.
+pub fn associate(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
+    let mut order: Vec<usize> = (0..b.len()).collect();
+    order.sort_by(|&i, &j| b[i].total_cmp(&b[j]));
+    let sorted_b: Vec<f64> = order.iter().map(|&i| b[i]).collect();
+    let mut candidates = Vec::new();
+    for (i, &ta) in a.iter().enumerate() {
+        let start = sorted_b.partition_point(|&tb| tb <= ta - max_dt);
+        for (k, &tb) in sorted_b.iter().enumerate().skip(start) {
+            if tb >= ta + max_dt {
+                break;
+            }
+            let dt = (ta - tb).abs();
+            if dt < max_dt {
+                candidates.push((dt, i, order[k]));
+            }
+        }
+    }
+    candidates.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    let (mut used_a, mut used_b) = (vec![false; a.len()], vec![false; b.len()]);
+    let mut pairs = Vec::new();
+    for (_, i, j) in candidates {
+        if !used_a[i] && !used_b[j] {
+            used_a[i] = true;
+            used_b[j] = true;
+            pairs.push((i, j));
+        }
+    }
+    pairs.sort_by(|x, y| a[x.0].total_cmp(&a[y.0]));
+    pairs
+}
+
+/// The TUM intrinsics presets by folder name (DESIGN.md, intrinsics rule 3).
+pub fn preset_for(dir: &Path) -> Option<(&'static str, Intrinsics)> {
+    let name = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    let name = name.file_name()?.to_string_lossy().to_lowercase();
+    let has = |keys: &[&str]| keys.iter().any(|k| name.contains(k));
+    if has(&["freiburg1", "fr1"]) {
+        Some(("freiburg1", Intrinsics { fx: 517.3, fy: 516.5, cx: 318.6, cy: 255.3 }))
+    } else if has(&["freiburg2", "fr2"]) {
+        Some(("freiburg2", Intrinsics { fx: 520.9, fy: 521.0, cx: 325.1, cy: 249.7 }))
+    } else if has(&["freiburg3", "fr3"]) {
+        Some(("freiburg3", Intrinsics { fx: 535.4, fy: 539.2, cx: 320.1, cy: 247.6 }))
+    } else {
+        None
+    }
+}
+
+/// Reads `intrinsics.txt` (`fx fy cx cy` on one line).
+pub fn read_intrinsics_file(path: &Path) -> Result<Intrinsics> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let line = text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#')).unwrap_or("");
+    Intrinsics::parse(line).map_err(|e| Error::file(path, format!("expected 'fx fy cx cy': {e}")))
+}
+
+/// Reads a 16-bit depth PNG into metres (`scale` units per metre; 0 stays 0 = missing).
+pub fn read_depth_png(path: &Path, scale: f64) -> Result<(u32, u32, Vec<f32>)> {
+    let img = image::open(path).map_err(|e| Error::file(path, format!("cannot read depth PNG: {e}")))?;
+    let (w, h) = (img.width(), img.height());
+    let raw = match img {
+        image::DynamicImage::ImageLuma16(i) => i.into_raw(),
+        other => {
+            return Err(Error::file(
+                path,
+                format!("expected a 16-bit single-channel depth PNG, got {:?}", other.color()),
+            ))
+        }
+    };
+    let k = (1.0 / scale) as f32;
+    Ok((w, h, raw.into_iter().map(|d| d as f32 * k).collect()))
+}
+
+/// Reads a colour image (PNG or JPEG) as RGB8.
+pub fn read_colour(path: &Path) -> Result<(u32, u32, Vec<u8>)> {
+    let img = image::open(path).map_err(|e| Error::file(path, format!("cannot read colour image: {e}")))?;
+    let rgb = img.into_rgb8();
+    Ok((rgb.width(), rgb.height(), rgb.into_raw()))
+}
+
+/// A TUM RGB-D sequence.
+pub struct TumSource {
+    dir: PathBuf,
+    pairs: Vec<(ListEntry, ListEntry)>,
+    stats: PairingStats,
+    intrinsics: Intrinsics,
+    depth_scale: f64,
+    size: (u32, u32),
+    ground_truth: Option<Trajectory>,
+    next: usize,
+}
+
+impl TumSource {
+    /// Opens `dir`. `intrinsics` is the user's `--intrinsics`, which wins over the folder's.
+    pub fn open(dir: &Path, cfg: &SourceConfig, intrinsics: Option<Intrinsics>) -> Result<TumSource> {
+        if !dir.is_dir() {
+            return Err(Error::file(dir, "no such TUM folder (expected rgb.txt, depth.txt, rgb/ and depth/)"));
+        }
+        let rgb = read_list(&dir.join("rgb.txt"))?;
+        let depth = read_list(&dir.join("depth.txt"))?;
+        let td: Vec<f64> = depth.iter().map(|e| e.timestamp).collect();
+        let tc: Vec<f64> = rgb.iter().map(|e| e.timestamp).collect();
+        let matched = associate(&td, &tc, cfg.max_pair_dt);
+        let stats = PairingStats {
+            depth: depth.len(),
+            colour: rgb.len(),
+            paired: matched.len(),
+            unpaired_depth: depth.len() - matched.len(),
+            unpaired_colour: rgb.len() - matched.len(),
+        };
+        if matched.is_empty() {
+            return Err(Error::file(
+                dir,
+                format!(
+                    "empty sequence: no depth/colour pairs within {} ms ({} depth, {} colour frames listed)",
+                    cfg.max_pair_dt * 1e3,
+                    depth.len(),
+                    rgb.len()
+                ),
+            ));
+        }
+        let pairs: Vec<(ListEntry, ListEntry)> = matched.iter().map(|&(d, c)| (depth[d].clone(), rgb[c].clone())).collect();
+        let intrinsics = match intrinsics {
+            Some(k) => k,
+            None if dir.join("intrinsics.txt").exists() => read_intrinsics_file(&dir.join("intrinsics.txt"))?,
+            None => match preset_for(dir) {
+                Some((name, k)) => {
+                    log::info!("{}: {name} intrinsics from the folder name", dir.display());
+                    k
+                }
+                None => {
+                    log::warn!(
+                        "{}: no --intrinsics, intrinsics.txt or freiburg preset; using the Kinect v1 default 525 525 319.5 239.5",
+                        dir.display()
+                    );
+                    Intrinsics::KINECT_V1
+                }
+            },
+        };
+        let gt_path = dir.join("groundtruth.txt");
+        let ground_truth = if gt_path.exists() { Some(Trajectory::read(&gt_path)?) } else { None };
+        let first = dir.join(&pairs[0].0.file);
+        let (w, h, _) = read_depth_png(&first, cfg.depth_scale)?;
+        Ok(TumSource {
+            dir: dir.to_path_buf(),
+            pairs,
+            stats,
+            intrinsics,
+            depth_scale: cfg.depth_scale,
+            size: (w, h),
+            ground_truth,
+            next: 0,
+        })
+    }
+}
+
+impl FrameSource for TumSource {
+    fn describe(&self) -> String {
+        format!("tum:{}", self.dir.display())
+    }
+
+    fn size(&self) -> (u32, u32) {
+        self.size
+    }
+
+    fn intrinsics(&self) -> Intrinsics {
+        self.intrinsics
+    }
+
+    fn len(&self) -> Option<usize> {
+        Some(self.pairs.len())
+    }
+
+    fn pairing(&self) -> PairingStats {
+        self.stats
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        let Some((d, c)) = self.pairs.get(self.next) else { return Ok(None) };
+        let index = self.next;
+        self.next += 1;
+        let depth_path = self.dir.join(&d.file);
+        let colour_path = self.dir.join(&c.file);
+        let (w, h, depth) = read_depth_png(&depth_path, self.depth_scale)?;
+        let expect = |path: &Path, got: (u32, u32)| -> Result<()> {
+            if got != self.size {
+                return Err(Error::file(
+                    path,
+                    format!("image is {}x{}, expected {}x{} like the first frame", got.0, got.1, self.size.0, self.size.1),
+                ));
+            }
+            Ok(())
+        };
+        expect(&depth_path, (w, h))?;
+        let (cw, ch, colour) = read_colour(&colour_path)?;
+        expect(&colour_path, (cw, ch))?;
+        let ground_truth = self.ground_truth.as_ref().and_then(|g| g.at(d.timestamp, MAX_GROUND_TRUTH_GAP));
+        Ok(Some(Frame { index, timestamp: d.timestamp, width: w, height: h, depth, colour, intrinsics: self.intrinsics, ground_truth }))
+    }
+}

@@ -1,0 +1,5 @@
+//! One module per stage (DESIGN.md's table); each owns its kernels and persistent resources
+//! and records its dispatches into the frame under a profiler scope of its name.
+
+pub mod bilateral;
+pub mod source;
