@@ -152,30 +152,42 @@ impl<'a> Recorder<'a> {
         unsafe { self.ctx.device.cmd_fill_buffer(self.cmd, dst.raw(), 0, vk::WHOLE_SIZE, value) };
     }
 
-    /// Moves `image` from UNDEFINED to GENERAL (once, at creation).
-    pub(crate) fn image_to_general(&mut self, image: &Image) {
+    fn image_layout(&mut self, image: &Image, old: vk::ImageLayout, new: vk::ImageLayout) {
         let range = vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
+        let src = if old == vk::ImageLayout::UNDEFINED { vk::PipelineStageFlags2::NONE } else { WORK };
+        let src_access = if old == vk::ImageLayout::UNDEFINED { vk::AccessFlags2::NONE } else { WORK_ACCESS };
         let barrier = [vk::ImageMemoryBarrier2::default()
-            .src_stage_mask(vk::PipelineStageFlags2::NONE)
+            .src_stage_mask(src)
+            .src_access_mask(src_access)
             .dst_stage_mask(WORK)
             .dst_access_mask(WORK_ACCESS)
-            .old_layout(vk::ImageLayout::UNDEFINED)
-            .new_layout(vk::ImageLayout::GENERAL)
+            .old_layout(old)
+            .new_layout(new)
             .image(image.raw())
             .subresource_range(range)];
         let dep = vk::DependencyInfo::default().image_memory_barriers(&barrier);
-        // SAFETY: recording state; the image is new.
+        // SAFETY: recording state; the image is in `old`.
         unsafe { self.ctx.device.cmd_pipeline_barrier2(self.cmd, &dep) };
     }
 
-    /// Copies a storage image (in GENERAL) into a tightly packed buffer.
+    /// Moves `image` from UNDEFINED to GENERAL (once, at creation).
+    pub(crate) fn image_to_general(&mut self, image: &Image) {
+        self.image_layout(image, vk::ImageLayout::UNDEFINED, vk::ImageLayout::GENERAL);
+    }
+
+    /// Copies a storage image into a tightly packed buffer (through TRANSFER_SRC_OPTIMAL and
+    /// back to GENERAL).
     pub fn copy_image_to_buffer<T: Pod>(&mut self, image: &Image, dst: &Buffer<T>) {
         self.before_command();
+        self.image_layout(image, vk::ImageLayout::GENERAL, vk::ImageLayout::TRANSFER_SRC_OPTIMAL);
         let region = [vk::BufferImageCopy::default()
             .image_subresource(vk::ImageSubresourceLayers::default().aspect_mask(vk::ImageAspectFlags::COLOR).layer_count(1))
             .image_extent(vk::Extent3D { width: image.width, height: image.height, depth: 1 })];
-        // SAFETY: the image is in GENERAL and has TRANSFER_SRC usage.
-        unsafe { self.ctx.device.cmd_copy_image_to_buffer(self.cmd, image.raw(), vk::ImageLayout::GENERAL, dst.raw(), &region) };
+        // SAFETY: the image is in TRANSFER_SRC_OPTIMAL and has TRANSFER_SRC usage.
+        unsafe {
+            self.ctx.device.cmd_copy_image_to_buffer(self.cmd, image.raw(), vk::ImageLayout::TRANSFER_SRC_OPTIMAL, dst.raw(), &region)
+        };
+        self.image_layout(image, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, vk::ImageLayout::GENERAL);
     }
 
     /// Opens the profiler scope `name` (a stage name): its GPU time is measured by timestamps.

@@ -1,0 +1,114 @@
+//! Bad input gets one line naming the file or value, and exit code 2; never a panic.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+/// A TUM folder with the first `n` entries of tum_fr1_xyz_37 (copied into a temp folder).
+fn small_tum(name: &str, n: usize) -> PathBuf {
+    let src = common::data_dir().join("tum_fr1_xyz_37");
+    let dir = common::temp_dir(&format!("fr1-{name}"));
+    for list in ["rgb.txt", "depth.txt"] {
+        let text = std::fs::read_to_string(src.join(list)).unwrap();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).take(n).collect();
+        for l in &lines {
+            let file = l.split_whitespace().nth(1).unwrap();
+            std::fs::create_dir_all(dir.join(Path::new(file).parent().unwrap())).unwrap();
+            std::fs::copy(src.join(file), dir.join(file)).unwrap();
+        }
+        std::fs::write(dir.join(list), lines.join("\n") + "\n").unwrap();
+    }
+    dir
+}
+
+fn first_depth_file(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
+    dir.join(text.lines().next().unwrap().split_whitespace().nth(1).unwrap())
+}
+
+/// Runs `arlight run` on `args` and checks: exit 2, one line on stderr containing `needle`.
+fn expect_bad(args: &[&str], needle: &str) {
+    let out = common::temp_dir("out");
+    let mut all = vec!["run", "--headless", "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let (code, _, err) = common::arlight(&all);
+    assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: expected one line, got: {err}");
+    assert!(lines[0].contains(needle), "{args:?}: '{}' does not name '{needle}'", lines[0]);
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+}
+
+#[test]
+fn missing_folder_and_lists() {
+    expect_bad(&["--input", "tum:/nonexistent/tum"], "/nonexistent/tum");
+    let dir = small_tum("no-rgb", 3);
+    std::fs::remove_file(dir.join("rgb.txt")).unwrap();
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "rgb.txt");
+    let dir = small_tum("no-depth", 3);
+    std::fs::remove_file(dir.join("depth.txt")).unwrap();
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "depth.txt");
+}
+
+#[test]
+fn corrupt_8bit_and_wrong_size_png() {
+    let dir = small_tum("corrupt", 3);
+    let f = first_depth_file(&dir);
+    std::fs::write(&f, b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], f.file_name().unwrap().to_str().unwrap());
+
+    let dir = small_tum("eight-bit", 3);
+    let f = first_depth_file(&dir);
+    image::GrayImage::new(640, 480).save(&f).unwrap();
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "16-bit");
+
+    // Every depth frame after the first is smaller than the first.
+    let dir = small_tum("size", 3);
+    let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
+    for line in text.lines().skip(1) {
+        let later = dir.join(line.split_whitespace().nth(1).unwrap());
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240).save(&later).unwrap();
+    }
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "expected 640x480");
+}
+
+#[test]
+fn empty_sequence() {
+    let dir = small_tum("empty", 0);
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "empty sequence");
+}
+
+#[test]
+fn bad_options() {
+    expect_bad(&["--intrinsics", "525,525,319.5"], "--intrinsics");
+    expect_bad(&["--intrinsics", "a,b,c,d"], "--intrinsics");
+    expect_bad(&["--input", "kinect:foo"], "kinect:foo");
+    expect_bad(&["--set", "bilateral.radius=-1"], "bilateral.radius");
+    expect_bad(&["--set", "bilateral.nonsense=1"], "nonsense");
+    expect_bad(&["--config", "/nonexistent/arlight.toml"], "/nonexistent/arlight.toml");
+}
+
+#[test]
+fn unpaired_frames_are_counted_not_fatal() {
+    // Drop one colour frame: its depth frame goes unpaired, which the report counts.
+    let dir = small_tum("unpaired", 4);
+    let text = std::fs::read_to_string(dir.join("rgb.txt")).unwrap();
+    let kept: Vec<&str> = text.lines().skip(1).collect();
+    std::fs::write(dir.join("rgb.txt"), kept.join("\n") + "\n").unwrap();
+    let out = common::temp_dir("unpaired-out");
+    let input = format!("tum:{}", dir.display());
+    let (code, stdout, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains(out.to_str().unwrap()), "run prints where its outputs went: {stdout}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let frames = &report["frames"];
+    assert_eq!(frames["processed"], frames["paired"]);
+    assert_eq!(frames["unpaired_depth"].as_u64().unwrap() + frames["paired"].as_u64().unwrap(), 4);
+    assert!(frames["unpaired_depth"].as_u64().unwrap() >= 1);
+}
