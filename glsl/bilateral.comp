@@ -32,11 +32,20 @@ void main() {
     vec4 centre = vec4(fetch(x0, y), fetch(x0 + 1, y), fetch(x0 + 2, y), fetch(x0 + 3, y));
     vec4 sum_w = vec4(0.0);
     vec4 sum_wz = vec4(0.0);
+    // Away from the borders every tap is inside the image: no bounds checks.
+    bool interior = x0 >= RADIUS && x0 + 3 + RADIUS < int(pc.width) && y >= RADIUS && y + RADIUS < int(pc.height);
     if (any(greaterThan(centre, vec4(0.0)))) {
         for (int dy = -RADIUS; dy <= RADIUS; ++dy) {
             float row[4 + 2 * RADIUS];
-            for (int i = 0; i < 4 + 2 * RADIUS; ++i) {
-                row[i] = fetch(x0 - RADIUS + i, y + dy);
+            if (interior) {
+                int base = (y + dy) * int(pc.width) + x0 - RADIUS;
+                for (int i = 0; i < 4 + 2 * RADIUS; ++i) {
+                    row[i] = raw[base + i];
+                }
+            } else {
+                for (int i = 0; i < 4 + 2 * RADIUS; ++i) {
+                    row[i] = fetch(x0 - RADIUS + i, y + dy);
+                }
             }
             for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
                 if (dx * dx + dy * dy > RADIUS * RADIUS) {

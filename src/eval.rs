@@ -15,6 +15,11 @@
 //!   `T_wc`); the translational error is `|t(E)|` in metres, the rotational error the angle of
 //!   `R(E)`, reported in degrees. When the matched frames span less than 1 s, the longest span
 //!   they have is used instead, with a warning; `rpe_1s.interval_s` says which.
+//!   This `E` is the definition of Sturm et al. (IROS 2012, eq. 2). TUM's `evaluate_rpe.py`
+//!   script computes `(P_i^-1 P_j) (Q_i^-1 Q_j)^-1` instead, which has the same rotation angle
+//!   but a translation that differs when the rotation is wrong; it also pairs frames with
+//!   ground truth by nearest timestamp within twice the ground truth's period rather than by
+//!   the 20 ms association used here.
 //! - Lost frames count too: the tracker writes their held poses (DESIGN.md).
 
 use std::path::Path;
@@ -213,20 +218,20 @@ fn jacobi_eigen4(m: &mut [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
                     continue;
                 }
                 let theta = (m[q][q] - m[p][p]) / (2.0 * apq);
+                // The smaller root of t^2 + 2 theta t - 1 = 0 (signum(0) is 1 here).
                 let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
                 // m <- J^T m J, with J the rotation in the (p, q) plane.
-                for k in 0..4 {
-                    let (mkp, mkq) = (m[k][p], m[k][q]);
-                    m[k][p] = c * mkp - s * mkq;
-                    m[k][q] = s * mkp + c * mkq;
+                for row in m.iter_mut() {
+                    let (mkp, mkq) = (row[p], row[q]);
+                    row[p] = c * mkp - s * mkq;
+                    row[q] = s * mkp + c * mkq;
                 }
+                let (row_p, row_q) = (m[p], m[q]);
                 for k in 0..4 {
-                    let (mpk, mqk) = (m[p][k], m[q][k]);
-                    m[p][k] = c * mpk - s * mqk;
-                    m[q][k] = s * mpk + c * mqk;
+                    m[p][k] = c * row_p[k] - s * row_q[k];
+                    m[q][k] = s * row_p[k] + c * row_q[k];
                 }
                 for row in v.iter_mut() {
                     let (vkp, vkq) = (row[p], row[q]);
@@ -245,11 +250,8 @@ pub fn rotation_angle(m: &DMat4) -> f64 {
     let r = DMat3::from_mat4(*m);
     let cos = 0.5 * (r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0);
     // The axis vector (R32 - R23, R13 - R31, R21 - R12) / 2 has length sin(angle).
-    let axis = DVec3::new(
-        r.y_axis.z - r.z_axis.y,
-        r.z_axis.x - r.x_axis.z,
-        r.x_axis.y - r.y_axis.x,
-    ) * 0.5;
+    let axis =
+        DVec3::new(r.y_axis.z - r.z_axis.y, r.z_axis.x - r.x_axis.z, r.x_axis.y - r.y_axis.x) * 0.5;
     axis.length().atan2(cos)
 }
 
@@ -398,11 +400,9 @@ pub fn evaluate_files(
     let est = Trajectory::read(est_path)?;
     let gt = Trajectory::read(gt_path)?;
     let evaluation = run_evaluation(&est, &gt).map_err(|e| match e {
-        Error::Input(msg) => Error::input(format!(
-            "{} against {}: {msg}",
-            est_path.display(),
-            gt_path.display()
-        )),
+        Error::Input(msg) => {
+            Error::input(format!("{} against {}: {msg}", est_path.display(), gt_path.display()))
+        }
         other => other,
     })?;
     if let Some(path) = plot_path {
@@ -466,10 +466,7 @@ struct Canvas {
 
 impl Canvas {
     fn new(w: u32, h: u32) -> Canvas {
-        Canvas {
-            img: RgbImage::from_pixel(w, h, Rgb(WHITE)),
-            cover: vec![0.0; (w * h) as usize],
-        }
+        Canvas { img: RgbImage::from_pixel(w, h, Rgb(WHITE)), cover: vec![0.0; (w * h) as usize] }
     }
 
     fn blend(&mut self, x: i64, y: i64, colour: [u8; 3], alpha: f32) {
@@ -477,9 +474,9 @@ impl Canvas {
             return;
         }
         let p = self.img.get_pixel_mut(x as u32, y as u32);
-        for c in 0..3 {
-            let v = p.0[c] as f32 * (1.0 - alpha) + colour[c] as f32 * alpha;
-            p.0[c] = v.round().clamp(0.0, 255.0) as u8;
+        for (dst, &src) in p.0.iter_mut().zip(&colour) {
+            let v = *dst as f32 * (1.0 - alpha) + src as f32 * alpha;
+            *dst = v.round().clamp(0.0, 255.0) as u8;
         }
     }
 
@@ -691,13 +688,7 @@ fn trajectory_panel(
     canvas.text(r.x0, r.y1 + 6, &lo, 2, BLACK);
     canvas.text(r.x1 - text_width(&hi, 2), r.y1 + 6, &hi, 2, BLACK);
     let label = format!("{} (M)", axes.0);
-    canvas.text(
-        (r.x0 + r.x1) / 2 - text_width(&label, 2) / 2,
-        r.y1 + 6,
-        &label,
-        2,
-        BLACK,
-    );
+    canvas.text((r.x0 + r.x1) / 2 - text_width(&label, 2) / 2, r.y1 + 6, &label, 2, BLACK);
     let top = format!("{}={vv1:.3}", axes.1);
     let bottom = format!("{}={vv0:.3}", axes.1);
     canvas.text(r.x0 + 6, r.y0 + 6, &top, 1, GREY);
@@ -789,7 +780,13 @@ fn draw(est: &Trajectory, gt: &Trajectory, evaluation: &Evaluation, path: &Path)
     canvas.text(r.x0 + 6, r.y0 + 6, &format!("{emax:.4}"), 1, GREY);
     canvas.text(r.x0 + 6, r.y1 - 14, "0", 1, GREY);
     let rmse_label = format!("RMSE {:.4}", report.ate.rmse);
-    canvas.text(r.x1 - 8 - text_width(&rmse_label, 1), (yr as i64 - 12).max(r.y0 + 4), &rmse_label, 1, GREY);
+    canvas.text(
+        r.x1 - 8 - text_width(&rmse_label, 1),
+        (yr as i64 - 12).max(r.y0 + 4),
+        &rmse_label,
+        1,
+        GREY,
+    );
     canvas.text(r.x0, r.y1 + 6, "0", 2, BLACK);
     let end = format!("{dt:.2}");
     canvas.text(r.x1 - text_width(&end, 2), r.y1 + 6, &end, 2, BLACK);

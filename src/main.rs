@@ -1,4 +1,4 @@
-//! The arlight command line: run, devices, bench.
+//! The arlight command line: run, devices, bench, eval.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -60,6 +60,21 @@ enum Command {
     },
     /// List the Vulkan devices (and OpenNI2 sensors).
     Devices,
+    /// ATE and RPE of an estimated trajectory against ground truth (TUM format).
+    Eval {
+        /// The estimated trajectory (TUM format).
+        #[arg(long)]
+        trajectory: PathBuf,
+        /// The ground-truth trajectory (TUM format).
+        #[arg(long)]
+        groundtruth: PathBuf,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write a plot of both trajectories and of the error over time (PNG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
     /// Median GPU milliseconds per stage.
     Bench {
         #[command(flatten)]
@@ -126,6 +141,26 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Devices => devices(),
+        Command::Eval { trajectory, groundtruth, json, plot } => {
+            let r = arlight::eval::evaluate_files(&trajectory, &groundtruth, plot.as_deref())?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Internal(e.to_string()))?);
+            } else {
+                println!("frames {}, matched {}", r.frames, r.matched);
+                println!(
+                    "ATE  rmse {:.4} m  mean {:.4} m  median {:.4} m  max {:.4} m",
+                    r.ate.rmse, r.ate.mean, r.ate.median, r.ate.max
+                );
+                println!(
+                    "RPE over {:.2} s  trans rmse {:.4} m  rot rmse {:.3} deg",
+                    r.rpe_1s.interval_s, r.rpe_1s.trans_rmse, r.rpe_1s.rot_rmse_deg
+                );
+            }
+            if let Some(p) = plot {
+                println!("plot: {}", p.display());
+            }
+            Ok(())
+        }
         Command::Bench { common, frames, json } => {
             let config = load_config(&common)?;
             let options = BenchOptions { input: common.input, frames, warmup: 5, config, intrinsics: common.intrinsics };

@@ -71,7 +71,9 @@ impl Trajectory {
             let mut v = [0.0f64; 8];
             for (k, field) in fields.iter().enumerate() {
                 let x: f64 = field.parse().map_err(|_| {
-                    bad(format!("'{field}' is not a number (expected 'timestamp tx ty tz qx qy qz qw')"))
+                    bad(format!(
+                        "'{field}' is not a number (expected 'timestamp tx ty tz qx qy qz qw')"
+                    ))
                 })?;
                 if !x.is_finite() {
                     return Err(bad(format!("'{field}' is not a finite number")));
@@ -89,12 +91,14 @@ impl Trajectory {
                      (within {QUAT_NORM_TOLERANCE})"
                 )));
             }
-            let pose =
-                DMat4::from_rotation_translation(q / norm, DVec3::new(v[1], v[2], v[3]));
+            let pose = DMat4::from_rotation_translation(q / norm, DVec3::new(v[1], v[2], v[3]));
             samples.push((v[0], pose, line_no));
         }
         if samples.is_empty() {
-            return Err(Error::file(path, "holds no pose (expected lines 'timestamp tx ty tz qx qy qz qw')"));
+            return Err(Error::file(
+                path,
+                "holds no pose (expected lines 'timestamp tx ty tz qx qy qz qw')",
+            ));
         }
         samples.sort_by(|a, b| a.0.total_cmp(&b.0));
         for w in samples.windows(2) {
