@@ -17,7 +17,10 @@ pub struct SourceConfig {
 
 impl Default for SourceConfig {
     fn default() -> Self {
-        SourceConfig { depth_scale: 5000.0, max_pair_dt: 0.02 }
+        SourceConfig {
+            depth_scale: 5000.0,
+            max_pair_dt: 0.02,
+        }
     }
 }
 
@@ -39,7 +42,13 @@ pub struct SyntheticConfig {
 
 impl Default for SyntheticConfig {
     fn default() -> Self {
-        SyntheticConfig { frames: 120, width: 640, height: 480, noise: true, seed: 1 }
+        SyntheticConfig {
+            frames: 120,
+            width: 640,
+            height: 480,
+            noise: true,
+            seed: 1,
+        }
     }
 }
 
@@ -57,7 +66,11 @@ pub struct BilateralConfig {
 
 impl Default for BilateralConfig {
     fn default() -> Self {
-        BilateralConfig { radius: 3, sigma_space: 4.5, sigma_range: 0.03 }
+        BilateralConfig {
+            radius: 3,
+            sigma_space: 4.5,
+            sigma_range: 0.03,
+        }
     }
 }
 
@@ -73,7 +86,10 @@ pub struct OutputConfig {
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        OutputConfig { depth_png: true, depth_png_max: 5.0 }
+        OutputConfig {
+            depth_png: true,
+            depth_png_max: 5.0,
+        }
     }
 }
 
@@ -90,34 +106,44 @@ pub struct Config {
 impl Config {
     /// Reads a TOML config file; absent keys keep their defaults.
     pub fn from_file(path: &std::path::Path) -> Result<Config> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read config: {e}")))?;
-        let config: Config = toml::from_str(&text).map_err(|e| Error::file(path, format!("not a valid config: {}", one_line(&e.to_string()))))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::file(path, format!("cannot read config: {e}")))?;
+        let config: Config = toml::from_str(&text).map_err(|e| {
+            Error::file(
+                path,
+                format!("not a valid config: {}", one_line(&e.to_string())),
+            )
+        })?;
         config.validate()?;
         Ok(config)
     }
 
     /// Applies `section.key=value` (the value parsed as TOML, else taken as a string).
     pub fn set(&mut self, assignment: &str) -> Result<()> {
-        let (path, value) = assignment
-            .split_once('=')
-            .ok_or_else(|| Error::input(format!("--set {assignment}: expected section.key=value")))?;
-        let (section, key) = path
-            .trim()
-            .split_once('.')
-            .ok_or_else(|| Error::input(format!("--set {assignment}: expected section.key=value")))?;
+        let (path, value) = assignment.split_once('=').ok_or_else(|| {
+            Error::input(format!("--set {assignment}: expected section.key=value"))
+        })?;
+        let (section, key) = path.trim().split_once('.').ok_or_else(|| {
+            Error::input(format!("--set {assignment}: expected section.key=value"))
+        })?;
         let value = value.trim();
         let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
             .ok()
             .and_then(|mut t| t.remove("v"))
             .unwrap_or_else(|| toml::Value::String(value.to_string()));
-        let mut table = toml::Table::try_from(&*self).map_err(|e| Error::Internal(e.to_string()))?;
+        let mut table =
+            toml::Table::try_from(&*self).map_err(|e| Error::Internal(e.to_string()))?;
         let sect = table
             .get_mut(section)
             .and_then(|s| s.as_table_mut())
-            .ok_or_else(|| Error::input(format!("--set {assignment}: no config section [{section}]")))?;
-        let old = sect
-            .get(key)
-            .ok_or_else(|| Error::input(format!("--set {assignment}: section [{section}] has no key '{key}'")))?;
+            .ok_or_else(|| {
+                Error::input(format!("--set {assignment}: no config section [{section}]"))
+            })?;
+        let old = sect.get(key).ok_or_else(|| {
+            Error::input(format!(
+                "--set {assignment}: section [{section}] has no key '{key}'"
+            ))
+        })?;
         let parsed = match (old, parsed) {
             // An integer where a float is expected is fine: `--set bilateral.sigma_space=4`.
             (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
@@ -131,7 +157,9 @@ impl Config {
             )));
         }
         sect.insert(key.to_string(), parsed);
-        let new: Config = table.try_into().map_err(|e: toml::de::Error| Error::input(format!("--set {assignment}: {}", one_line(&e.to_string()))))?;
+        let new: Config = table.try_into().map_err(|e: toml::de::Error| {
+            Error::input(format!("--set {assignment}: {}", one_line(&e.to_string())))
+        })?;
         new.validate()?;
         *self = new;
         Ok(())
@@ -139,24 +167,28 @@ impl Config {
 
     /// Checks every value's range; errors name the key and what is expected.
     pub fn validate(&self) -> Result<()> {
-        let bad = |key: &str, want: &str| Err(Error::input(format!("config {key}: expected {want}")));
-        if !(self.source.depth_scale > 0.0 && self.source.depth_scale.is_finite()) {
+        let bad =
+            |key: &str, want: &str| Err(Error::input(format!("config {key}: expected {want}")));
+        if !positive(self.source.depth_scale) {
             return bad("source.depth_scale", "a positive number of units per metre");
         }
-        if !(self.source.max_pair_dt >= 0.0) {
+        if !nonnegative(self.source.max_pair_dt) {
             return bad("source.max_pair_dt", "seconds >= 0");
         }
         if self.bilateral.radius > 8 {
             return bad("bilateral.radius", "a radius of 0 to 8 pixels");
         }
-        if !(self.bilateral.sigma_space > 0.0) || !(self.bilateral.sigma_range > 0.0) {
+        if !positive(self.bilateral.sigma_space as f64) || !positive(self.bilateral.sigma_range as f64) {
             return bad("bilateral.sigma_space / sigma_range", "positive sigmas");
         }
         let s = &self.synthetic;
         if s.frames == 0 || s.width < 16 || s.height < 16 || s.width > 4096 || s.height > 4096 {
-            return bad("synthetic.frames / width / height", "at least 1 frame and 16..4096 pixels");
+            return bad(
+                "synthetic.frames / width / height",
+                "at least 1 frame and 16..4096 pixels",
+            );
         }
-        if !(self.output.depth_png_max > 0.0) {
+        if !positive(self.output.depth_png_max as f64) {
             return bad("output.depth_png_max", "a positive distance in metres");
         }
         Ok(())
@@ -166,6 +198,16 @@ impl Config {
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
     }
+}
+
+/// Whether `x` is a finite number > 0 (false for NaN).
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+/// Whether `x` is a finite number >= 0 (false for NaN).
+fn nonnegative(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
 }
 
 fn one_line(s: &str) -> String {

@@ -17,7 +17,10 @@ pub enum Error {
     NoDevice(String),
     /// A Vulkan call failed; `context` names the call and the stage in flight.
     #[error("Vulkan error in {context}: {result}")]
-    Vulkan { context: String, result: ash::vk::Result },
+    Vulkan {
+        context: String,
+        result: ash::vk::Result,
+    },
     /// An internal failure (exit code 1).
     #[error("{0}")]
     Internal(String),
@@ -31,7 +34,10 @@ impl Error {
 
     /// A file error: `path` and what was expected or what failed.
     pub fn file(path: impl Into<PathBuf>, what: impl Into<String>) -> Self {
-        Error::File { path: path.into(), what: what.into() }
+        Error::File {
+            path: path.into(),
+            what: what.into(),
+        }
     }
 
     /// The CLI's exit code for this error: 2 for bad input, 1 for an internal failure.
@@ -53,6 +59,9 @@ pub(crate) trait VkContext<T> {
 
 impl<T> VkContext<T> for std::result::Result<T, ash::vk::Result> {
     fn vk(self, context: &str) -> Result<T> {
-        self.map_err(|result| Error::Vulkan { context: context.to_string(), result })
+        self.map_err(|result| Error::Vulkan {
+            context: context.to_string(),
+            result,
+        })
     }
 }

@@ -66,7 +66,16 @@ impl Engine {
         self.source.stage(frame)?;
         self.profiler.begin_frame();
         let (w, h) = (self.width, self.height);
-        let Engine { ctx, profiler, source, bilateral, filtered, raw_read, filtered_read, .. } = self;
+        let Engine {
+            ctx,
+            profiler,
+            source,
+            bilateral,
+            filtered,
+            raw_read,
+            filtered_read,
+            ..
+        } = self;
         ctx.submit(Some(profiler), |rec| {
             source.record(rec);
             bilateral.record(rec, &source.depth, filtered, w, h);
@@ -78,10 +87,16 @@ impl Engine {
         })?;
         let timings = self.profiler.end_frame()?;
         let depth = if read_depth {
-            Some((self.raw_read.read()?.to_vec(), self.filtered_read.read()?.to_vec()))
+            Some((
+                self.raw_read.read()?.to_vec(),
+                self.filtered_read.read()?.to_vec(),
+            ))
         } else {
             None
         };
-        Ok(FrameOutput { timings, readback: Readback { depth } })
+        Ok(FrameOutput {
+            timings,
+            readback: Readback { depth },
+        })
     }
 }

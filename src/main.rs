@@ -11,7 +11,11 @@ use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
 
 #[derive(Parser)]
-#[command(name = "arlight", version, about = "Stereoscopic AR with pseudo-realistic global illumination (headless Vulkan compute)")]
+#[command(
+    name = "arlight",
+    version,
+    about = "Stereoscopic AR with pseudo-realistic global illumination (headless Vulkan compute)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -111,7 +115,10 @@ fn devices() -> Result<()> {
             Ok(()) => "usable".to_string(),
             Err(why) => format!("not usable: {why}"),
         };
-        println!("  {} ({}, Vulkan {}, {}) - {usable}", d.name, d.kind, d.api, d.driver);
+        println!(
+            "  {} ({}, Vulkan {}, {}) - {usable}",
+            d.name, d.kind, d.api, d.driver
+        );
     }
     if list.is_empty() {
         println!("  none");
@@ -121,16 +128,32 @@ fn devices() -> Result<()> {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Run { common, out, frames, print_config, present, headless: _ } => {
+        Command::Run {
+            common,
+            out,
+            frames,
+            print_config,
+            present,
+            headless: _,
+        } => {
             let config = load_config(&common)?;
             if print_config {
                 print!("{}", config.to_toml());
                 return Ok(());
             }
             if present {
-                return Err(Error::input("--present: this build has no swapchain presenter yet; use --headless"));
+                return Err(Error::input(
+                    "--present: this build has no swapchain presenter yet; use --headless",
+                ));
             }
-            let options = RunOptions { input: common.input, out, frames, config, intrinsics: common.intrinsics, progress: true };
+            let options = RunOptions {
+                input: common.input,
+                out,
+                frames,
+                config,
+                intrinsics: common.intrinsics,
+                progress: true,
+            };
             let summary = arlight::run::run(&options)?;
             println!(
                 "arlight: {} frames on {} -> {} (report.json, timings.csv, trace.json, depth/)",
@@ -141,10 +164,18 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Devices => devices(),
-        Command::Eval { trajectory, groundtruth, json, plot } => {
+        Command::Eval {
+            trajectory,
+            groundtruth,
+            json,
+            plot,
+        } => {
             let r = arlight::eval::evaluate_files(&trajectory, &groundtruth, plot.as_deref())?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&r).map_err(|e| Error::Internal(e.to_string()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).map_err(|e| Error::Internal(e.to_string()))?
+                );
             } else {
                 println!("frames {}, matched {}", r.frames, r.matched);
                 println!(
@@ -161,16 +192,42 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Bench { common, frames, json } => {
+        Command::Bench {
+            common,
+            frames,
+            json,
+        } => {
             let config = load_config(&common)?;
-            let options = BenchOptions { input: common.input, frames, warmup: 5, config, intrinsics: common.intrinsics };
+            let options = BenchOptions {
+                input: common.input,
+                frames,
+                warmup: 5,
+                config,
+                intrinsics: common.intrinsics,
+            };
             let report = arlight::run::bench(&options)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(e.to_string()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report)
+                        .map_err(|e| Error::Internal(e.to_string()))?
+                );
             } else {
-                println!("{} ({}), {} {}x{}, {} frames after {} warm-up:", report.device.name, report.device.driver, report.input, report.width, report.height, report.frames - report.warmup, report.warmup);
+                println!(
+                    "{} ({}), {} {}x{}, {} frames after {} warm-up:",
+                    report.device.name,
+                    report.device.driver,
+                    report.input,
+                    report.width,
+                    report.height,
+                    report.frames - report.warmup,
+                    report.warmup
+                );
                 for (name, s) in &report.stages {
-                    println!("  {name:<12} median {:8.3} ms   p10 {:8.3}   p90 {:8.3}", s.median_ms, s.p10_ms, s.p90_ms);
+                    println!(
+                        "  {name:<12} median {:8.3} ms   p10 {:8.3}   p90 {:8.3}",
+                        s.median_ms, s.p10_ms, s.p90_ms
+                    );
                 }
                 println!("  {:<12} median {:8.3} ms", "frame", report.frame_median_ms);
             }
@@ -186,7 +243,10 @@ fn main() -> ExitCode {
         Err(e) if e.use_stderr() => {
             // One line: clap's first line names the value and what was expected.
             let text = e.render().to_string();
-            let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("bad arguments");
+            let line = text
+                .lines()
+                .find(|l| !l.trim().is_empty())
+                .unwrap_or("bad arguments");
             eprintln!("arlight: {}", line.trim_start_matches("error: "));
             return ExitCode::from(2);
         }

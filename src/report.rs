@@ -89,10 +89,18 @@ impl RunRecorder {
     /// Starts the reports in `out` (timings.csv gets its header now).
     pub fn new(out: &Path) -> Result<Self> {
         let path = out.join("timings.csv");
-        let file = File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
+        let file =
+            File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
         let mut timings_csv = BufWriter::new(file);
-        writeln!(timings_csv, "frame,stage,gpu_ms").map_err(|e| Error::file(&path, e.to_string()))?;
-        Ok(RunRecorder { out: out.to_path_buf(), timings_csv, per_stage: BTreeMap::new(), trace: Vec::new(), start: std::time::Instant::now() })
+        writeln!(timings_csv, "frame,stage,gpu_ms")
+            .map_err(|e| Error::file(&path, e.to_string()))?;
+        Ok(RunRecorder {
+            out: out.to_path_buf(),
+            timings_csv,
+            per_stage: BTreeMap::new(),
+            trace: Vec::new(),
+            start: std::time::Instant::now(),
+        })
     }
 
     /// Microseconds since the run started (host clock, for the trace's host track).
@@ -103,17 +111,25 @@ impl RunRecorder {
     /// A span of host work (`name`) from `start_us` to now, on the trace's host track.
     pub fn host_span(&mut self, name: &str, start_us: f64) {
         let end = self.now_us();
-        self.trace.push(TraceEvent { name: name.to_string(), track: 2, start_us, dur_us: end - start_us });
+        self.trace.push(TraceEvent {
+            name: name.to_string(),
+            track: 2,
+            start_us,
+            dur_us: end - start_us,
+        });
     }
 
     /// Records frame `index`'s GPU timings; `submit_us` is when its work was submitted.
     pub fn frame(&mut self, index: usize, timings: &FrameTimings, submit_us: f64) -> Result<()> {
         let path = self.out.join("timings.csv");
         for (stage, ms) in timings.per_stage() {
-            writeln!(self.timings_csv, "{index},{stage},{ms:.6}").map_err(|e| Error::file(&path, e.to_string()))?;
+            writeln!(self.timings_csv, "{index},{stage},{ms:.6}")
+                .map_err(|e| Error::file(&path, e.to_string()))?;
             self.per_stage.entry(stage).or_default().push(ms);
         }
-        self.timings_csv.flush().map_err(|e| Error::file(&path, e.to_string()))?;
+        self.timings_csv
+            .flush()
+            .map_err(|e| Error::file(&path, e.to_string()))?;
         for s in &timings.scopes {
             self.trace.push(TraceEvent {
                 name: s.name.to_string(),
@@ -132,8 +148,24 @@ impl RunRecorder {
 
     /// Writes report.json and trace.json.
     pub fn finish(&self, input: &str, device: &DeviceInfo, frames: &FrameCounts) -> Result<()> {
-        let stages = self.per_stage.iter().map(|(k, v)| (*k, StageSummary { median_ms: median(v) })).collect();
-        let report = Report { input, device, frames, stages };
+        let stages = self
+            .per_stage
+            .iter()
+            .map(|(k, v)| {
+                (
+                    *k,
+                    StageSummary {
+                        median_ms: median(v),
+                    },
+                )
+            })
+            .collect();
+        let report = Report {
+            input,
+            device,
+            frames,
+            stages,
+        };
         write_json(&self.out.join("report.json"), &report)?;
         let events: Vec<serde_json::Value> = [(1, "GPU stages"), (2, "host")]
             .iter()
@@ -142,7 +174,10 @@ impl RunRecorder {
                 serde_json::json!({"name": e.name, "ph": "X", "pid": 1, "tid": e.track, "ts": e.start_us, "dur": e.dur_us})
             }))
             .collect();
-        write_json(&self.out.join("trace.json"), &serde_json::json!({ "traceEvents": events, "displayTimeUnit": "ms" }))
+        write_json(
+            &self.out.join("trace.json"),
+            &serde_json::json!({ "traceEvents": events, "displayTimeUnit": "ms" }),
+        )
     }
 }
 

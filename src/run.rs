@@ -39,14 +39,21 @@ impl std::str::FromStr for Input {
             None if s == "openni" => Ok(Input::OpenNi(None)),
             Some(("tum", dir)) if !dir.is_empty() => Ok(Input::Tum(dir.into())),
             Some(("oni", file)) if !file.is_empty() => Ok(Input::Oni(file.into())),
-            Some(("openni", uri)) => Ok(Input::OpenNi(Some(uri.to_string()).filter(|u| !u.is_empty()))),
+            Some(("openni", uri)) => Ok(Input::OpenNi(
+                Some(uri.to_string()).filter(|u| !u.is_empty()),
+            )),
             _ => Err(format!("'{s}': {expected}")),
         }
     }
 }
 
 /// Opens the frame source for `input`. `intrinsics` is the user's `--intrinsics`.
-pub fn open_source(ctx: &Arc<Context>, input: &Input, config: &Config, intrinsics: Option<Intrinsics>) -> Result<Box<dyn FrameSource>> {
+pub fn open_source(
+    ctx: &Arc<Context>,
+    input: &Input,
+    config: &Config,
+    intrinsics: Option<Intrinsics>,
+) -> Result<Box<dyn FrameSource>> {
     match input {
         Input::Synthetic => Ok(Box::new(SyntheticSource::new(ctx, &config.synthetic, intrinsics)?)),
         Input::Tum(dir) => Ok(Box::new(TumSource::open(dir, &config.source, intrinsics)?)),
@@ -83,7 +90,8 @@ pub struct RunSummary {
 }
 
 fn create_dir(path: &Path) -> Result<()> {
-    std::fs::create_dir_all(path).map_err(|e| Error::file(path, format!("cannot create output folder: {e}")))
+    std::fs::create_dir_all(path)
+        .map_err(|e| Error::file(path, format!("cannot create output folder: {e}")))
 }
 
 /// Writes the synthetic room's ground truth (TUM) and `scene.json` into `out`.
@@ -93,9 +101,15 @@ fn write_synthetic_truth(config: &Config, out: &Path) -> Result<()> {
         .map(|(t, pose)| crate::io::trajectory::format_line(*t, pose) + "\n")
         .collect();
     let path = out.join("groundtruth.txt");
-    std::fs::write(&path, format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"))
-        .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
-    write_json(&out.join("scene.json"), &crate::io::synthetic::Scene::room())
+    std::fs::write(
+        &path,
+        format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"),
+    )
+    .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
+    write_json(
+        &out.join("scene.json"),
+        &crate::io::synthetic::Scene::room(),
+    )
 }
 
 /// Runs every stage on the input and writes the outputs under `options.out`. Outputs written
@@ -136,7 +150,9 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
                 return Ok(());
             }
             let t0 = recorder.now_us();
-            let Some(frame) = source.next_frame()? else { return Ok(()) };
+            let Some(frame) = source.next_frame()? else {
+                return Ok(());
+            };
             recorder.host_span("read frame", t0);
             let t1 = recorder.now_us();
             let output = engine.process(&frame, config.output.depth_png)?;
@@ -145,7 +161,13 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
             if let Some((raw, filtered)) = &output.readback.depth {
                 let t2 = recorder.now_us();
                 let path = depth_dir.join(format!("{:06}.png", frame.index));
-                crate::io::png::write_depth_side_by_side(&path, &[raw, filtered], width, height, config.output.depth_png_max)?;
+                crate::io::png::write_depth_side_by_side(
+                    &path,
+                    &[raw, filtered],
+                    width,
+                    height,
+                    config.output.depth_png_max,
+                )?;
                 recorder.host_span("write depth png", t2);
             }
             counts.processed += 1;
@@ -157,9 +179,17 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
     let messages = ctx.validation_messages();
     result?;
     if !messages.is_empty() {
-        return Err(Error::Internal(format!("{} validation messages, the first: {}", messages.len(), messages[0])));
+        return Err(Error::Internal(format!(
+            "{} validation messages, the first: {}",
+            messages.len(),
+            messages[0]
+        )));
     }
-    Ok(RunSummary { out: out.clone(), frames: counts, device: ctx.info.clone() })
+    Ok(RunSummary {
+        out: out.clone(),
+        frames: counts,
+        device: ctx.info.clone(),
+    })
 }
 
 /// Options of `arlight bench`.
@@ -205,7 +235,9 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     let mut frame_ms = Vec::new();
     let mut processed = 0;
     while processed < options.frames {
-        let Some(frame) = source.next_frame()? else { break };
+        let Some(frame) = source.next_frame()? else {
+            break;
+        };
         let output = engine.process(&frame, false)?;
         if processed >= options.warmup {
             let stages = output.timings.per_stage();
@@ -222,7 +254,12 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
             options.warmup
         )));
     }
-    let stats = |v: &Vec<f64>| StageStats { median_ms: percentile(v, 0.5), p10_ms: percentile(v, 0.1), p90_ms: percentile(v, 0.9), samples: v.len() };
+    let stats = |v: &Vec<f64>| StageStats {
+        median_ms: percentile(v, 0.5),
+        p10_ms: percentile(v, 0.1),
+        p90_ms: percentile(v, 0.9),
+        samples: v.len(),
+    };
     Ok(BenchReport {
         device: ctx.info.clone(),
         input: source.describe(),

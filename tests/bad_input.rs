@@ -10,7 +10,11 @@ fn small_tum(name: &str, n: usize) -> PathBuf {
     let dir = common::temp_dir(&format!("fr1-{name}"));
     for list in ["rgb.txt", "depth.txt"] {
         let text = std::fs::read_to_string(src.join(list)).unwrap();
-        let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).take(n).collect();
+        let lines: Vec<&str> = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .take(n)
+            .collect();
         for l in &lines {
             let file = l.split_whitespace().nth(1).unwrap();
             std::fs::create_dir_all(dir.join(Path::new(file).parent().unwrap())).unwrap();
@@ -23,7 +27,14 @@ fn small_tum(name: &str, n: usize) -> PathBuf {
 
 fn first_depth_file(dir: &Path) -> PathBuf {
     let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
-    dir.join(text.lines().next().unwrap().split_whitespace().nth(1).unwrap())
+    dir.join(
+        text.lines()
+            .next()
+            .unwrap()
+            .split_whitespace()
+            .nth(1)
+            .unwrap(),
+    )
 }
 
 /// Runs `arlight run` on `args` and checks: exit 2, one line on stderr containing `needle`.
@@ -35,7 +46,11 @@ fn expect_bad(args: &[&str], needle: &str) {
     assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
     let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "{args:?}: expected one line, got: {err}");
-    assert!(lines[0].contains(needle), "{args:?}: '{}' does not name '{needle}'", lines[0]);
+    assert!(
+        lines[0].contains(needle),
+        "{args:?}: '{}' does not name '{needle}'",
+        lines[0]
+    );
     assert!(!err.contains("panicked"), "{args:?}: {err}");
 }
 
@@ -58,7 +73,10 @@ fn corrupt_8bit_and_wrong_size_png() {
     let f = first_depth_file(&dir);
     std::fs::write(&f, b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
     let input = format!("tum:{}", dir.display());
-    expect_bad(&["--input", &input], f.file_name().unwrap().to_str().unwrap());
+    expect_bad(
+        &["--input", &input],
+        f.file_name().unwrap().to_str().unwrap(),
+    );
 
     let dir = small_tum("eight-bit", 3);
     let f = first_depth_file(&dir);
@@ -71,7 +89,9 @@ fn corrupt_8bit_and_wrong_size_png() {
     let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
     for line in text.lines().skip(1) {
         let later = dir.join(line.split_whitespace().nth(1).unwrap());
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240).save(&later).unwrap();
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240)
+            .save(&later)
+            .unwrap();
     }
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "expected 640x480");
@@ -91,7 +111,10 @@ fn bad_options() {
     expect_bad(&["--input", "kinect:foo"], "kinect:foo");
     expect_bad(&["--set", "bilateral.radius=-1"], "bilateral.radius");
     expect_bad(&["--set", "bilateral.nonsense=1"], "nonsense");
-    expect_bad(&["--config", "/nonexistent/arlight.toml"], "/nonexistent/arlight.toml");
+    expect_bad(
+        &["--config", "/nonexistent/arlight.toml"],
+        "/nonexistent/arlight.toml",
+    );
 }
 
 #[test]
@@ -103,12 +126,26 @@ fn unpaired_frames_are_counted_not_fatal() {
     std::fs::write(dir.join("rgb.txt"), kept.join("\n") + "\n").unwrap();
     let out = common::temp_dir("unpaired-out");
     let input = format!("tum:{}", dir.display());
-    let (code, stdout, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", out.to_str().unwrap()]);
+    let (code, stdout, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--input",
+        &input,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{err}");
-    assert!(stdout.contains(out.to_str().unwrap()), "run prints where its outputs went: {stdout}");
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(
+        stdout.contains(out.to_str().unwrap()),
+        "run prints where its outputs went: {stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let frames = &report["frames"];
     assert_eq!(frames["processed"], frames["paired"]);
-    assert_eq!(frames["unpaired_depth"].as_u64().unwrap() + frames["paired"].as_u64().unwrap(), 4);
+    assert_eq!(
+        frames["unpaired_depth"].as_u64().unwrap() + frames["paired"].as_u64().unwrap(),
+        4
+    );
     assert!(frames["unpaired_depth"].as_u64().unwrap() >= 1);
 }

@@ -65,7 +65,10 @@ fn gpu_matches_cpu_reference() {
         let mut max_err = 0.0f32;
         for i in 0..w * h {
             if depth[i] == 0.0 {
-                assert_eq!(gpu[i], 0.0, "a missing centre must stay missing (pixel {i})");
+                assert_eq!(
+                    gpu[i], 0.0,
+                    "a missing centre must stay missing (pixel {i})"
+                );
             }
             max_err = max_err.max((gpu[i] - cpu[i]).abs());
         }
@@ -80,10 +83,18 @@ fn other_radius_matches_cpu_reference() {
     let (w, h) = (97usize, 63usize);
     let depth = test_depth(w, h);
     for radius in [1, 5] {
-        let cfg = BilateralConfig { radius, sigma_space: 2.0, sigma_range: 0.02 };
+        let cfg = BilateralConfig {
+            radius,
+            sigma_space: 2.0,
+            sigma_range: 0.02,
+        };
         let gpu = run_gpu(&depth, w as u32, h as u32, &cfg);
         let cpu = arlight::cpu::bilateral::bilateral(&depth, w, h, &cfg);
-        let max_err = gpu.iter().zip(&cpu).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let max_err = gpu
+            .iter()
+            .zip(&cpu)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
         assert!(max_err < 2e-6, "radius {radius}: max error {max_err} m");
     }
 }
@@ -96,14 +107,20 @@ fn keeps_a_plane_and_its_edges() {
     let mut depth = vec![0.0f32; w * h];
     for y in 0..h {
         for x in 0..w {
-            depth[y * w + x] = 1.5 + 0.001 * x as f32 + 0.0005 * y as f32 + if x >= 32 { 1.0 } else { 0.0 };
+            depth[y * w + x] =
+                1.5 + 0.001 * x as f32 + 0.0005 * y as f32 + if x >= 32 { 1.0 } else { 0.0 };
         }
     }
     let out = run_gpu(&depth, w as u32, h as u32, &BilateralConfig::default());
     for y in 3..h - 3 {
         for x in (3..29).chain(35..w - 3) {
             let i = y * w + x;
-            assert!((out[i] - depth[i]).abs() < 2e-6, "plane pixel ({x},{y}): {} vs {}", out[i], depth[i]);
+            assert!(
+                (out[i] - depth[i]).abs() < 2e-6,
+                "plane pixel ({x},{y}): {} vs {}",
+                out[i],
+                depth[i]
+            );
         }
         // Next to the step, only the own side counts: the result stays on the own side.
         assert!((out[y * w + 31] - depth[y * w + 31]).abs() < 0.01);

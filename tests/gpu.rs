@@ -9,12 +9,40 @@ fn kernel_interface_is_checked() {
     let ctx = common::context();
     let spv = arlight::spirv!("bilateral");
     let push = std::mem::size_of::<arlight::stages::bilateral::BilateralPush>();
-    assert!(Kernel::new(&ctx, "bilateral", spv, &[Binding::Buffer, Binding::Buffer], push, &[]).is_ok());
-    let e = Kernel::new(&ctx, "bilateral", spv, &[Binding::Buffer], push, &[]).err().expect("a missing binding is an error");
+    assert!(Kernel::new(
+        &ctx,
+        "bilateral",
+        spv,
+        &[Binding::Buffer, Binding::Buffer],
+        push,
+        &[]
+    )
+    .is_ok());
+    let e = Kernel::new(&ctx, "bilateral", spv, &[Binding::Buffer], push, &[])
+        .err()
+        .expect("a missing binding is an error");
     assert!(e.to_string().contains("binding table"), "{e}");
-    let e = Kernel::new(&ctx, "bilateral", spv, &[Binding::Buffer, Binding::Image], push, &[]).err().expect("a wrong type is an error");
+    let e = Kernel::new(
+        &ctx,
+        "bilateral",
+        spv,
+        &[Binding::Buffer, Binding::Image],
+        push,
+        &[],
+    )
+    .err()
+    .expect("a wrong type is an error");
     assert!(e.to_string().contains("binding table"), "{e}");
-    let e = Kernel::new(&ctx, "bilateral", spv, &[Binding::Buffer, Binding::Buffer], push + 4, &[]).err().expect("a wrong push size is an error");
+    let e = Kernel::new(
+        &ctx,
+        "bilateral",
+        spv,
+        &[Binding::Buffer, Binding::Buffer],
+        push + 4,
+        &[],
+    )
+    .err()
+    .expect("a wrong push size is an error");
     assert!(e.to_string().contains("push constants"), "{e}");
     common::assert_no_validation_messages(&ctx);
 }

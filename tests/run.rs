@@ -22,10 +22,19 @@ fn profiler_is_consistent() {
         assert_eq!(names, ["source", "bilateral"]);
         let mut sum = 0.0;
         for s in &t.scopes {
-            assert!(s.ms() >= 0.0 && s.start_ns >= 0.0, "{}: {} ms", s.name, s.ms());
+            assert!(
+                s.ms() >= 0.0 && s.start_ns >= 0.0,
+                "{}: {} ms",
+                s.name,
+                s.ms()
+            );
             sum += s.ms();
         }
-        assert!(sum <= t.host_submit_ms + 1.0, "scopes {sum} ms > host {} ms + 1", t.host_submit_ms);
+        assert!(
+            sum <= t.host_submit_ms + 1.0,
+            "scopes {sum} ms > host {} ms + 1",
+            t.host_submit_ms
+        );
     }
     common::assert_no_validation_messages(&ctx);
 }
@@ -37,10 +46,19 @@ fn main_job_writes_its_outputs() {
     let (code, stdout, err) = common::arlight(&["run", "--headless", "--frames", "3", "--out", o]);
     assert_eq!(code, 0, "{err}");
     assert!(stdout.contains(o), "{stdout}");
-    for f in ["report.json", "timings.csv", "trace.json", "groundtruth.txt", "scene.json", "depth/000000.png", "depth/000002.png"] {
+    for f in [
+        "report.json",
+        "timings.csv",
+        "trace.json",
+        "groundtruth.txt",
+        "scene.json",
+        "depth/000000.png",
+        "depth/000002.png",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["input"], "synthetic");
     assert_eq!(report["frames"]["processed"], 3);
     assert!(report["stages"]["bilateral"]["median_ms"].as_f64().unwrap() > 0.0);
@@ -48,24 +66,40 @@ fn main_job_writes_its_outputs() {
     let csv = std::fs::read_to_string(out.join("timings.csv")).unwrap();
     assert_eq!(csv.lines().next(), Some("frame,stage,gpu_ms"));
     assert_eq!(csv.lines().filter(|l| l.contains(",bilateral,")).count(), 3);
-    let trace: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("trace.json")).unwrap()).unwrap();
+    let trace: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trace.json")).unwrap()).unwrap();
     let events = trace["traceEvents"].as_array().unwrap();
-    assert!(events.iter().any(|e| e["name"] == "bilateral" && e["tid"] == 1));
+    assert!(events
+        .iter()
+        .any(|e| e["name"] == "bilateral" && e["tid"] == 1));
     assert!(events.iter().any(|e| e["tid"] == 2 && e["ph"] == "X"));
     let depth = image::open(out.join("depth/000000.png")).unwrap();
-    assert_eq!((depth.width(), depth.height()), (1280, 480), "raw and filtered side by side");
+    assert_eq!(
+        (depth.width(), depth.height()),
+        (1280, 480),
+        "raw and filtered side by side"
+    );
     let gt = std::fs::read_to_string(out.join("groundtruth.txt")).unwrap();
     let first = gt.lines().find(|l| !l.starts_with('#')).unwrap();
-    let v: Vec<f64> = first.split_whitespace().map(|x| x.parse().unwrap()).collect();
-    assert_eq!(&v[1..], &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "the ground truth starts at the identity");
-    let scene: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
+    let v: Vec<f64> = first
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    assert_eq!(
+        &v[1..],
+        &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        "the ground truth starts at the identity"
+    );
+    let scene: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
     assert_eq!(scene["emitters"].as_array().unwrap().len(), 3);
     assert_eq!(scene["distractors"].as_array().unwrap().len(), 2);
 }
 
 #[test]
 fn print_config_round_trips() {
-    let (code, stdout, err) = common::arlight(&["run", "--print-config", "--set", "bilateral.sigma_space=4"]);
+    let (code, stdout, err) =
+        common::arlight(&["run", "--print-config", "--set", "bilateral.sigma_space=4"]);
     assert_eq!(code, 0, "{err}");
     let parsed: Config = toml::from_str(&stdout).unwrap();
     let mut expected = Config::default();

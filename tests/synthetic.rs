@@ -8,7 +8,10 @@ use arlight::io::FrameSource;
 
 fn first_frame(noise: bool) -> arlight::io::Frame {
     let ctx = common::context();
-    let cfg = SyntheticConfig { noise, ..Default::default() };
+    let cfg = SyntheticConfig {
+        noise,
+        ..Default::default()
+    };
     let mut s = SyntheticSource::new(&ctx, &cfg, None).unwrap();
     let f = s.next_frame().unwrap().unwrap();
     common::assert_no_validation_messages(&ctx);
@@ -25,16 +28,32 @@ fn z_on_horizontal_plane(f: &arlight::io::Frame, v: f64, plane_y: f64) -> f64 {
 fn exact_depth_matches_the_geometry() {
     let f = first_frame(false);
     let at = |u: usize, v: usize| f.depth[v * f.width as usize + u] as f64;
-    assert_eq!(f.ground_truth.unwrap(), glam::DMat4::IDENTITY, "the path starts at the identity");
+    assert_eq!(
+        f.ground_truth.unwrap(),
+        glam::DMat4::IDENTITY,
+        "the path starts at the identity"
+    );
     // The optical axis meets the back wall (z = 4.0), left of the window.
-    assert!((at(320, 240) - ROOM_MAX[2]).abs() < 1e-4, "centre: {}", at(320, 240));
+    assert!(
+        (at(320, 240) - ROOM_MAX[2]).abs() < 1e-4,
+        "centre: {}",
+        at(320, 240)
+    );
     // Pixel (320, 400) looks down onto the table top.
     let z = z_on_horizontal_plane(&f, 400.0, TABLE_TOP_Y);
     assert!((1.3..2.1).contains(&z), "the ray meets the table top");
-    assert!((at(320, 400) - z).abs() < 1e-4, "table: {} vs {z}", at(320, 400));
+    assert!(
+        (at(320, 400) - z).abs() < 1e-4,
+        "table: {} vs {z}",
+        at(320, 400)
+    );
     // Pixel (60, 470) sees the floor (y = 1.2) beyond the table and beside the sofa.
     let z = z_on_horizontal_plane(&f, 470.0, ROOM_MAX[1]);
-    assert!((at(60, 470) - z).abs() < 1e-4, "floor: {} vs {z}", at(60, 470));
+    assert!(
+        (at(60, 470) - z).abs() < 1e-4,
+        "floor: {} vs {z}",
+        at(60, 470)
+    );
 }
 
 #[test]
@@ -58,5 +77,8 @@ fn noisy_depth_is_kinect_like() {
     assert!(share > 0.002 && share < 0.05, "missing share {share}");
     // A Gaussian exceeds 3 sigma 0.27 % of the time.
     let over_share = over as f64 / valid as f64;
-    assert!(over_share > 0.0005 && over_share < 0.006, "share beyond 3 sigma: {over_share}");
+    assert!(
+        over_share > 0.0005 && over_share < 0.006,
+        "share beyond 3 sigma: {over_share}"
+    );
 }

@@ -7,7 +7,12 @@ use arlight::io::tum::TumSource;
 use arlight::io::FrameSource;
 
 fn open() -> TumSource {
-    TumSource::open(&common::data_dir().join("tum_fr1_xyz_37"), &SourceConfig::default(), None).unwrap()
+    TumSource::open(
+        &common::data_dir().join("tum_fr1_xyz_37"),
+        &SourceConfig::default(),
+        None,
+    )
+    .unwrap()
 }
 
 #[test]
@@ -15,11 +20,24 @@ fn pairs_as_associate_py() {
     let s = open();
     let p = s.pairing();
     // 42 depth + 42 rgb frames pair into 37 (the data's README, from TUM's associate.py).
-    assert_eq!((p.depth, p.colour, p.paired, p.unpaired_depth, p.unpaired_colour), (42, 42, 37, 5, 5));
+    assert_eq!(
+        (
+            p.depth,
+            p.colour,
+            p.paired,
+            p.unpaired_depth,
+            p.unpaired_colour
+        ),
+        (42, 42, 37, 5, 5)
+    );
     assert_eq!(s.len(), Some(37));
     assert_eq!(s.size(), (640, 480));
     let k = s.intrinsics();
-    assert_eq!((k.fx, k.fy, k.cx, k.cy), (517.3, 516.5, 318.6, 255.3), "the freiburg1 preset");
+    assert_eq!(
+        (k.fx, k.fy, k.cx, k.cy),
+        (517.3, 516.5, 318.6, 255.3),
+        "the freiburg1 preset"
+    );
 }
 
 #[test]
@@ -29,9 +47,17 @@ fn depth_values_and_ground_truth() {
     assert_eq!(f.index, 0);
     assert!((f.timestamp - 1305031102.160407).abs() < 1e-6);
     // Raw 16-bit values of depth/1305031102.160407.png (read with PIL), at 5000 per metre.
-    for (x, y, raw) in [(320usize, 240usize, 5287u16), (100, 100, 13521), (500, 400, 5192), (0, 0, 0)] {
+    for (x, y, raw) in [
+        (320usize, 240usize, 5287u16),
+        (100, 100, 13521),
+        (500, 400, 5192),
+        (0, 0, 0),
+    ] {
         let d = f.depth[y * 640 + x];
-        assert!((d - raw as f32 / 5000.0).abs() < 1e-6, "depth at ({x},{y}) = {d}, expected {raw}/5000");
+        assert!(
+            (d - raw as f32 / 5000.0).abs() < 1e-6,
+            "depth at ({x},{y}) = {d}, expected {raw}/5000"
+        );
     }
     // rgb/1305031102.175304.png at (320, 240) is (25, 16, 16).
     let i = (240 * 640 + 320) * 3;
@@ -41,9 +67,18 @@ fn depth_values_and_ground_truth() {
     let gt = f.ground_truth.expect("frame 0 lies inside groundtruth.txt");
     let t = gt.w_axis;
     let u = (0.160407 - 0.1558) / 0.01;
-    let expect = [1.3452 + (1.3434 - 1.3452) * u, 0.6273 + (0.6271 - 0.6273) * u, 1.6627 + (1.6606 - 1.6627) * u];
+    let expect = [
+        1.3452 + (1.3434 - 1.3452) * u,
+        0.6273 + (0.6271 - 0.6273) * u,
+        1.6627 + (1.6606 - 1.6627) * u,
+    ];
     for k in 0..3 {
-        assert!((t[k] - expect[k]).abs() < 1e-6, "gt translation {k}: {} vs {}", t[k], expect[k]);
+        assert!(
+            (t[k] - expect[k]).abs() < 1e-6,
+            "gt translation {k}: {} vs {}",
+            t[k],
+            expect[k]
+        );
     }
     let mut n = 1;
     let mut last = f.timestamp;
@@ -70,7 +105,12 @@ fn intrinsics_file_and_override_win() {
     std::fs::write(dir.join("intrinsics.txt"), "500 501 320 240\n").unwrap();
     let s = TumSource::open(&dir, &SourceConfig::default(), None).unwrap();
     assert_eq!((s.intrinsics().fx, s.intrinsics().fy), (500.0, 501.0));
-    let given = arlight::io::Intrinsics { fx: 1.0, fy: 2.0, cx: 3.0, cy: 4.0 };
+    let given = arlight::io::Intrinsics {
+        fx: 1.0,
+        fy: 2.0,
+        cx: 3.0,
+        cy: 4.0,
+    };
     let s = TumSource::open(&dir, &SourceConfig::default(), Some(given)).unwrap();
     assert_eq!(s.intrinsics(), given);
 }

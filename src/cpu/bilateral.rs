@@ -33,7 +33,8 @@ pub fn bilateral(depth: &[f32], width: usize, height: usize, cfg: &BilateralConf
                     if z <= 0.0 || dz.abs() > cutoff {
                         continue;
                     }
-                    let w = ((dx * dx + dy * dy) as f32 * space_coeff).exp() * (dz * dz * range_coeff).exp();
+                    let w = ((dx * dx + dy * dy) as f32 * space_coeff).exp()
+                        * (dz * dz * range_coeff).exp();
                     sw += w;
                     swz += w * z;
                 }

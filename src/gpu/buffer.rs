@@ -39,14 +39,18 @@ impl<T: Pod> Buffer<T> {
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST;
-        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let info = vk::BufferCreateInfo::default()
+            .size(size)
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE);
         let location = match memory {
             Memory::Device => MemoryLocation::GpuOnly,
             Memory::Upload => MemoryLocation::CpuToGpu,
             Memory::Readback => MemoryLocation::GpuToCpu,
         };
         // SAFETY: valid device and create info.
-        let raw = unsafe { ctx.device.create_buffer(&info, None) }.vk(&format!("vkCreateBuffer({name})"))?;
+        let raw = unsafe { ctx.device.create_buffer(&info, None) }
+            .vk(&format!("vkCreateBuffer({name})"))?;
         // SAFETY: raw is a valid buffer.
         let requirements = unsafe { ctx.device.get_buffer_memory_requirements(raw) };
         let allocation = ctx
@@ -65,13 +69,25 @@ impl<T: Pod> Buffer<T> {
             Err(e) => {
                 // SAFETY: the buffer is unused.
                 unsafe { ctx.device.destroy_buffer(raw, None) };
-                return Err(Error::Internal(format!("cannot allocate {size} bytes for {name}: {e}")));
+                return Err(Error::Internal(format!(
+                    "cannot allocate {size} bytes for {name}: {e}"
+                )));
             }
         };
         // SAFETY: memory and offset come from the allocator for this buffer.
-        unsafe { ctx.device.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) }
-            .vk(&format!("vkBindBufferMemory({name})"))?;
-        Ok(Buffer { ctx: ctx.clone(), raw, allocation: Some(allocation), len: len.max(1), memory, _t: PhantomData })
+        unsafe {
+            ctx.device
+                .bind_buffer_memory(raw, allocation.memory(), allocation.offset())
+        }
+        .vk(&format!("vkBindBufferMemory({name})"))?;
+        Ok(Buffer {
+            ctx: ctx.clone(),
+            raw,
+            allocation: Some(allocation),
+            len: len.max(1),
+            memory,
+            _t: PhantomData,
+        })
     }
 
     /// A host-visible buffer holding a copy of `data`.
@@ -122,7 +138,11 @@ impl<T: Pod> Buffer<T> {
     /// Writes `data` at the start of a host-visible buffer.
     pub fn write(&mut self, data: &[T]) -> Result<()> {
         if data.len() > self.len {
-            return Err(Error::Internal(format!("write of {} elements into a buffer of {}", data.len(), self.len)));
+            return Err(Error::Internal(format!(
+                "write of {} elements into a buffer of {}",
+                data.len(),
+                self.len
+            )));
         }
         let size = self.size_bytes() as usize;
         let a = self.allocation.as_mut().unwrap();

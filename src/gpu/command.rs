@@ -10,7 +10,8 @@ use super::{Bind, Bindable, Buffer, Context, Image, Kernel};
 use crate::error::{Error, Result};
 
 const WORK: vk::PipelineStageFlags2 = vk::PipelineStageFlags2::from_raw(
-    vk::PipelineStageFlags2::COMPUTE_SHADER.as_raw() | vk::PipelineStageFlags2::ALL_TRANSFER.as_raw(),
+    vk::PipelineStageFlags2::COMPUTE_SHADER.as_raw()
+        | vk::PipelineStageFlags2::ALL_TRANSFER.as_raw(),
 );
 const WORK_ACCESS: vk::AccessFlags2 = vk::AccessFlags2::from_raw(
     vk::AccessFlags2::SHADER_STORAGE_READ.as_raw()
@@ -30,8 +31,18 @@ pub struct Recorder<'a> {
 }
 
 impl<'a> Recorder<'a> {
-    pub(crate) fn new(ctx: &'a Context, cmd: vk::CommandBuffer, profiler: Option<&'a mut Profiler>) -> Self {
-        Recorder { ctx, cmd, profiler, dirty: false, error: None }
+    pub(crate) fn new(
+        ctx: &'a Context,
+        cmd: vk::CommandBuffer,
+        profiler: Option<&'a mut Profiler>,
+    ) -> Self {
+        Recorder {
+            ctx,
+            cmd,
+            profiler,
+            dirty: false,
+            error: None,
+        }
     }
 
     pub(crate) fn finish(self) -> Result<Option<&'a mut Profiler>> {
@@ -40,13 +51,21 @@ impl<'a> Recorder<'a> {
         }
         if let Some(p) = &self.profiler {
             if let Some(open) = p.open_scope() {
-                return Err(Error::Internal(format!("profiler scope {open} was not closed")));
+                return Err(Error::Internal(format!(
+                    "profiler scope {open} was not closed"
+                )));
             }
         }
         Ok(self.profiler)
     }
 
-    fn memory_barrier(&mut self, src: vk::PipelineStageFlags2, src_access: vk::AccessFlags2, dst: vk::PipelineStageFlags2, dst_access: vk::AccessFlags2) {
+    fn memory_barrier(
+        &mut self,
+        src: vk::PipelineStageFlags2,
+        src_access: vk::AccessFlags2,
+        dst: vk::PipelineStageFlags2,
+        dst_access: vk::AccessFlags2,
+    ) {
         let barrier = [vk::MemoryBarrier2::default()
             .src_stage_mask(src)
             .src_access_mask(src_access)
@@ -69,21 +88,39 @@ impl<'a> Recorder<'a> {
 
     /// Makes every write of this command buffer visible to the host.
     pub(crate) fn barrier_to_host(&mut self) {
-        self.memory_barrier(WORK, vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE, vk::PipelineStageFlags2::HOST, vk::AccessFlags2::HOST_READ);
+        self.memory_barrier(
+            WORK,
+            vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE,
+            vk::PipelineStageFlags2::HOST,
+            vk::AccessFlags2::HOST_READ,
+        );
     }
 
     /// A barrier before the next command when a command was recorded since the last one.
     fn before_command(&mut self) {
         if self.dirty {
-            self.memory_barrier(WORK, vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE, WORK, WORK_ACCESS);
+            self.memory_barrier(
+                WORK,
+                vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE,
+                WORK,
+                WORK_ACCESS,
+            );
         }
         self.dirty = true;
     }
 
     /// Dispatches `kernel` over `groups` workgroups with `bind[i]` at binding i and `push` as
     /// its push constants.
-    pub fn dispatch<P: Pod>(&mut self, kernel: &Kernel, bind: &[&dyn Bindable], push: &P, groups: [u32; 3]) {
-        if bind.len() != kernel.bindings.len() || std::mem::size_of::<P>() as u32 != kernel.push_size {
+    pub fn dispatch<P: Pod>(
+        &mut self,
+        kernel: &Kernel,
+        bind: &[&dyn Bindable],
+        push: &P,
+        groups: [u32; 3],
+    ) {
+        if bind.len() != kernel.bindings.len()
+            || std::mem::size_of::<P>() as u32 != kernel.push_size
+        {
             self.error.get_or_insert(Error::Internal(format!(
                 "dispatch of {}: {} bindings and {} push bytes given, {} and {} expected",
                 kernel.name,
@@ -102,14 +139,22 @@ impl<'a> Recorder<'a> {
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = binds
             .iter()
             .map(|b| match b {
-                Bind::Buffer(buf, size) => [vk::DescriptorBufferInfo { buffer: *buf, offset: 0, range: *size }],
+                Bind::Buffer(buf, size) => [vk::DescriptorBufferInfo {
+                    buffer: *buf,
+                    offset: 0,
+                    range: *size,
+                }],
                 _ => [vk::DescriptorBufferInfo::default()],
             })
             .collect();
         let image_infos: Vec<[vk::DescriptorImageInfo; 1]> = binds
             .iter()
             .map(|b| match b {
-                Bind::Image(view) => [vk::DescriptorImageInfo { sampler: vk::Sampler::null(), image_view: *view, image_layout: vk::ImageLayout::GENERAL }],
+                Bind::Image(view) => [vk::DescriptorImageInfo {
+                    sampler: vk::Sampler::null(),
+                    image_view: *view,
+                    image_layout: vk::ImageLayout::GENERAL,
+                }],
                 _ => [vk::DescriptorImageInfo::default()],
             })
             .collect();
@@ -119,8 +164,12 @@ impl<'a> Recorder<'a> {
             .map(|(i, b)| {
                 let w = vk::WriteDescriptorSet::default().dst_binding(i as u32);
                 match b {
-                    Bind::Image(_) => w.descriptor_type(vk::DescriptorType::STORAGE_IMAGE).image_info(&image_infos[i]),
-                    _ => w.descriptor_type(vk::DescriptorType::STORAGE_BUFFER).buffer_info(&buffer_infos[i]),
+                    Bind::Image(_) => w
+                        .descriptor_type(vk::DescriptorType::STORAGE_IMAGE)
+                        .image_info(&image_infos[i]),
+                    _ => w
+                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                        .buffer_info(&buffer_infos[i]),
                 }
             })
             .collect();
@@ -128,9 +177,21 @@ impl<'a> Recorder<'a> {
         unsafe {
             let d = &self.ctx.device;
             d.cmd_bind_pipeline(self.cmd, vk::PipelineBindPoint::COMPUTE, kernel.pipeline);
-            self.ctx.push_descriptor.cmd_push_descriptor_set(self.cmd, vk::PipelineBindPoint::COMPUTE, kernel.layout, 0, &writes);
+            self.ctx.push_descriptor.cmd_push_descriptor_set(
+                self.cmd,
+                vk::PipelineBindPoint::COMPUTE,
+                kernel.layout,
+                0,
+                &writes,
+            );
             if kernel.push_size > 0 {
-                d.cmd_push_constants(self.cmd, kernel.layout, vk::ShaderStageFlags::COMPUTE, 0, bytemuck::bytes_of(push));
+                d.cmd_push_constants(
+                    self.cmd,
+                    kernel.layout,
+                    vk::ShaderStageFlags::COMPUTE,
+                    0,
+                    bytemuck::bytes_of(push),
+                );
             }
             d.cmd_dispatch(self.cmd, groups[0], groups[1], groups[2]);
         }
@@ -140,22 +201,45 @@ impl<'a> Recorder<'a> {
     pub fn copy<T: Pod>(&mut self, src: &Buffer<T>, dst: &Buffer<T>) {
         let size = src.size_bytes().min(dst.size_bytes());
         self.before_command();
-        let region = [vk::BufferCopy { src_offset: 0, dst_offset: 0, size }];
+        let region = [vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: 0,
+            size,
+        }];
         // SAFETY: both buffers have TRANSFER usage and are large enough.
-        unsafe { self.ctx.device.cmd_copy_buffer(self.cmd, src.raw(), dst.raw(), &region) };
+        unsafe {
+            self.ctx
+                .device
+                .cmd_copy_buffer(self.cmd, src.raw(), dst.raw(), &region)
+        };
     }
 
     /// Fills `dst` with the 32-bit pattern `value`.
     pub fn fill<T: Pod>(&mut self, dst: &Buffer<T>, value: u32) {
         self.before_command();
         // SAFETY: whole-buffer fill; buffer sizes are multiples of 4 for the types used.
-        unsafe { self.ctx.device.cmd_fill_buffer(self.cmd, dst.raw(), 0, vk::WHOLE_SIZE, value) };
+        unsafe {
+            self.ctx
+                .device
+                .cmd_fill_buffer(self.cmd, dst.raw(), 0, vk::WHOLE_SIZE, value)
+        };
     }
 
     fn image_layout(&mut self, image: &Image, old: vk::ImageLayout, new: vk::ImageLayout) {
-        let range = vk::ImageSubresourceRange::default().aspect_mask(vk::ImageAspectFlags::COLOR).level_count(1).layer_count(1);
-        let src = if old == vk::ImageLayout::UNDEFINED { vk::PipelineStageFlags2::NONE } else { WORK };
-        let src_access = if old == vk::ImageLayout::UNDEFINED { vk::AccessFlags2::NONE } else { WORK_ACCESS };
+        let range = vk::ImageSubresourceRange::default()
+            .aspect_mask(vk::ImageAspectFlags::COLOR)
+            .level_count(1)
+            .layer_count(1);
+        let src = if old == vk::ImageLayout::UNDEFINED {
+            vk::PipelineStageFlags2::NONE
+        } else {
+            WORK
+        };
+        let src_access = if old == vk::ImageLayout::UNDEFINED {
+            vk::AccessFlags2::NONE
+        } else {
+            WORK_ACCESS
+        };
         let barrier = [vk::ImageMemoryBarrier2::default()
             .src_stage_mask(src)
             .src_access_mask(src_access)
@@ -179,15 +263,37 @@ impl<'a> Recorder<'a> {
     /// back to GENERAL).
     pub fn copy_image_to_buffer<T: Pod>(&mut self, image: &Image, dst: &Buffer<T>) {
         self.before_command();
-        self.image_layout(image, vk::ImageLayout::GENERAL, vk::ImageLayout::TRANSFER_SRC_OPTIMAL);
+        self.image_layout(
+            image,
+            vk::ImageLayout::GENERAL,
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+        );
         let region = [vk::BufferImageCopy::default()
-            .image_subresource(vk::ImageSubresourceLayers::default().aspect_mask(vk::ImageAspectFlags::COLOR).layer_count(1))
-            .image_extent(vk::Extent3D { width: image.width, height: image.height, depth: 1 })];
+            .image_subresource(
+                vk::ImageSubresourceLayers::default()
+                    .aspect_mask(vk::ImageAspectFlags::COLOR)
+                    .layer_count(1),
+            )
+            .image_extent(vk::Extent3D {
+                width: image.width,
+                height: image.height,
+                depth: 1,
+            })];
         // SAFETY: the image is in TRANSFER_SRC_OPTIMAL and has TRANSFER_SRC usage.
         unsafe {
-            self.ctx.device.cmd_copy_image_to_buffer(self.cmd, image.raw(), vk::ImageLayout::TRANSFER_SRC_OPTIMAL, dst.raw(), &region)
+            self.ctx.device.cmd_copy_image_to_buffer(
+                self.cmd,
+                image.raw(),
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                dst.raw(),
+                &region,
+            )
         };
-        self.image_layout(image, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, vk::ImageLayout::GENERAL);
+        self.image_layout(
+            image,
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            vk::ImageLayout::GENERAL,
+        );
     }
 
     /// Opens the profiler scope `name` (a stage name): its GPU time is measured by timestamps.

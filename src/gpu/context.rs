@@ -27,7 +27,9 @@ impl ContextOptions {
     pub fn from_env() -> Self {
         ContextOptions {
             validation: std::env::var("ARLIGHT_VALIDATION").is_ok_and(|v| v == "1"),
-            device_filter: std::env::var("ARLIGHT_DEVICE").ok().filter(|s| !s.is_empty()),
+            device_filter: std::env::var("ARLIGHT_DEVICE")
+                .ok()
+                .filter(|s| !s.is_empty()),
         }
     }
 }
@@ -88,10 +90,13 @@ unsafe extern "system" fn debug_callback(
     let message = if data.is_null() || (*data).p_message.is_null() {
         String::from("(no message)")
     } else {
-        CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
+        CStr::from_ptr((*data).p_message)
+            .to_string_lossy()
+            .into_owned()
     };
     if severity.intersects(
-        vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+        vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
+            | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
     ) {
         log::error!("validation: {message}");
         if let Some(messages) = (user as *const Messages).as_ref() {
@@ -142,13 +147,17 @@ pub struct DeviceListing {
 fn load_entry() -> Result<ash::Entry> {
     // SAFETY: loading the system's Vulkan loader; it is kept alive in the context.
     unsafe { ash::Entry::load() }.map_err(|e| {
-        Error::NoDevice(format!("cannot load the Vulkan loader libvulkan.so.1 ({e}): {NO_DRIVER}"))
+        Error::NoDevice(format!(
+            "cannot load the Vulkan loader libvulkan.so.1 ({e}): {NO_DRIVER}"
+        ))
     })
 }
 
 fn cstr_name(raw: &[std::ffi::c_char]) -> String {
     // SAFETY: Vulkan guarantees NUL-terminated fixed-size name arrays.
-    unsafe { CStr::from_ptr(raw.as_ptr()) }.to_string_lossy().into_owned()
+    unsafe { CStr::from_ptr(raw.as_ptr()) }
+        .to_string_lossy()
+        .into_owned()
 }
 
 struct Candidate {
@@ -161,7 +170,8 @@ struct Candidate {
 
 fn candidates(instance: &ash::Instance) -> Result<Vec<Candidate>> {
     // SAFETY: valid instance.
-    let physicals = unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
+    let physicals =
+        unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
     let mut out = Vec::new();
     for physical in physicals {
         // SAFETY: physical comes from this instance.
@@ -170,7 +180,11 @@ fn candidates(instance: &ash::Instance) -> Result<Vec<Candidate>> {
             let mut driver_props = vk::PhysicalDeviceDriverProperties::default();
             let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut driver_props);
             instance.get_physical_device_properties2(physical, &mut props2);
-            let driver = format!("{} ({})", cstr_name(&driver_props.driver_name), cstr_name(&driver_props.driver_info));
+            let driver = format!(
+                "{} ({})",
+                cstr_name(&driver_props.driver_name),
+                cstr_name(&driver_props.driver_info)
+            );
             let families = instance.get_physical_device_queue_family_properties(physical);
             // Prefer a compute family with valid timestamps; graphics+compute is fine (lavapipe
             // has one family that does everything).
@@ -178,13 +192,26 @@ fn candidates(instance: &ash::Instance) -> Result<Vec<Candidate>> {
                 .iter()
                 .enumerate()
                 .filter(|(_, f)| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
-                .min_by_key(|(_, f)| (f.timestamp_valid_bits == 0, f.queue_flags.contains(vk::QueueFlags::GRAPHICS)))
+                .min_by_key(|(_, f)| {
+                    (
+                        f.timestamp_valid_bits == 0,
+                        f.queue_flags.contains(vk::QueueFlags::GRAPHICS),
+                    )
+                })
                 .map(|(i, _)| i as u32);
-            let exts = instance.enumerate_device_extension_properties(physical).unwrap_or_default();
-            let push_descriptor = exts
-                .iter()
-                .any(|e| CStr::from_ptr(e.extension_name.as_ptr()) == ash::khr::push_descriptor::NAME);
-            out.push(Candidate { physical, props, driver, queue_family, push_descriptor });
+            let exts = instance
+                .enumerate_device_extension_properties(physical)
+                .unwrap_or_default();
+            let push_descriptor = exts.iter().any(|e| {
+                CStr::from_ptr(e.extension_name.as_ptr()) == ash::khr::push_descriptor::NAME
+            });
+            out.push(Candidate {
+                physical,
+                props,
+                driver,
+                queue_family,
+                push_descriptor,
+            });
         }
     }
     Ok(out)
@@ -207,7 +234,14 @@ fn unusable_reason(c: &Candidate) -> Option<String> {
     None
 }
 
-fn create_instance(entry: &ash::Entry, validation: bool, messages: *mut Messages) -> Result<(ash::Instance, Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>)> {
+fn create_instance(
+    entry: &ash::Entry,
+    validation: bool,
+    messages: *mut Messages,
+) -> Result<(
+    ash::Instance,
+    Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+)> {
     let app_name = CString::new("arlight").unwrap();
     let app = vk::ApplicationInfo::default()
         .application_name(&app_name)
@@ -219,7 +253,9 @@ fn create_instance(entry: &ash::Entry, validation: bool, messages: *mut Messages
     if validation {
         // SAFETY: enumerating layers has no preconditions.
         let available = unsafe { entry.enumerate_instance_layer_properties() }.unwrap_or_default();
-        let found = available.iter().any(|l| cstr_name(&l.layer_name) == "VK_LAYER_KHRONOS_validation");
+        let found = available
+            .iter()
+            .any(|l| cstr_name(&l.layer_name) == "VK_LAYER_KHRONOS_validation");
         if !found {
             return Err(Error::NoDevice(
                 "validation was requested but VK_LAYER_KHRONOS_validation is not installed: apt-get install vulkan-validationlayers".into(),
@@ -250,8 +286,13 @@ fn create_instance(entry: &ash::Entry, validation: bool, messages: *mut Messages
     }
     // SAFETY: all pointers in `info` outlive the call.
     let instance = unsafe { entry.create_instance(&info, None) }.map_err(|e| match e {
-        vk::Result::ERROR_INCOMPATIBLE_DRIVER => Error::NoDevice(format!("no Vulkan 1.3 driver: {NO_DRIVER}")),
-        e => Error::Vulkan { context: "vkCreateInstance".into(), result: e },
+        vk::Result::ERROR_INCOMPATIBLE_DRIVER => {
+            Error::NoDevice(format!("no Vulkan 1.3 driver: {NO_DRIVER}"))
+        }
+        e => Error::Vulkan {
+            context: "vkCreateInstance".into(),
+            result: e,
+        },
     })?;
     let debug = if validation {
         let loader = ash::ext::debug_utils::Instance::new(entry, &instance);
@@ -310,14 +351,19 @@ impl Context {
         created
     }
 
-    fn create(entry: ash::Entry, options: &ContextOptions, messages: *mut Messages) -> Result<Arc<Context>> {
+    fn create(
+        entry: ash::Entry,
+        options: &ContextOptions,
+        messages: *mut Messages,
+    ) -> Result<Arc<Context>> {
         let (instance, debug) = create_instance(&entry, options.validation, messages)?;
-        let destroy_instance = |debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>| unsafe {
-            if let Some((loader, m)) = debug {
-                loader.destroy_debug_utils_messenger(m, None);
-            }
-            instance.destroy_instance(None);
-        };
+        let destroy_instance =
+            |debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>| unsafe {
+                if let Some((loader, m)) = debug {
+                    loader.destroy_debug_utils_messenger(m, None);
+                }
+                instance.destroy_instance(None);
+            };
         let all = match candidates(&instance) {
             Ok(c) => c,
             Err(e) => {
@@ -325,16 +371,32 @@ impl Context {
                 return Err(e);
             }
         };
-        let mut usable: Vec<&Candidate> = all.iter().filter(|c| unusable_reason(c).is_none()).collect();
+        let mut usable: Vec<&Candidate> = all
+            .iter()
+            .filter(|c| unusable_reason(c).is_none())
+            .collect();
         usable.sort_by_key(|c| device_rank(c.props.device_type));
         let chosen = match &options.device_filter {
-            Some(f) => usable.iter().find(|c| cstr_name(&c.props.device_name).to_lowercase().contains(&f.to_lowercase())).copied(),
+            Some(f) => usable
+                .iter()
+                .find(|c| {
+                    cstr_name(&c.props.device_name)
+                        .to_lowercase()
+                        .contains(&f.to_lowercase())
+                })
+                .copied(),
             None => usable.first().copied(),
         };
         let Some(chosen) = chosen else {
             let names: Vec<String> = all
                 .iter()
-                .map(|c| format!("{} ({})", cstr_name(&c.props.device_name), unusable_reason(c).unwrap_or_else(|| "usable".into())))
+                .map(|c| {
+                    format!(
+                        "{} ({})",
+                        cstr_name(&c.props.device_name),
+                        unusable_reason(c).unwrap_or_else(|| "usable".into())
+                    )
+                })
                 .collect();
             let msg = match &options.device_filter {
                 Some(f) => format!("no usable Vulkan device matches ARLIGHT_DEVICE={f}; devices: [{}]", names.join(", ")),
@@ -349,7 +411,8 @@ impl Context {
 
         // SAFETY: physical belongs to instance; every pointer outlives its call.
         unsafe {
-            let family_props = instance.get_physical_device_queue_family_properties(physical)[queue_family as usize];
+            let family_props = instance.get_physical_device_queue_family_properties(physical)
+                [queue_family as usize];
             let mut f12_avail = vk::PhysicalDeviceVulkan12Features::default();
             let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f12_avail);
             instance.get_physical_device_features2(physical, &mut f2);
@@ -364,7 +427,9 @@ impl Context {
                 .shader_int64(base.shader_int64 == vk::TRUE)
                 .shader_float64(base.shader_float64 == vk::TRUE);
             let priorities = [1.0f32];
-            let queue_info = [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
+            let queue_info = [vk::DeviceQueueCreateInfo::default()
+                .queue_family_index(queue_family)
+                .queue_priorities(&priorities)];
             let exts = [ash::khr::push_descriptor::NAME.as_ptr()];
             let info = vk::DeviceCreateInfo::default()
                 .queue_create_infos(&queue_info)
@@ -376,7 +441,10 @@ impl Context {
                 Ok(d) => d,
                 Err(e) => {
                     destroy_instance(debug);
-                    return Err(Error::Vulkan { context: "vkCreateDevice".into(), result: e });
+                    return Err(Error::Vulkan {
+                        context: "vkCreateDevice".into(),
+                        result: e,
+                    });
                 }
             };
             let queue = device.get_device_queue(queue_family, 0);
@@ -410,12 +478,22 @@ impl Context {
                 .create_command_pool(
                     &vk::CommandPoolCreateInfo::default()
                         .queue_family_index(queue_family)
-                        .flags(vk::CommandPoolCreateFlags::TRANSIENT | vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                        .flags(
+                            vk::CommandPoolCreateFlags::TRANSIENT
+                                | vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER,
+                        ),
                     None,
                 )
                 .vk("vkCreateCommandPool")?;
-            let fence = device.create_fence(&vk::FenceCreateInfo::default(), None).vk("vkCreateFence")?;
-            log::info!("Vulkan device: {} ({}, {})", info.name, info.kind, info.driver);
+            let fence = device
+                .create_fence(&vk::FenceCreateInfo::default(), None)
+                .vk("vkCreateFence")?;
+            log::info!(
+                "Vulkan device: {} ({}, {})",
+                info.name,
+                info.kind,
+                info.driver
+            );
             Ok(Arc::new(Context {
                 entry,
                 instance,
@@ -436,7 +514,12 @@ impl Context {
     /// The WARNING and ERROR messages the validation layer has reported so far.
     pub fn validation_messages(&self) -> Vec<String> {
         // SAFETY: the pointer lives until Drop.
-        unsafe { (*self.messages).lock().map(|v| v.clone()).unwrap_or_default() }
+        unsafe {
+            (*self.messages)
+                .lock()
+                .map(|v| v.clone())
+                .unwrap_or_default()
+        }
     }
 
     /// Whether the validation layer is on.
@@ -452,31 +535,47 @@ impl Context {
         profiler: Option<&mut Profiler>,
         record: impl FnOnce(&mut Recorder) -> Result<R>,
     ) -> Result<R> {
-        let guard = self.submit.lock().map_err(|_| Error::Internal("submit lock poisoned".into()))?;
+        let guard = self
+            .submit
+            .lock()
+            .map_err(|_| Error::Internal("submit lock poisoned".into()))?;
         let (pool, fence) = *guard;
         // SAFETY: the pool is used only under the lock; the command buffer is freed below.
         unsafe {
             let cmd = self
                 .device
                 .allocate_command_buffers(
-                    &vk::CommandBufferAllocateInfo::default().command_pool(pool).command_buffer_count(1),
+                    &vk::CommandBufferAllocateInfo::default()
+                        .command_pool(pool)
+                        .command_buffer_count(1),
                 )
                 .vk("vkAllocateCommandBuffers")?[0];
             let result = (|| {
                 self.device
-                    .begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT))
+                    .begin_command_buffer(
+                        cmd,
+                        &vk::CommandBufferBeginInfo::default()
+                            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                    )
                     .vk("vkBeginCommandBuffer")?;
                 let mut rec = Recorder::new(self, cmd, profiler);
                 rec.barrier_from_previous();
                 let value = record(&mut rec)?;
                 rec.barrier_to_host();
                 let profiler = rec.finish()?;
-                self.device.end_command_buffer(cmd).vk("vkEndCommandBuffer")?;
+                self.device
+                    .end_command_buffer(cmd)
+                    .vk("vkEndCommandBuffer")?;
                 let cmds = [cmd];
                 let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
                 let start = Instant::now();
-                self.device.queue_submit(self.queue, &submit, fence).vk("vkQueueSubmit")?;
-                let waited = self.device.wait_for_fences(&[fence], true, u64::MAX).vk("vkWaitForFences");
+                self.device
+                    .queue_submit(self.queue, &submit, fence)
+                    .vk("vkQueueSubmit")?;
+                let waited = self
+                    .device
+                    .wait_for_fences(&[fence], true, u64::MAX)
+                    .vk("vkWaitForFences");
                 let host_ms = start.elapsed().as_secs_f64() * 1e3;
                 self.device.reset_fences(&[fence]).vk("vkResetFences")?;
                 waited?;

@@ -22,19 +22,34 @@ pub struct Image {
 
 impl Image {
     /// Creates a `width` x `height` storage image of `format` and moves it to GENERAL.
-    pub fn new(ctx: &Arc<Context>, name: &str, width: u32, height: u32, format: vk::Format) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        width: u32,
+        height: u32,
+        format: vk::Format,
+    ) -> Result<Self> {
         let info = vk::ImageCreateInfo::default()
             .image_type(vk::ImageType::TYPE_2D)
             .format(format)
-            .extent(vk::Extent3D { width, height, depth: 1 })
+            .extent(vk::Extent3D {
+                width,
+                height,
+                depth: 1,
+            })
             .mip_levels(1)
             .array_layers(1)
             .samples(vk::SampleCountFlags::TYPE_1)
             .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::TRANSFER_SRC | vk::ImageUsageFlags::TRANSFER_DST)
+            .usage(
+                vk::ImageUsageFlags::STORAGE
+                    | vk::ImageUsageFlags::TRANSFER_SRC
+                    | vk::ImageUsageFlags::TRANSFER_DST,
+            )
             .initial_layout(vk::ImageLayout::UNDEFINED);
         // SAFETY: valid device and create info.
-        let raw = unsafe { ctx.device.create_image(&info, None) }.vk(&format!("vkCreateImage({name})"))?;
+        let raw = unsafe { ctx.device.create_image(&info, None) }
+            .vk(&format!("vkCreateImage({name})"))?;
         // SAFETY: raw is valid.
         let requirements = unsafe { ctx.device.get_image_memory_requirements(raw) };
         let allocation = ctx
@@ -50,7 +65,11 @@ impl Image {
             })
             .map_err(|e| Error::Internal(format!("cannot allocate image {name}: {e}")))?;
         // SAFETY: memory from the allocator for this image.
-        unsafe { ctx.device.bind_image_memory(raw, allocation.memory(), allocation.offset()) }.vk("vkBindImageMemory")?;
+        unsafe {
+            ctx.device
+                .bind_image_memory(raw, allocation.memory(), allocation.offset())
+        }
+        .vk("vkBindImageMemory")?;
         let range = vk::ImageSubresourceRange::default()
             .aspect_mask(vk::ImageAspectFlags::COLOR)
             .level_count(1)
@@ -61,8 +80,17 @@ impl Image {
             .format(format)
             .subresource_range(range);
         // SAFETY: valid image.
-        let view = unsafe { ctx.device.create_image_view(&view_info, None) }.vk("vkCreateImageView")?;
-        let image = Image { ctx: ctx.clone(), raw, view, allocation: Some(allocation), width, height, format };
+        let view =
+            unsafe { ctx.device.create_image_view(&view_info, None) }.vk("vkCreateImageView")?;
+        let image = Image {
+            ctx: ctx.clone(),
+            raw,
+            view,
+            allocation: Some(allocation),
+            width,
+            height,
+            format,
+        };
         ctx.submit(None, |rec| {
             rec.image_to_general(&image);
             Ok(())

@@ -46,7 +46,8 @@ impl Kernel {
     ) -> Result<Kernel> {
         let words = ash::util::read_spv(&mut std::io::Cursor::new(spirv))
             .map_err(|e| Error::Internal(format!("kernel {name}: bad SPIR-V: {e}")))?;
-        let iface = reflect::interface(&words).map_err(|e| Error::Internal(format!("kernel {name}: {e}")))?;
+        let iface = reflect::interface(&words)
+            .map_err(|e| Error::Internal(format!("kernel {name}: {e}")))?;
         let expected: Vec<(u32, u32, DescriptorKind)> = bindings
             .iter()
             .enumerate()
@@ -104,24 +105,37 @@ impl Kernel {
             if push_size > 0 {
                 layout_info = layout_info.push_constant_ranges(&ranges);
             }
-            let layout = device.create_pipeline_layout(&layout_info, None).vk(&format!("vkCreatePipelineLayout({name})"))?;
+            let layout = device
+                .create_pipeline_layout(&layout_info, None)
+                .vk(&format!("vkCreatePipelineLayout({name})"))?;
             let module = device
                 .create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)
                 .vk(&format!("vkCreateShaderModule({name})"))?;
             let entries: Vec<vk::SpecializationMapEntry> = specialization
                 .iter()
                 .enumerate()
-                .map(|(i, (id, _))| vk::SpecializationMapEntry { constant_id: *id, offset: (i * 4) as u32, size: 4 })
+                .map(|(i, (id, _))| vk::SpecializationMapEntry {
+                    constant_id: *id,
+                    offset: (i * 4) as u32,
+                    size: 4,
+                })
                 .collect();
-            let data: Vec<u8> = specialization.iter().flat_map(|(_, v)| v.to_ne_bytes()).collect();
-            let spec = vk::SpecializationInfo::default().map_entries(&entries).data(&data);
+            let data: Vec<u8> = specialization
+                .iter()
+                .flat_map(|(_, v)| v.to_ne_bytes())
+                .collect();
+            let spec = vk::SpecializationInfo::default()
+                .map_entries(&entries)
+                .data(&data);
             let entry = CString::new("main").unwrap();
             let stage = vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::COMPUTE)
                 .module(module)
                 .name(&entry)
                 .specialization_info(&spec);
-            let info = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
+            let info = [vk::ComputePipelineCreateInfo::default()
+                .stage(stage)
+                .layout(layout)];
             let pipeline = device.create_compute_pipelines(vk::PipelineCache::null(), &info, None);
             device.destroy_shader_module(module, None);
             let pipeline = match pipeline {
@@ -129,10 +143,21 @@ impl Kernel {
                 Err((_, e)) => {
                     device.destroy_pipeline_layout(layout, None);
                     device.destroy_descriptor_set_layout(set_layout, None);
-                    return Err(Error::Vulkan { context: format!("vkCreateComputePipelines({name})"), result: e });
+                    return Err(Error::Vulkan {
+                        context: format!("vkCreateComputePipelines({name})"),
+                        result: e,
+                    });
                 }
             };
-            Ok(Kernel { ctx: ctx.clone(), name, pipeline, layout, set_layout, bindings: bindings.to_vec(), push_size: push_size as u32 })
+            Ok(Kernel {
+                ctx: ctx.clone(),
+                name,
+                pipeline,
+                layout,
+                set_layout,
+                bindings: bindings.to_vec(),
+                push_size: push_size as u32,
+            })
         }
     }
 }
@@ -146,7 +171,9 @@ impl Drop for Kernel {
         unsafe {
             self.ctx.device.destroy_pipeline(self.pipeline, None);
             self.ctx.device.destroy_pipeline_layout(self.layout, None);
-            self.ctx.device.destroy_descriptor_set_layout(self.set_layout, None);
+            self.ctx
+                .device
+                .destroy_descriptor_set_layout(self.set_layout, None);
         }
     }
 }

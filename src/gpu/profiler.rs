@@ -64,19 +64,37 @@ impl Profiler {
     pub fn new(ctx: &Arc<Context>, max_scopes: u32) -> Result<Self> {
         let bits = ctx.info.timestamp_valid_bits;
         if bits == 0 {
-            return Err(Error::NoDevice(format!("{}: the compute queue has no timestamps, so GPU stages cannot be timed", ctx.info.name)));
+            return Err(Error::NoDevice(format!(
+                "{}: the compute queue has no timestamps, so GPU stages cannot be timed",
+                ctx.info.name
+            )));
         }
         let capacity = max_scopes * 2;
         // SAFETY: valid device and create info.
         let pool = unsafe {
             ctx.device.create_query_pool(
-                &vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(capacity),
+                &vk::QueryPoolCreateInfo::default()
+                    .query_type(vk::QueryType::TIMESTAMP)
+                    .query_count(capacity),
                 None,
             )
         }
         .vk("vkCreateQueryPool")?;
-        let mask = if bits >= 64 { u64::MAX } else { (1u64 << bits) - 1 };
-        let mut p = Profiler { ctx: ctx.clone(), pool, capacity, next: 0, open: None, closed: Vec::new(), host_submit_ms: 0.0, mask };
+        let mask = if bits >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << bits) - 1
+        };
+        let mut p = Profiler {
+            ctx: ctx.clone(),
+            pool,
+            capacity,
+            next: 0,
+            open: None,
+            closed: Vec::new(),
+            host_submit_ms: 0.0,
+            mask,
+        };
         p.begin_frame();
         Ok(p)
     }
@@ -84,7 +102,11 @@ impl Profiler {
     /// Starts a frame: forgets the last frame's scopes and resets the queries (host reset).
     pub fn begin_frame(&mut self) {
         // SAFETY: the last frame's submits have completed, so no query is in use.
-        unsafe { self.ctx.device.reset_query_pool(self.pool, 0, self.capacity) };
+        unsafe {
+            self.ctx
+                .device
+                .reset_query_pool(self.pool, 0, self.capacity)
+        };
         self.next = 0;
         self.open = None;
         self.closed.clear();
@@ -101,18 +123,30 @@ impl Profiler {
 
     fn timestamp(&mut self, device: &ash::Device, cmd: vk::CommandBuffer) -> Result<u32> {
         if self.next >= self.capacity {
-            return Err(Error::Internal(format!("profiler: more than {} scopes in one frame", self.capacity / 2)));
+            return Err(Error::Internal(format!(
+                "profiler: more than {} scopes in one frame",
+                self.capacity / 2
+            )));
         }
         let q = self.next;
         self.next += 1;
         // SAFETY: the query was reset in begin_frame and is written once per frame.
-        unsafe { device.cmd_write_timestamp2(cmd, vk::PipelineStageFlags2::ALL_COMMANDS, self.pool, q) };
+        unsafe {
+            device.cmd_write_timestamp2(cmd, vk::PipelineStageFlags2::ALL_COMMANDS, self.pool, q)
+        };
         Ok(q)
     }
 
-    pub(crate) fn begin(&mut self, device: &ash::Device, cmd: vk::CommandBuffer, name: &'static str) -> Result<()> {
+    pub(crate) fn begin(
+        &mut self,
+        device: &ash::Device,
+        cmd: vk::CommandBuffer,
+        name: &'static str,
+    ) -> Result<()> {
         if let Some((open, _)) = self.open {
-            return Err(Error::Internal(format!("profiler scope {name} opened inside {open}")));
+            return Err(Error::Internal(format!(
+                "profiler scope {name} opened inside {open}"
+            )));
         }
         let q = self.timestamp(device, cmd)?;
         self.open = Some((name, q));
@@ -120,7 +154,10 @@ impl Profiler {
     }
 
     pub(crate) fn end(&mut self, device: &ash::Device, cmd: vk::CommandBuffer) -> Result<()> {
-        let (name, start) = self.open.take().ok_or_else(|| Error::Internal("profiler: end without begin".into()))?;
+        let (name, start) = self
+            .open
+            .take()
+            .ok_or_else(|| Error::Internal("profiler: end without begin".into()))?;
         let end = self.timestamp(device, cmd)?;
         self.closed.push((name, start, end));
         Ok(())
@@ -132,21 +169,33 @@ impl Profiler {
         if self.next > 0 {
             // SAFETY: every query 0..next was written by a completed submit.
             unsafe {
-                self.ctx
-                    .device
-                    .get_query_pool_results(self.pool, 0, &mut ticks, vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT)
+                self.ctx.device.get_query_pool_results(
+                    self.pool,
+                    0,
+                    &mut ticks,
+                    vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+                )
             }
             .vk("vkGetQueryPoolResults")?;
         }
         let period = self.ctx.info.timestamp_period_ns;
         let base = ticks.iter().map(|t| t & self.mask).min().unwrap_or(0);
-        let ns = |q: u32| ((ticks[q as usize] & self.mask).wrapping_sub(base) & self.mask) as f64 * period;
+        let ns = |q: u32| {
+            ((ticks[q as usize] & self.mask).wrapping_sub(base) & self.mask) as f64 * period
+        };
         let scopes = self
             .closed
             .iter()
-            .map(|&(name, s, e)| ScopeTiming { name, start_ns: ns(s), end_ns: ns(e).max(ns(s)) })
+            .map(|&(name, s, e)| ScopeTiming {
+                name,
+                start_ns: ns(s),
+                end_ns: ns(e).max(ns(s)),
+            })
             .collect();
-        let timings = FrameTimings { scopes, host_submit_ms: self.host_submit_ms };
+        let timings = FrameTimings {
+            scopes,
+            host_submit_ms: self.host_submit_ms,
+        };
         self.begin_frame();
         Ok(timings)
     }

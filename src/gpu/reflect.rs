@@ -50,7 +50,8 @@ enum Type {
     Array(u32, u32),
     Struct(Vec<u32>),
     Image,
-    Pointer(u32, u32),
+    /// A pointer to the type with this id.
+    Pointer(u32),
 }
 
 /// Reads the interface of `words` (a SPIR-V module). Errors name what is malformed.
@@ -93,7 +94,7 @@ pub fn interface(words: &[u32]) -> Result<Interface, String> {
                 types.insert(w[1], Type::Struct(w[2..].to_vec()));
             }
             OP_TYPE_POINTER => {
-                types.insert(w[1], Type::Pointer(w[2], w[3]));
+                types.insert(w[1], Type::Pointer(w[3]));
             }
             OP_CONSTANT if count >= 4 => {
                 constants.insert(w[2], w[3]);
@@ -121,20 +122,25 @@ pub fn interface(words: &[u32]) -> Result<Interface, String> {
         }
         i += count;
     }
-    let size_of = |id: u32| -> Result<u32, String> { type_size(id, &types, &constants, &offsets, 0) };
+    let size_of =
+        |id: u32| -> Result<u32, String> { type_size(id, &types, &constants, &offsets, 0) };
     let mut out = Interface::default();
     for (id, ptr, class) in variables {
         let pointee = match types.get(&ptr) {
-            Some(Type::Pointer(_, t)) => *t,
+            Some(Type::Pointer(t)) => *t,
             _ => continue,
         };
         match class {
             SC_PUSH_CONSTANT => out.push_constant_size = size_of(pointee)?,
             SC_STORAGE_BUFFER | SC_UNIFORM | SC_UNIFORM_CONSTANT => {
-                let (Some(&set), Some(&binding)) = (sets.get(&id), bindings.get(&id)) else { continue };
+                let (Some(&set), Some(&binding)) = (sets.get(&id), bindings.get(&id)) else {
+                    continue;
+                };
                 let kind = match (class, types.get(&pointee)) {
                     (SC_STORAGE_BUFFER, _) => DescriptorKind::StorageBuffer,
-                    (SC_UNIFORM, _) if buffer_block.get(&pointee) == Some(&true) => DescriptorKind::StorageBuffer,
+                    (SC_UNIFORM, _) if buffer_block.get(&pointee) == Some(&true) => {
+                        DescriptorKind::StorageBuffer
+                    }
                     (SC_UNIFORM_CONSTANT, Some(Type::Image)) => DescriptorKind::StorageImage,
                     _ => DescriptorKind::Other,
                 };

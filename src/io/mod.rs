@@ -63,6 +63,7 @@ pub struct PairingStats {
 }
 
 /// A source of RGB-D frames.
+#[allow(clippy::len_without_is_empty)]
 pub trait FrameSource {
     /// A short description for `report.json` (`synthetic`, `tum:DIR`, ...).
     fn describe(&self) -> String;

@@ -49,7 +49,12 @@ pub const ROOM_MAX: [f64; 3] = [2.5, 1.2, 4.0];
 pub const TABLE_TOP_Y: f64 = 0.43;
 
 fn nb(name: &'static str, centre: [f64; 3], half_extent: [f64; 3], colour: [f64; 3]) -> NamedBox {
-    NamedBox { name, centre, half_extent, colour }
+    NamedBox {
+        name,
+        centre,
+        half_extent,
+        colour,
+    }
 }
 
 impl Scene {
@@ -57,36 +62,120 @@ impl Scene {
     pub fn room() -> Scene {
         let c = |lo: [f64; 3], hi: [f64; 3]| {
             (
-                [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0],
-                [(hi[0] - lo[0]) / 2.0, (hi[1] - lo[1]) / 2.0, (hi[2] - lo[2]) / 2.0],
+                [
+                    (lo[0] + hi[0]) / 2.0,
+                    (lo[1] + hi[1]) / 2.0,
+                    (lo[2] + hi[2]) / 2.0,
+                ],
+                [
+                    (hi[0] - lo[0]) / 2.0,
+                    (hi[1] - lo[1]) / 2.0,
+                    (hi[2] - lo[2]) / 2.0,
+                ],
             )
         };
         let (room_c, room_h) = c(ROOM_MIN, ROOM_MAX);
         let top = TABLE_TOP_Y;
         let mut surfaces = vec![
             (nb("room", room_c, room_h, [0.72, 0.66, 0.58]), 0.6),
-            (nb("table", [0.0, top + 0.02, 1.7], [0.6, 0.02, 0.4], [0.55, 0.36, 0.2]), 0.5),
-            (nb("sofa", [-1.6, 0.95, 1.0], [0.7, 0.25, 0.4], [0.25, 0.3, 0.42]), 0.7),
-            (nb("sofa_back", [-1.6, 0.55, 1.33], [0.7, 0.2, 0.07], [0.25, 0.3, 0.42]), 0.7),
-            (nb("cabinet", [2.1, 0.7, 2.6], [0.35, 0.5, 0.6], [0.5, 0.42, 0.3]), 0.8),
-            (nb("shelf", [-2.3, -0.2, 3.3], [0.18, 0.9, 0.5], [0.4, 0.3, 0.22]), 0.8),
+            (
+                nb(
+                    "table",
+                    [0.0, top + 0.02, 1.7],
+                    [0.6, 0.02, 0.4],
+                    [0.55, 0.36, 0.2],
+                ),
+                0.5,
+            ),
+            (
+                nb(
+                    "sofa",
+                    [-1.6, 0.95, 1.0],
+                    [0.7, 0.25, 0.4],
+                    [0.25, 0.3, 0.42],
+                ),
+                0.7,
+            ),
+            (
+                nb(
+                    "sofa_back",
+                    [-1.6, 0.55, 1.33],
+                    [0.7, 0.2, 0.07],
+                    [0.25, 0.3, 0.42],
+                ),
+                0.7,
+            ),
+            (
+                nb(
+                    "cabinet",
+                    [2.1, 0.7, 2.6],
+                    [0.35, 0.5, 0.6],
+                    [0.5, 0.42, 0.3],
+                ),
+                0.8,
+            ),
+            (
+                nb(
+                    "shelf",
+                    [-2.3, -0.2, 3.3],
+                    [0.18, 0.9, 0.5],
+                    [0.4, 0.3, 0.22],
+                ),
+                0.8,
+            ),
         ];
-        for (i, (x, z)) in [(-0.55, 1.35), (0.55, 1.35), (-0.55, 2.05), (0.55, 2.05)].into_iter().enumerate() {
+        for (i, (x, z)) in [(-0.55, 1.35), (0.55, 1.35), (-0.55, 2.05), (0.55, 2.05)]
+            .into_iter()
+            .enumerate()
+        {
             let name = ["leg0", "leg1", "leg2", "leg3"][i];
             let h = (ROOM_MAX[1] - (top + 0.04)) / 2.0;
-            surfaces.push((nb(name, [x, top + 0.04 + h, z], [0.03, h, 0.03], [0.3, 0.2, 0.12]), 0.0));
+            surfaces.push((
+                nb(
+                    name,
+                    [x, top + 0.04 + h, z],
+                    [0.03, h, 0.03],
+                    [0.3, 0.2, 0.12],
+                ),
+                0.0,
+            ));
         }
         Scene {
             emitters: vec![
-                nb("panel_a", [-0.8, -1.38, 1.5], [0.3, 0.02, 0.3], [1.0, 1.0, 0.97]),
-                nb("panel_b", [0.9, -1.38, 2.6], [0.3, 0.02, 0.3], [1.0, 0.99, 0.95]),
-                nb("window", [0.8, -0.3, 3.99], [0.6, 0.45, 0.02], [0.93, 0.96, 1.0]),
+                nb(
+                    "panel_a",
+                    [-0.8, -1.38, 1.5],
+                    [0.3, 0.02, 0.3],
+                    [1.0, 1.0, 0.97],
+                ),
+                nb(
+                    "panel_b",
+                    [0.9, -1.38, 2.6],
+                    [0.3, 0.02, 0.3],
+                    [1.0, 0.99, 0.95],
+                ),
+                nb(
+                    "window",
+                    [0.8, -0.3, 3.99],
+                    [0.6, 0.45, 0.02],
+                    [0.93, 0.96, 1.0],
+                ),
             ],
             distractors: vec![
                 // Over-exposed (V >= 0.95, S <= 0.25) but 0.3 m from the default object.
-                nb("white_paper", [0.25, top - 0.003, 1.55], [0.105, 0.003, 0.148], [1.0, 1.0, 0.98]),
+                nb(
+                    "white_paper",
+                    [0.25, top - 0.003, 1.55],
+                    [0.105, 0.003, 0.148],
+                    [1.0, 1.0, 0.98],
+                ),
                 // Bright (V = 1) but saturated (S ~ 0.65 in sRGB).
-                nb("red_box", [-2.1, 0.9, 3.2], [0.2, 0.3, 0.2], [1.0, 0.12, 0.1]),
+                nb(
+                    "red_box",
+                    [-2.1, 0.9, 3.2],
+                    [0.2, 0.3, 0.2],
+                    [1.0, 0.12, 0.1],
+                ),
             ],
             surfaces,
             default_object: ([0.0, top - 0.05, 1.7], 0.05),
@@ -100,7 +189,12 @@ impl Scene {
             GpuBox {
                 lo: [lo.x as f32, lo.y as f32, lo.z as f32, kind],
                 hi: [hi.x as f32, hi.y as f32, hi.z as f32, texture],
-                colour: [b.colour[0] as f32, b.colour[1] as f32, b.colour[2] as f32, emissive],
+                colour: [
+                    b.colour[0] as f32,
+                    b.colour[1] as f32,
+                    b.colour[2] as f32,
+                    emissive,
+                ],
             }
         };
         let mut v: Vec<GpuBox> = self
@@ -108,7 +202,12 @@ impl Scene {
             .iter()
             .map(|(b, tex)| mk(b, if b.name == "room" { 1.0 } else { 0.0 }, *tex, 0.0))
             .collect();
-        v.extend(self.emitters.iter().chain(&self.distractors).map(|b| mk(b, 0.0, 0.0, 1.0)));
+        v.extend(
+            self.emitters
+                .iter()
+                .chain(&self.distractors)
+                .map(|b| mk(b, 0.0, 0.0, 1.0)),
+        );
         v
     }
 }
@@ -139,30 +238,47 @@ struct SyntheticPush {
 /// Camera keyframes: (time as a share of the path, position, yaw and pitch in degrees).
 /// Yaw turns right (+x), pitch looks up (-y).
 const KEYS: [(f64, [f64; 3], f64, f64); 8] = [
-    (0.00, [0.0, 0.0, 0.0], 0.0, 0.0),      // the table and the window
-    (0.12, [0.12, 0.0, 0.1], 2.0, -4.0),    // a slow start
-    (0.30, [0.1, 0.0, 0.25], -32.0, 38.0),  // panel A
-    (0.46, [0.2, 0.0, 0.4], 16.0, 30.0),    // panel B
-    (0.55, [0.2, 0.0, 0.4], 5.0, 66.0),     // the ceiling alone
-    (0.68, [0.3, 0.0, 0.5], 8.0, 5.0),      // the window
-    (0.84, [0.0, 0.0, 0.4], -38.0, -14.0),  // the red box and the sofa
-    (1.00, [0.0, 0.0, 0.3], 0.0, -17.0),    // back to the table
+    (0.00, [0.0, 0.0, 0.0], 0.0, 0.0),     // the table and the window
+    (0.12, [0.12, 0.0, 0.1], 2.0, -4.0),   // a slow start
+    (0.30, [0.1, 0.0, 0.25], -32.0, 38.0), // panel A
+    (0.46, [0.2, 0.0, 0.4], 16.0, 30.0),   // panel B
+    (0.55, [0.2, 0.0, 0.4], 5.0, 66.0),    // the ceiling alone
+    (0.68, [0.3, 0.0, 0.5], 8.0, 5.0),     // the window
+    (0.84, [0.0, 0.0, 0.4], -38.0, -14.0), // the red box and the sofa
+    (1.00, [0.0, 0.0, 0.3], 0.0, -17.0),   // back to the table
 ];
 
 /// The ground-truth pose `T_wc` of frame `i` of `n`.
 pub fn pose(i: usize, n: usize) -> DMat4 {
-    let s = if n <= 1 { 0.0 } else { i as f64 / (n - 1) as f64 };
-    let k = KEYS.iter().rposition(|k| k.0 <= s).unwrap_or(0).min(KEYS.len() - 2);
+    let s = if n <= 1 {
+        0.0
+    } else {
+        i as f64 / (n - 1) as f64
+    };
+    let k = KEYS
+        .iter()
+        .rposition(|k| k.0 <= s)
+        .unwrap_or(0)
+        .min(KEYS.len() - 2);
     let (a, b) = (KEYS[k], KEYS[k + 1]);
     let u = ((s - a.0) / (b.0 - a.0)).clamp(0.0, 1.0);
     let u = u * u * (3.0 - 2.0 * u); // smoothstep: no jumps in velocity at keyframes
     let lerp = |x: f64, y: f64| x + (y - x) * u;
-    let pos = DVec3::new(lerp(a.1[0], b.1[0]), lerp(a.1[1], b.1[1]), lerp(a.1[2], b.1[2]));
+    let pos = DVec3::new(
+        lerp(a.1[0], b.1[0]),
+        lerp(a.1[1], b.1[1]),
+        lerp(a.1[2], b.1[2]),
+    );
     let (yaw, pitch) = (lerp(a.2, b.2).to_radians(), lerp(a.3, b.3).to_radians());
     // Camera axes: x right, y down, z forward. Yaw about world -y (up), then pitch about the
     // camera's x axis (a positive rotation about x lifts z towards -y).
     let r = DMat3::from_rotation_y(yaw) * DMat3::from_rotation_x(pitch);
-    DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), pos.extend(1.0))
+    DMat4::from_cols(
+        r.x_axis.extend(0.0),
+        r.y_axis.extend(0.0),
+        r.z_axis.extend(0.0),
+        pos.extend(1.0),
+    )
 }
 
 /// The synthetic source: renders each frame on the GPU and reads it back.
@@ -184,7 +300,11 @@ pub struct SyntheticSource {
 impl SyntheticSource {
     /// The room at `cfg.width` x `cfg.height`, seen with `intrinsics` or by default the
     /// Kinect v1 intrinsics scaled to that size.
-    pub fn new(ctx: &Arc<Context>, cfg: &SyntheticConfig, intrinsics: Option<Intrinsics>) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        cfg: &SyntheticConfig,
+        intrinsics: Option<Intrinsics>,
+    ) -> Result<Self> {
         let scene = Scene::room();
         let k = cfg.width as f64 / 640.0;
         let intrinsics = intrinsics.unwrap_or(Intrinsics {
@@ -229,13 +349,14 @@ impl SyntheticSource {
     pub fn scene(&self) -> &Scene {
         &self.scene
     }
-
 }
 
 /// The ground-truth pose of every frame of a path of `frames` frames, with its timestamp
 /// (30 Hz from 0).
 pub fn ground_truth(frames: usize) -> Vec<(f64, DMat4)> {
-    (0..frames).map(|i| (timestamp(i), pose(i, frames))).collect()
+    (0..frames)
+        .map(|i| (timestamp(i), pose(i, frames)))
+        .collect()
 }
 
 fn timestamp(i: usize) -> f64 {
@@ -261,7 +382,13 @@ impl FrameSource for SyntheticSource {
 
     fn pairing(&self) -> PairingStats {
         let n = self.cfg.frames;
-        PairingStats { depth: n, colour: n, paired: n, unpaired_depth: 0, unpaired_colour: 0 }
+        PairingStats {
+            depth: n,
+            colour: n,
+            paired: n,
+            unpaired_depth: 0,
+            unpaired_colour: 0,
+        }
     }
 
     fn next_frame(&mut self) -> Result<Option<Frame>> {
@@ -284,13 +411,23 @@ impl FrameSource for SyntheticSource {
         };
         let (w, h) = (self.cfg.width, self.cfg.height);
         self.ctx.submit(None, |rec| {
-            rec.dispatch(&self.kernel, &[&self.boxes, &self.depth, &self.colour], &push, [groups(w, 8), groups(h, 8), 1]);
+            rec.dispatch(
+                &self.kernel,
+                &[&self.boxes, &self.depth, &self.colour],
+                &push,
+                [groups(w, 8), groups(h, 8), 1],
+            );
             rec.copy(&self.depth, &self.depth_read);
             rec.copy(&self.colour, &self.colour_read);
             Ok(())
         })?;
         let depth = self.depth_read.read()?.to_vec();
-        let colour = self.colour_read.read()?.iter().flat_map(|c| [*c as u8, (*c >> 8) as u8, (*c >> 16) as u8]).collect();
+        let colour = self
+            .colour_read
+            .read()?
+            .iter()
+            .flat_map(|c| [*c as u8, (*c >> 8) as u8, (*c >> 16) as u8])
+            .collect();
         Ok(Some(Frame {
             index: i,
             timestamp: timestamp(i),

@@ -21,7 +21,8 @@ pub struct ListEntry {
 
 /// Reads a TUM list file (`timestamp filename` per line, `#` comments).
 pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -30,14 +31,22 @@ pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
         }
         let mut parts = line.split_whitespace();
         let (Some(t), Some(f)) = (parts.next(), parts.next()) else {
-            return Err(Error::file(path, format!("line {}: expected 'timestamp filename'", n + 1)));
+            return Err(Error::file(
+                path,
+                format!("line {}: expected 'timestamp filename'", n + 1),
+            ));
         };
         let timestamp: f64 = t
             .parse()
             .ok()
             .filter(|t: &f64| t.is_finite())
-            .ok_or_else(|| Error::file(path, format!("line {}: '{t}' is not a timestamp", n + 1)))?;
-        out.push(ListEntry { timestamp, file: f.to_string() });
+            .ok_or_else(|| {
+                Error::file(path, format!("line {}: '{t}' is not a timestamp", n + 1))
+            })?;
+        out.push(ListEntry {
+            timestamp,
+            file: f.to_string(),
+        });
     }
     Ok(out)
 }
@@ -82,11 +91,35 @@ pub fn preset_for(dir: &Path) -> Option<(&'static str, Intrinsics)> {
     let name = name.file_name()?.to_string_lossy().to_lowercase();
     let has = |keys: &[&str]| keys.iter().any(|k| name.contains(k));
     if has(&["freiburg1", "fr1"]) {
-        Some(("freiburg1", Intrinsics { fx: 517.3, fy: 516.5, cx: 318.6, cy: 255.3 }))
+        Some((
+            "freiburg1",
+            Intrinsics {
+                fx: 517.3,
+                fy: 516.5,
+                cx: 318.6,
+                cy: 255.3,
+            },
+        ))
     } else if has(&["freiburg2", "fr2"]) {
-        Some(("freiburg2", Intrinsics { fx: 520.9, fy: 521.0, cx: 325.1, cy: 249.7 }))
+        Some((
+            "freiburg2",
+            Intrinsics {
+                fx: 520.9,
+                fy: 521.0,
+                cx: 325.1,
+                cy: 249.7,
+            },
+        ))
     } else if has(&["freiburg3", "fr3"]) {
-        Some(("freiburg3", Intrinsics { fx: 535.4, fy: 539.2, cx: 320.1, cy: 247.6 }))
+        Some((
+            "freiburg3",
+            Intrinsics {
+                fx: 535.4,
+                fy: 539.2,
+                cx: 320.1,
+                cy: 247.6,
+            },
+        ))
     } else {
         None
     }
@@ -94,21 +127,30 @@ pub fn preset_for(dir: &Path) -> Option<(&'static str, Intrinsics)> {
 
 /// Reads `intrinsics.txt` (`fx fy cx cy` on one line).
 pub fn read_intrinsics_file(path: &Path) -> Result<Intrinsics> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
-    let line = text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#')).unwrap_or("");
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let line = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))
+        .unwrap_or("");
     Intrinsics::parse(line).map_err(|e| Error::file(path, format!("expected 'fx fy cx cy': {e}")))
 }
 
 /// Reads a 16-bit depth PNG into metres (`scale` units per metre; 0 stays 0 = missing).
 pub fn read_depth_png(path: &Path, scale: f64) -> Result<(u32, u32, Vec<f32>)> {
-    let img = image::open(path).map_err(|e| Error::file(path, format!("cannot read depth PNG: {e}")))?;
+    let img =
+        image::open(path).map_err(|e| Error::file(path, format!("cannot read depth PNG: {e}")))?;
     let (w, h) = (img.width(), img.height());
     let raw = match img {
         image::DynamicImage::ImageLuma16(i) => i.into_raw(),
         other => {
             return Err(Error::file(
                 path,
-                format!("expected a 16-bit single-channel depth PNG, got {:?}", other.color()),
+                format!(
+                    "expected a 16-bit single-channel depth PNG, got {:?}",
+                    other.color()
+                ),
             ))
         }
     };
@@ -118,7 +160,8 @@ pub fn read_depth_png(path: &Path, scale: f64) -> Result<(u32, u32, Vec<f32>)> {
 
 /// Reads a colour image (PNG or JPEG) as RGB8.
 pub fn read_colour(path: &Path) -> Result<(u32, u32, Vec<u8>)> {
-    let img = image::open(path).map_err(|e| Error::file(path, format!("cannot read colour image: {e}")))?;
+    let img = image::open(path)
+        .map_err(|e| Error::file(path, format!("cannot read colour image: {e}")))?;
     let rgb = img.into_rgb8();
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))
 }
@@ -137,9 +180,16 @@ pub struct TumSource {
 
 impl TumSource {
     /// Opens `dir`. `intrinsics` is the user's `--intrinsics`, which wins over the folder's.
-    pub fn open(dir: &Path, cfg: &SourceConfig, intrinsics: Option<Intrinsics>) -> Result<TumSource> {
+    pub fn open(
+        dir: &Path,
+        cfg: &SourceConfig,
+        intrinsics: Option<Intrinsics>,
+    ) -> Result<TumSource> {
         if !dir.is_dir() {
-            return Err(Error::file(dir, "no such TUM folder (expected rgb.txt, depth.txt, rgb/ and depth/)"));
+            return Err(Error::file(
+                dir,
+                "no such TUM folder (expected rgb.txt, depth.txt, rgb/ and depth/)",
+            ));
         }
         let rgb = read_list(&dir.join("rgb.txt"))?;
         let depth = read_list(&dir.join("depth.txt"))?;
@@ -164,10 +214,15 @@ impl TumSource {
                 ),
             ));
         }
-        let pairs: Vec<(ListEntry, ListEntry)> = matched.iter().map(|&(d, c)| (depth[d].clone(), rgb[c].clone())).collect();
+        let pairs: Vec<(ListEntry, ListEntry)> = matched
+            .iter()
+            .map(|&(d, c)| (depth[d].clone(), rgb[c].clone()))
+            .collect();
         let intrinsics = match intrinsics {
             Some(k) => k,
-            None if dir.join("intrinsics.txt").exists() => read_intrinsics_file(&dir.join("intrinsics.txt"))?,
+            None if dir.join("intrinsics.txt").exists() => {
+                read_intrinsics_file(&dir.join("intrinsics.txt"))?
+            }
             None => match preset_for(dir) {
                 Some((name, k)) => {
                     log::info!("{}: {name} intrinsics from the folder name", dir.display());
@@ -183,7 +238,11 @@ impl TumSource {
             },
         };
         let gt_path = dir.join("groundtruth.txt");
-        let ground_truth = if gt_path.exists() { Some(Trajectory::read(&gt_path)?) } else { None };
+        let ground_truth = if gt_path.exists() {
+            Some(Trajectory::read(&gt_path)?)
+        } else {
+            None
+        };
         let first = dir.join(&pairs[0].0.file);
         let (w, h, _) = read_depth_png(&first, cfg.depth_scale)?;
         Ok(TumSource {
@@ -221,7 +280,9 @@ impl FrameSource for TumSource {
     }
 
     fn next_frame(&mut self) -> Result<Option<Frame>> {
-        let Some((d, c)) = self.pairs.get(self.next) else { return Ok(None) };
+        let Some((d, c)) = self.pairs.get(self.next) else {
+            return Ok(None);
+        };
         let index = self.next;
         self.next += 1;
         let depth_path = self.dir.join(&d.file);
@@ -231,7 +292,10 @@ impl FrameSource for TumSource {
             if got != self.size {
                 return Err(Error::file(
                     path,
-                    format!("image is {}x{}, expected {}x{} like the first frame", got.0, got.1, self.size.0, self.size.1),
+                    format!(
+                        "image is {}x{}, expected {}x{} like the first frame",
+                        got.0, got.1, self.size.0, self.size.1
+                    ),
                 ));
             }
             Ok(())
@@ -239,7 +303,19 @@ impl FrameSource for TumSource {
         expect(&depth_path, (w, h))?;
         let (cw, ch, colour) = read_colour(&colour_path)?;
         expect(&colour_path, (cw, ch))?;
-        let ground_truth = self.ground_truth.as_ref().and_then(|g| g.at(d.timestamp, MAX_GROUND_TRUTH_GAP));
-        Ok(Some(Frame { index, timestamp: d.timestamp, width: w, height: h, depth, colour, intrinsics: self.intrinsics, ground_truth }))
+        let ground_truth = self
+            .ground_truth
+            .as_ref()
+            .and_then(|g| g.at(d.timestamp, MAX_GROUND_TRUTH_GAP));
+        Ok(Some(Frame {
+            index,
+            timestamp: d.timestamp,
+            width: w,
+            height: h,
+            depth,
+            colour,
+            intrinsics: self.intrinsics,
+            ground_truth,
+        }))
     }
 }

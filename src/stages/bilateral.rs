@@ -37,11 +37,21 @@ impl Bilateral {
             std::mem::size_of::<BilateralPush>(),
             &[(0, cfg.radius)],
         )?;
-        Ok(Bilateral { kernel, cfg: cfg.clone() })
+        Ok(Bilateral {
+            kernel,
+            cfg: cfg.clone(),
+        })
     }
 
     /// Records the filter of `raw` into `filtered` (depth in metres, `width` x `height`).
-    pub fn record(&self, rec: &mut Recorder, raw: &Buffer<f32>, filtered: &Buffer<f32>, width: u32, height: u32) {
+    pub fn record(
+        &self,
+        rec: &mut Recorder,
+        raw: &Buffer<f32>,
+        filtered: &Buffer<f32>,
+        width: u32,
+        height: u32,
+    ) {
         let c = &self.cfg;
         let push = BilateralPush {
             width,
@@ -51,7 +61,12 @@ impl Bilateral {
             range_cutoff: 3.0 * c.sigma_range,
         };
         rec.scope("bilateral", |rec| {
-            rec.dispatch(&self.kernel, &[raw, filtered], &push, [groups(width.div_ceil(4), 8), groups(height, 8), 1]);
+            rec.dispatch(
+                &self.kernel,
+                &[raw, filtered],
+                &push,
+                [groups(width.div_ceil(4), 8), groups(height, 8), 1],
+            );
         });
     }
 }

@@ -35,7 +35,11 @@ impl Source {
     /// Writes `frame` into the staging buffers (host side; before the frame's submit).
     pub fn stage(&mut self, frame: &Frame) -> Result<()> {
         let n = (self.width * self.height) as usize;
-        if frame.width != self.width || frame.height != self.height || frame.depth.len() != n || frame.colour.len() != 3 * n {
+        if frame.width != self.width
+            || frame.height != self.height
+            || frame.depth.len() != n
+            || frame.colour.len() != 3 * n
+        {
             return Err(Error::input(format!(
                 "frame {} is {}x{}, expected {}x{}",
                 frame.index, frame.width, frame.height, self.width, self.height

@@ -11,20 +11,32 @@ use arlight::gpu::{Context, ContextOptions};
 /// The read-only test data (`../shared/data`); panics with a message when it is missing.
 pub fn data_dir() -> PathBuf {
     let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data"));
-    assert!(dir.is_dir(), "test data folder {} is missing: the tests need ../shared/data beside the repo", dir.display());
+    assert!(
+        dir.is_dir(),
+        "test data folder {} is missing: the tests need ../shared/data beside the repo",
+        dir.display()
+    );
     dir
 }
 
 /// A context with the validation layer and synchronization validation on.
 pub fn context() -> Arc<Context> {
-    Context::new(&ContextOptions { validation: true, device_filter: std::env::var("ARLIGHT_DEVICE").ok() })
-        .expect("a Vulkan device with the validation layer (VK_DRIVER_FILES should select lavapipe)")
+    Context::new(&ContextOptions {
+        validation: true,
+        device_filter: std::env::var("ARLIGHT_DEVICE").ok(),
+    })
+    .expect("a Vulkan device with the validation layer (VK_DRIVER_FILES should select lavapipe)")
 }
 
 /// Fails the test when the validation layer reported any WARNING or ERROR.
 pub fn assert_no_validation_messages(ctx: &Context) {
     let m = ctx.validation_messages();
-    assert!(m.is_empty(), "{} validation messages; the first: {}", m.len(), m[0]);
+    assert!(
+        m.is_empty(),
+        "{} validation messages; the first: {}",
+        m.len(),
+        m[0]
+    );
 }
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
