@@ -74,6 +74,151 @@ impl Default for BilateralConfig {
     }
 }
 
+/// Stage 6, `envbox`: the environment box of each virtual object (eq. 2).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvboxConfig {
+    /// Texels per face side (N); each box holds 6 N^2 texels of 28 bytes.
+    pub face_size: u32,
+    /// Eq. 2 lower bound alpha, in metres: closer inputs are averaged in.
+    pub alpha: f32,
+    /// Eq. 2 upper bound beta, in metres: inputs between alpha and beta are ignored.
+    pub beta: f32,
+}
+
+impl Default for EnvboxConfig {
+    fn default() -> Self {
+        EnvboxConfig { face_size: 640, alpha: 0.01, beta: 0.05 }
+    }
+}
+
+/// Stage 7, `lights`: light cells on the environment box (§3.3).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LightsConfig {
+    /// HSV value (of the sRGB colour, 0..1) at or above which a texel is over-exposed.
+    pub min_value: f32,
+    /// HSV saturation (0..1) at or below which an over-exposed texel is a candidate.
+    pub max_saturation: f32,
+    /// Distance from the box centre at or beyond which a texel can be a light, in metres.
+    pub min_distance: f32,
+    /// Cell side, in texels (must divide envbox.face_size).
+    pub cell: u32,
+    /// Candidates per observed texel above which a cell is a light (phi).
+    pub phi: f32,
+    /// Observed texels a cell needs before it can be a light.
+    pub min_observed: u32,
+    /// Most lights kept per object (the heaviest).
+    pub max_lights: usize,
+}
+
+impl Default for LightsConfig {
+    fn default() -> Self {
+        LightsConfig {
+            min_value: 0.95,
+            max_saturation: 0.25,
+            min_distance: 1.5,
+            cell: 10,
+            phi: 0.45,
+            min_observed: 20,
+            max_lights: 1024,
+        }
+    }
+}
+
+/// `--poses FILE` settings.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PosesConfig {
+    /// Skip (and count) frames the pose file does not cover, instead of stopping with an error.
+    pub skip_uncovered: bool,
+}
+
+/// The shape of a virtual object.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectKind {
+    Sphere,
+    Cube,
+}
+
+/// The material of a virtual object.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Material {
+    #[default]
+    Phong,
+    Mirror,
+    Glass,
+}
+
+/// A virtual object (`--object KIND@X,Y,Z[:RADIUS][:MATERIAL]` or an `[[object]]` table).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VirtualObject {
+    pub kind: ObjectKind,
+    /// Centre in the world frame, in metres.
+    pub centre: [f64; 3],
+    /// Radius (sphere) or half-size (cube), in metres.
+    #[serde(default = "default_radius")]
+    pub radius: f64,
+    #[serde(default)]
+    pub material: Material,
+}
+
+fn default_radius() -> f64 {
+    0.05
+}
+
+impl VirtualObject {
+    /// Parses `KIND@X,Y,Z[:RADIUS][:MATERIAL]`.
+    pub fn parse(text: &str) -> std::result::Result<VirtualObject, String> {
+        let expected = "expected KIND@X,Y,Z[:RADIUS][:MATERIAL] with KIND sphere or cube, MATERIAL phong, mirror or glass";
+        let (kind, rest) = text.split_once('@').ok_or(format!("'{text}': {expected}"))?;
+        let kind = match kind {
+            "sphere" => ObjectKind::Sphere,
+            "cube" => ObjectKind::Cube,
+            k => return Err(format!("'{text}': unknown kind '{k}', {expected}")),
+        };
+        let mut parts = rest.split(':');
+        let xyz: Vec<f64> = parts
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(|v| v.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+            .collect::<Option<_>>()
+            .ok_or(format!("'{text}': {expected}"))?;
+        if xyz.len() != 3 {
+            return Err(format!("'{text}': {expected}"));
+        }
+        let mut object = VirtualObject { kind, centre: [xyz[0], xyz[1], xyz[2]], radius: default_radius(), material: Material::Phong };
+        for part in parts {
+            match part {
+                "phong" => object.material = Material::Phong,
+                "mirror" => object.material = Material::Mirror,
+                "glass" => object.material = Material::Glass,
+                r => {
+                    object.radius = r
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|r| r.is_finite() && *r > 0.0)
+                        .ok_or(format!("'{text}': '{r}' is neither a positive radius nor a material; {expected}"))?
+                }
+            }
+        }
+        Ok(object)
+    }
+
+    /// The object's name in outputs: its kind and its index among all objects (`sphere0`).
+    pub fn name(&self, index: usize) -> String {
+        let kind = match self.kind {
+            ObjectKind::Sphere => "sphere",
+            ObjectKind::Cube => "cube",
+        };
+        format!("{kind}{index}")
+    }
+}
+
 /// Output settings.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -100,7 +245,13 @@ pub struct Config {
     pub source: SourceConfig,
     pub synthetic: SyntheticConfig,
     pub bilateral: BilateralConfig,
+    pub envbox: EnvboxConfig,
+    pub lights: LightsConfig,
+    pub poses: PosesConfig,
     pub output: OutputConfig,
+    /// The virtual objects; none given means the default object (DESIGN.md, Interface).
+    #[serde(rename = "object", skip_serializing_if = "Vec::is_empty")]
+    pub objects: Vec<VirtualObject>,
 }
 
 impl Config {
@@ -187,6 +338,28 @@ impl Config {
                 "synthetic.frames / width / height",
                 "at least 1 frame and 16..4096 pixels",
             );
+        }
+        let e = &self.envbox;
+        if e.face_size < 10 || e.face_size > 1024 {
+            return bad("envbox.face_size", "10..1024 texels");
+        }
+        if !nonnegative(e.alpha as f64) || !(e.beta > e.alpha) || !e.beta.is_finite() {
+            return bad("envbox.alpha / beta", "0 <= alpha < beta, in metres");
+        }
+        let l = &self.lights;
+        if l.cell == 0 || e.face_size % l.cell != 0 {
+            return bad("lights.cell", &format!("a cell side that divides envbox.face_size = {}", e.face_size));
+        }
+        if !(0.0..=1.0).contains(&l.min_value) || !(0.0..=1.0).contains(&l.max_saturation) || !(0.0..=1.0).contains(&l.phi) {
+            return bad("lights.min_value / max_saturation / phi", "values in 0..1");
+        }
+        if !nonnegative(l.min_distance as f64) || l.max_lights == 0 {
+            return bad("lights.min_distance / max_lights", "a distance >= 0 m and at least 1 light");
+        }
+        for o in &self.objects {
+            if !(o.radius > 0.0 && o.radius.is_finite()) || o.centre.iter().any(|c| !c.is_finite()) {
+                return bad("object", "a finite centre and a positive radius");
+            }
         }
         if !positive(self.output.depth_png_max as f64) {
             return bad("output.depth_png_max", "a positive distance in metres");

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
-use arlight::config::Config;
+use arlight::config::{Config, VirtualObject};
 use arlight::io::Intrinsics;
 use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
@@ -55,6 +55,12 @@ enum Command {
         /// Print the effective config as TOML and exit.
         #[arg(long)]
         print_config: bool,
+        /// Camera poses (TUM format, world = the file's frame) that replace tracking.
+        #[arg(long)]
+        poses: Option<PathBuf>,
+        /// A virtual object, KIND@X,Y,Z[:RADIUS][:MATERIAL] in world metres (repeatable).
+        #[arg(long = "object", value_parser = VirtualObject::parse)]
+        objects: Vec<VirtualObject>,
         /// Present the views in a window (needs a display).
         #[arg(long, conflicts_with = "headless")]
         present: bool,
@@ -133,10 +139,13 @@ fn run(cli: Cli) -> Result<()> {
             out,
             frames,
             print_config,
+            poses,
+            objects,
             present,
             headless: _,
         } => {
-            let config = load_config(&common)?;
+            let mut config = load_config(&common)?;
+            config.objects.extend(objects);
             if print_config {
                 print!("{}", config.to_toml());
                 return Ok(());
@@ -152,13 +161,15 @@ fn run(cli: Cli) -> Result<()> {
                 frames,
                 config,
                 intrinsics: common.intrinsics,
+                poses,
                 progress: true,
             };
             let summary = arlight::run::run(&options)?;
             println!(
-                "arlight: {} frames on {} -> {} (report.json, timings.csv, trace.json, depth/)",
+                "arlight: {} frames on {}, {} lights -> {} (report.json, frames.csv, timings.csv, trace.json, lights.json, envbox/, depth/)",
                 summary.frames.processed,
                 summary.device.name,
+                summary.lights,
                 summary.out.display()
             );
             Ok(())

@@ -10,6 +10,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::gpu::{DeviceInfo, FrameTimings};
+use crate::stages::lights::Coverage;
 use crate::io::PairingStats;
 
 /// Median of `v` (NaN-free); 0 for an empty slice.
@@ -67,6 +68,8 @@ struct Report<'a> {
     device: &'a DeviceInfo,
     frames: &'a FrameCounts,
     stages: BTreeMap<&'static str, StageSummary>,
+    lights: usize,
+    coverage: &'a BTreeMap<String, &'a Coverage>,
 }
 
 struct TraceEvent {
@@ -80,6 +83,7 @@ struct TraceEvent {
 pub struct RunRecorder {
     out: PathBuf,
     timings_csv: BufWriter<File>,
+    frames_csv: BufWriter<File>,
     per_stage: BTreeMap<&'static str, Vec<f64>>,
     trace: Vec<TraceEvent>,
     start: std::time::Instant,
@@ -94,9 +98,15 @@ impl RunRecorder {
         let mut timings_csv = BufWriter::new(file);
         writeln!(timings_csv, "frame,stage,gpu_ms")
             .map_err(|e| Error::file(&path, e.to_string()))?;
+        let path = out.join("frames.csv");
+        let file = File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
+        let mut frames_csv = BufWriter::new(file);
+        writeln!(frames_csv, "frame,timestamp,state,inlier_share,residual,condition,coverage")
+            .map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(RunRecorder {
             out: out.to_path_buf(),
             timings_csv,
+            frames_csv,
             per_stage: BTreeMap::new(),
             trace: Vec::new(),
             start: std::time::Instant::now(),
@@ -141,13 +151,29 @@ impl RunRecorder {
         Ok(())
     }
 
+    /// One row of frames.csv (flushed): `state` is ok, lost or given; the tracking columns stay
+    /// empty for poses that were not tracked; `coverage` is the mean over objects.
+    pub fn frame_row(&mut self, index: usize, timestamp: f64, state: &str, coverage: f64) -> Result<()> {
+        let path = self.out.join("frames.csv");
+        writeln!(self.frames_csv, "{index},{timestamp:.6},{state},,,,{coverage:.6}")
+            .and_then(|()| self.frames_csv.flush())
+            .map_err(|e| Error::file(&path, e.to_string()))
+    }
+
     /// Per-stage GPU ms of every frame so far.
     pub fn per_stage(&self) -> &BTreeMap<&'static str, Vec<f64>> {
         &self.per_stage
     }
 
     /// Writes report.json and trace.json.
-    pub fn finish(&self, input: &str, device: &DeviceInfo, frames: &FrameCounts) -> Result<()> {
+    pub fn finish(
+        &self,
+        input: &str,
+        device: &DeviceInfo,
+        frames: &FrameCounts,
+        lights: usize,
+        coverage: &BTreeMap<String, &Coverage>,
+    ) -> Result<()> {
         let stages = self
             .per_stage
             .iter()
@@ -160,12 +186,7 @@ impl RunRecorder {
                 )
             })
             .collect();
-        let report = Report {
-            input,
-            device,
-            frames,
-            stages,
-        };
+        let report = Report { input, device, frames, stages, lights, coverage };
         write_json(&self.out.join("report.json"), &report)?;
         let events: Vec<serde_json::Value> = [(1, "GPU stages"), (2, "host")]
             .iter()

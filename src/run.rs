@@ -7,7 +7,12 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use crate::config::Config;
+use glam::{DMat4, DVec3};
+
+use crate::config::{Config, Material, ObjectKind, VirtualObject};
+use crate::io::trajectory::Trajectory;
+use crate::io::Frame;
+use crate::stages::lights::{Coverage, Light, ObjectLights};
 use crate::error::{Error, Result};
 use crate::frame::Engine;
 use crate::gpu::{Context, ContextOptions, DeviceInfo};
@@ -77,6 +82,8 @@ pub struct RunOptions {
     pub frames: Option<usize>,
     pub config: Config,
     pub intrinsics: Option<Intrinsics>,
+    /// `--poses FILE`: camera poses (TUM format) that replace tracking.
+    pub poses: Option<PathBuf>,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
 }
@@ -87,11 +94,12 @@ pub struct RunSummary {
     pub out: PathBuf,
     pub frames: FrameCounts,
     pub device: DeviceInfo,
+    /// Lights detected at the last frame, over all objects.
+    pub lights: usize,
 }
 
 fn create_dir(path: &Path) -> Result<()> {
-    std::fs::create_dir_all(path)
-        .map_err(|e| Error::file(path, format!("cannot create output folder: {e}")))
+    std::fs::create_dir_all(path).map_err(|e| Error::file(path, format!("cannot create output folder: {e}")))
 }
 
 /// Writes the synthetic room's ground truth (TUM) and `scene.json` into `out`.
@@ -101,15 +109,114 @@ fn write_synthetic_truth(config: &Config, out: &Path) -> Result<()> {
         .map(|(t, pose)| crate::io::trajectory::format_line(*t, pose) + "\n")
         .collect();
     let path = out.join("groundtruth.txt");
-    std::fs::write(
-        &path,
-        format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"),
-    )
-    .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
-    write_json(
-        &out.join("scene.json"),
-        &crate::io::synthetic::Scene::room(),
-    )
+    std::fs::write(&path, format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"))
+        .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
+    write_json(&out.join("scene.json"), &crate::io::synthetic::Scene::room())
+}
+
+/// Largest gap between two samples of a `--poses` file to interpolate across, seconds.
+const MAX_POSE_GAP: f64 = 0.1;
+/// How far from a `--poses` sample a frame may lie beyond the file's ends, seconds.
+const MAX_POSE_DT: f64 = 0.005;
+
+/// Where each frame's camera pose comes from.
+enum Poses {
+    /// `--poses FILE`: its world is the file's frame.
+    Given { path: PathBuf, trajectory: Trajectory, skip_uncovered: bool },
+    /// The source's ground truth, re-expressed in the first camera's frame (the run's world),
+    /// or the identity where the source has none.
+    Source { origin: Option<DMat4>, warned: bool },
+}
+
+impl Poses {
+    fn new(file: Option<&Path>, config: &Config) -> Result<Poses> {
+        Ok(match file {
+            Some(path) => Poses::Given {
+                path: path.to_path_buf(),
+                trajectory: Trajectory::read(path)?,
+                skip_uncovered: config.poses.skip_uncovered,
+            },
+            None => Poses::Source { origin: None, warned: false },
+        })
+    }
+
+    /// The pose of `frame` and its `frames.csv` state, or `None` to skip the frame.
+    fn pose(&mut self, frame: &Frame) -> Result<Option<(DMat4, &'static str)>> {
+        match self {
+            Poses::Given { path, trajectory, skip_uncovered } => {
+                let t = frame.timestamp;
+                let pose = trajectory
+                    .at(t, MAX_POSE_GAP)
+                    .or_else(|| trajectory.nearest(t, MAX_POSE_DT).map(|(i, _)| trajectory.poses[i]));
+                match pose {
+                    Some(p) => Ok(Some((p, "given"))),
+                    None if *skip_uncovered => Ok(None),
+                    None => Err(Error::file(
+                        path.as_path(),
+                        format!(
+                            "does not cover frame {} (timestamp {t:.6}); --set poses.skip_uncovered=true skips such frames",
+                            frame.index
+                        ),
+                    )),
+                }
+            }
+            Poses::Source { origin, warned } => {
+                if let Some(gt) = frame.ground_truth {
+                    let o = *origin.get_or_insert(gt);
+                    return Ok(Some((o.inverse() * gt, "given")));
+                }
+                if !*warned {
+                    log::warn!("frame {}: no tracking and no ground truth: the camera is held at the first pose", frame.index);
+                    *warned = true;
+                }
+                Ok(Some((DMat4::IDENTITY, "given")))
+            }
+        }
+    }
+}
+
+/// The default virtual object (DESIGN.md, Interface): the synthetic room's own, on its table;
+/// otherwise a phong sphere of radius 0.05 m on the first camera's optical axis, 0.1 m in front
+/// of the median depth of the central 21x21 pixels and at most 1.0 m away (1.0 m without depth).
+pub fn default_object(input: &Input, frame: &Frame, t_wc: &DMat4) -> VirtualObject {
+    if *input == Input::Synthetic {
+        let (centre, radius) = crate::io::synthetic::Scene::room().default_object;
+        return VirtualObject { kind: ObjectKind::Sphere, centre, radius, material: Material::Phong };
+    }
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let mut depths: Vec<f32> = Vec::new();
+    for y in (h / 2 - 10)..=(h / 2 + 10) {
+        for x in (w / 2 - 10)..=(w / 2 + 10) {
+            if x >= 0 && y >= 0 && x < w && y < h {
+                let d = frame.depth[(y * w + x) as usize];
+                if d > 0.0 {
+                    depths.push(d);
+                }
+            }
+        }
+    }
+    let distance = if depths.is_empty() {
+        1.0
+    } else {
+        depths.sort_by(f32::total_cmp);
+        (depths[depths.len() / 2] as f64 - 0.1).clamp(0.0, 1.0)
+    };
+    let centre = t_wc.transform_point3(DVec3::new(0.0, 0.0, distance));
+    VirtualObject { kind: ObjectKind::Sphere, centre: centre.to_array(), radius: 0.05, material: Material::Phong }
+}
+
+/// Before the first processed frame: places the objects (the default one when none is given).
+fn place_objects(engine: &mut Engine, objects: &mut Vec<VirtualObject>, input: &Input, frame: &Frame, t_wc: &DMat4) -> Result<()> {
+    if engine.envbox().is_some() {
+        return Ok(());
+    }
+    if objects.is_empty() {
+        objects.push(default_object(input, frame, t_wc));
+    }
+    for (i, o) in objects.iter().enumerate() {
+        log::info!("{} at {:?}, radius {} m", o.name(i), o.centre, o.radius);
+    }
+    engine.set_objects(objects)
 }
 
 /// Runs every stage on the input and writes the outputs under `options.out`. Outputs written
@@ -118,6 +225,7 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
     let out = &options.out;
     create_dir(out)?;
     let config = &options.config;
+    let mut poses = Poses::new(options.poses.as_deref(), config)?;
     let ctx = Context::new(&ContextOptions::from_env())?;
     let mut source = open_source(&ctx, &options.input, config, options.intrinsics)?;
     if options.input == Input::Synthetic {
@@ -144,52 +252,101 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames {elapsed} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
+    let live = matches!(options.input, Input::OpenNi(_));
+    let mut objects = config.objects.clone();
+    let mut last = LastFrame::default();
     let result = (|| -> Result<()> {
         loop {
-            if options.frames.is_some_and(|m| counts.processed >= m) {
+            if options.frames.is_some_and(|m| counts.processed + counts.skipped >= m) {
                 return Ok(());
             }
             let t0 = recorder.now_us();
-            let Some(frame) = source.next_frame()? else {
-                return Ok(());
-            };
+            let Some(frame) = source.next_frame()? else { return Ok(()) };
             recorder.host_span("read frame", t0);
+            let Some((t_wc, state)) = poses.pose(&frame)? else {
+                counts.skipped += 1;
+                bar.inc(1);
+                continue;
+            };
+            place_objects(&mut engine, &mut objects, &options.input, &frame, &t_wc)?;
             let t1 = recorder.now_us();
-            let output = engine.process(&frame, config.output.depth_png)?;
+            let output = engine.process(&frame, &t_wc, config.output.depth_png)?;
             recorder.host_span("record + submit + wait", t1);
             recorder.frame(frame.index, &output.timings, t1)?;
+            let mean_coverage =
+                output.lights.iter().map(|l| l.coverage.overall).sum::<f64>() / output.lights.len().max(1) as f64;
+            recorder.frame_row(frame.index, frame.timestamp, state, mean_coverage)?;
             if let Some((raw, filtered)) = &output.readback.depth {
                 let t2 = recorder.now_us();
                 let path = depth_dir.join(format!("{:06}.png", frame.index));
-                crate::io::png::write_depth_side_by_side(
-                    &path,
-                    &[raw, filtered],
-                    width,
-                    height,
-                    config.output.depth_png_max,
-                )?;
+                crate::io::png::write_depth_side_by_side(&path, &[raw, filtered], width, height, config.output.depth_png_max)?;
                 recorder.host_span("write depth png", t2);
             }
+            if live && frame.index % 30 == 0 {
+                for (i, l) in output.lights.iter().enumerate() {
+                    if let Some(d) = l.coverage.look_here_next {
+                        eprintln!(
+                            "{}: coverage {:.0} %, look here next: direction ({:.2}, {:.2}, {:.2})",
+                            objects[i].name(i),
+                            100.0 * l.coverage.overall,
+                            d[0],
+                            d[1],
+                            d[2]
+                        );
+                    }
+                }
+            }
+            last = LastFrame { index: frame.index, lights: output.lights };
             counts.processed += 1;
             bar.inc(1);
         }
     })();
     bar.finish_and_clear();
-    recorder.finish(&source.describe(), &ctx.info, &counts)?;
+    // Whatever happened, write what the processed frames produced.
+    let names: Vec<String> = objects.iter().enumerate().map(|(i, o)| o.name(i)).collect();
+    let lights: Vec<&Light> = last.lights.iter().flat_map(|l| &l.lights).collect();
+    let coverage: BTreeMap<String, &Coverage> = names.iter().cloned().zip(last.lights.iter().map(|l| &l.coverage)).collect();
+    let written = recorder.finish(&source.describe(), &ctx.info, &counts, lights.len(), &coverage).and_then(|()| {
+        if counts.processed == 0 {
+            return Ok(());
+        }
+        write_json(
+            &out.join("lights.json"),
+            &serde_json::json!({"frame": last.index, "frame_of_reference": "world", "lights": lights}),
+        )?;
+        if let Some(envbox) = engine.envbox() {
+            for (i, b) in envbox.boxes.iter().enumerate() {
+                let contents = envbox.read(i)?;
+                let directions: Vec<glam::Vec3> = lights
+                    .iter()
+                    .filter(|l| l.object == b.name)
+                    .map(|l| (DVec3::from(l.position) - b.centre).normalize().as_vec3())
+                    .collect();
+                crate::io::png::write_envbox(
+                    &out.join("envbox").join(&b.name),
+                    &contents.texels,
+                    &contents.counts,
+                    envbox.config().face_size,
+                    &directions,
+                )?;
+            }
+        }
+        Ok(())
+    });
     let messages = ctx.validation_messages();
     result?;
+    written?;
     if !messages.is_empty() {
-        return Err(Error::Internal(format!(
-            "{} validation messages, the first: {}",
-            messages.len(),
-            messages[0]
-        )));
+        return Err(Error::Internal(format!("{} validation messages, the first: {}", messages.len(), messages[0])));
     }
-    Ok(RunSummary {
-        out: out.clone(),
-        frames: counts,
-        device: ctx.info.clone(),
-    })
+    Ok(RunSummary { out: out.clone(), frames: counts, device: ctx.info.clone(), lights: lights.len() })
+}
+
+/// The last processed frame's index and lights.
+#[derive(Default)]
+struct LastFrame {
+    index: usize,
+    lights: Vec<ObjectLights>,
 }
 
 /// Options of `arlight bench`.
@@ -233,12 +390,16 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     let mut engine = Engine::new(&ctx, &options.config, width, height)?;
     let mut per_stage: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let mut frame_ms = Vec::new();
+    let mut poses = Poses::new(None, &options.config)?;
+    let mut objects = options.config.objects.clone();
     let mut processed = 0;
     while processed < options.frames {
         let Some(frame) = source.next_frame()? else {
             break;
         };
-        let output = engine.process(&frame, false)?;
+        let Some((t_wc, _)) = poses.pose(&frame)? else { continue };
+        place_objects(&mut engine, &mut objects, &options.input, &frame, &t_wc)?;
+        let output = engine.process(&frame, &t_wc, false)?;
         if processed >= options.warmup {
             let stages = output.timings.per_stage();
             frame_ms.push(stages.iter().map(|(_, ms)| ms).sum());

@@ -2,4 +2,6 @@
 //! and records its dispatches into the frame under a profiler scope of its name.
 
 pub mod bilateral;
+pub mod envbox;
+pub mod lights;
 pub mod source;

@@ -1,0 +1,41 @@
+#version 460
+// Stage 6, `envbox`, pass 1 (paper §3.2): every valid world point outside the box is cast along
+// its segment to the box centre onto the face texel it crosses. Per texel, the point nearest the
+// centre wins (DESIGN.md, ours): a 64-bit atomicMin on (distance bits << 32 | pixel index),
+// which is deterministic whatever the order of the invocations (positive floats order like
+// their bits).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
+#extension GL_EXT_shader_atomic_int64 : require
+#include "envbox_params.glsl"
+#include "envbox.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
+layout(std430, set = 0, binding = 1) buffer Keys { uint64_t keys[]; };
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy;
+    if (px.x >= pc.width || px.y >= pc.height) {
+        return;
+    }
+    uint idx = px.y * pc.width + px.x;
+    float z = depth[idx];
+    if (z <= 0.0) {
+        return;
+    }
+    vec3 p_c = vec3((float(px.x) - pc.intrinsics.z) / pc.intrinsics.x * z,
+                    (float(px.y) - pc.intrinsics.w) / pc.intrinsics.y * z, z);
+    vec3 r = (pc.t_wc * vec4(p_c, 1.0)).xyz - pc.centre.xyz;
+    vec3 a = abs(r);
+    if (max(a.x, max(a.y, a.z)) <= pc.centre.w) {
+        return;  // inside the box: ignored
+    }
+    vec2 uv;
+    uint face = cube_face(r, uv);
+    uvec2 ij = cube_texel(uv, pc.face_size);
+    uint texel = (face * pc.face_size + ij.y) * pc.face_size + ij.x;
+    uint64_t key = (uint64_t(floatBitsToUint(length(r))) << 32) | uint64_t(idx);
+    atomicMin(keys[texel], key);
+}

@@ -1,0 +1,217 @@
+//! Stage 6, `envbox` (paper §3.2, eq. 2): an environment box around each virtual object, six
+//! square faces of texels holding a linear colour, a distance from the centre and an
+//! observation count. `glsl/envbox_scatter.comp` casts every world point onto the texel its
+//! segment to the centre crosses (the nearest point per texel wins); `glsl/envbox_update.comp`
+//! applies eq. 2.
+
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+use glam::{DMat4, DVec3, Vec3};
+
+use crate::config::{EnvboxConfig, VirtualObject};
+use crate::error::{Error, Result};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::io::Intrinsics;
+use crate::spirv;
+
+/// Face names in Vulkan's cube-map order.
+pub const FACES: [&str; 6] = ["+x", "-x", "+y", "-y", "+z", "-z"];
+
+/// The face of direction `r` (world axes) and its (u, v) in [0, 1] (DESIGN.md, environment box
+/// addressing: the Vulkan cube-map table; on a tie x wins over y, and y over z).
+pub fn cube_face(r: Vec3) -> (usize, [f32; 2]) {
+    let a = r.abs();
+    let (face, ma, sc, tc) = if a.x >= a.y && a.x >= a.z {
+        if r.x >= 0.0 {
+            (0, a.x, -r.z, -r.y)
+        } else {
+            (1, a.x, r.z, -r.y)
+        }
+    } else if a.y >= a.z {
+        if r.y >= 0.0 {
+            (2, a.y, r.x, r.z)
+        } else {
+            (3, a.y, r.x, -r.z)
+        }
+    } else if r.z >= 0.0 {
+        (4, a.z, r.x, -r.y)
+    } else {
+        (5, a.z, -r.x, -r.y)
+    };
+    (face, [(sc / ma + 1.0) * 0.5, (tc / ma + 1.0) * 0.5])
+}
+
+/// Texel (i, j) of (u, v) on an `n` x `n` face.
+pub fn cube_texel(uv: [f32; 2], n: u32) -> (u32, u32) {
+    let t = |x: f32| ((x * n as f32).floor().max(0.0) as u32).min(n - 1);
+    (t(uv[0]), t(uv[1]))
+}
+
+/// The unit direction (world axes) through the point (u, v) in [0, 1] of `face`.
+pub fn face_direction(face: usize, uv: [f64; 2]) -> DVec3 {
+    let (s, t) = (uv[0] * 2.0 - 1.0, uv[1] * 2.0 - 1.0);
+    let r = match face {
+        0 => DVec3::new(1.0, -t, -s),
+        1 => DVec3::new(-1.0, -t, s),
+        2 => DVec3::new(s, 1.0, t),
+        3 => DVec3::new(s, -1.0, -t),
+        4 => DVec3::new(s, -t, 1.0),
+        _ => DVec3::new(-s, -t, -1.0),
+    };
+    r.normalize()
+}
+
+/// Twin of `EnvboxPush` in `glsl/common/envbox_params.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct EnvboxPush {
+    pub t_wc: [f32; 16],
+    pub intrinsics: [f32; 4],
+    pub centre: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub face_size: u32,
+    pub alpha: f32,
+    pub beta: f32,
+}
+
+impl EnvboxPush {
+    /// The push constants of a frame seen from `t_wc` for the box at `centre` (half `half`).
+    pub fn new(cfg: &EnvboxConfig, t_wc: &DMat4, k: &Intrinsics, centre: DVec3, half: f64, size: (u32, u32)) -> Self {
+        EnvboxPush {
+            t_wc: t_wc.as_mat4().to_cols_array(),
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            centre: [centre.x as f32, centre.y as f32, centre.z as f32, half as f32],
+            width: size.0,
+            height: size.1,
+            face_size: cfg.face_size,
+            alpha: cfg.alpha,
+            beta: cfg.beta,
+        }
+    }
+}
+
+/// The persistent box of one object: per texel, colour + distance, observation count, and this
+/// frame's nearest-point key.
+pub struct ObjectBox {
+    /// The object's name (`sphere0`).
+    pub name: String,
+    /// Box centre in the world frame, metres.
+    pub centre: DVec3,
+    /// Half-extent of the box (the object's bounding radius), metres.
+    pub half: f64,
+    keys: Buffer<u64>,
+    /// rgb: linear colour; a: distance from the centre (m). Face-major, then row, then column.
+    pub texels: Buffer<[f32; 4]>,
+    /// How often each texel was observed.
+    pub counts: Buffer<u32>,
+}
+
+/// What the host reads back of a box for its outputs.
+pub struct BoxContents {
+    pub texels: Vec<[f32; 4]>,
+    pub counts: Vec<u32>,
+}
+
+/// The envbox stage: its kernels and every object's box.
+pub struct Envbox {
+    ctx: Arc<Context>,
+    cfg: EnvboxConfig,
+    scatter: Kernel,
+    update: Kernel,
+    /// One box per object, in the objects' order.
+    pub boxes: Vec<ObjectBox>,
+}
+
+impl Envbox {
+    /// Creates a box per object, cleared (never observed).
+    pub fn new(ctx: &Arc<Context>, cfg: &EnvboxConfig, objects: &[VirtualObject]) -> Result<Self> {
+        if !ctx.info.shader_int64_atomics {
+            return Err(Error::NoDevice(format!(
+                "{}: the environment box needs 64-bit buffer atomics (shaderBufferInt64Atomics)",
+                ctx.info.name
+            )));
+        }
+        let texels = 6 * (cfg.face_size as usize).pow(2);
+        let largest = (texels * 16) as u64;
+        if largest > ctx.info.max_storage_buffer_range {
+            return Err(Error::input(format!(
+                "envbox.face_size = {}: a box's colour binding would be {largest} bytes, over the device's maxStorageBufferRange of {}",
+                cfg.face_size, ctx.info.max_storage_buffer_range
+            )));
+        }
+        let scatter = Kernel::new(
+            ctx,
+            "envbox_scatter",
+            spirv!("envbox_scatter"),
+            &[Binding::Buffer, Binding::Buffer],
+            std::mem::size_of::<EnvboxPush>(),
+            &[],
+        )?;
+        let update = Kernel::new(
+            ctx,
+            "envbox_update",
+            spirv!("envbox_update"),
+            &[Binding::Buffer; 4],
+            std::mem::size_of::<EnvboxPush>(),
+            &[],
+        )?;
+        let mut boxes = Vec::new();
+        for (i, o) in objects.iter().enumerate() {
+            let name = o.name(i);
+            boxes.push(ObjectBox {
+                centre: DVec3::from(o.centre),
+                half: o.radius,
+                keys: Buffer::new(ctx, &format!("envbox.{name}.keys"), texels, Memory::Device)?,
+                texels: Buffer::new(ctx, &format!("envbox.{name}.texels"), texels, Memory::Device)?,
+                counts: Buffer::new(ctx, &format!("envbox.{name}.counts"), texels, Memory::Device)?,
+                name,
+            });
+        }
+        let envbox = Envbox { ctx: ctx.clone(), cfg: cfg.clone(), scatter, update, boxes };
+        ctx.submit(None, |rec| {
+            for b in &envbox.boxes {
+                rec.fill(&b.keys, u32::MAX);
+                rec.fill(&b.texels, 0);
+                rec.fill(&b.counts, 0);
+            }
+            Ok(())
+        })?;
+        Ok(envbox)
+    }
+
+    /// The stage's config.
+    pub fn config(&self) -> &EnvboxConfig {
+        &self.cfg
+    }
+
+    /// Records the update of every box by a frame: `depth` (m) and `colour` (RGBA8 sRGB) seen
+    /// from `t_wc` with intrinsics `k`.
+    pub fn record(&self, rec: &mut Recorder, depth: &Buffer<f32>, colour: &Buffer<u32>, t_wc: &DMat4, k: &Intrinsics, size: (u32, u32)) {
+        let texels = 6 * self.cfg.face_size * self.cfg.face_size;
+        let groups_1d = groups(texels, 64);
+        let (gx, gy) = (groups_1d.min(65535), groups_1d.div_ceil(65535));
+        rec.scope("envbox", |rec| {
+            for b in &self.boxes {
+                let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
+                rec.dispatch(&self.scatter, &[depth, &b.keys], &push, [groups(size.0, 8), groups(size.1, 8), 1]);
+                rec.dispatch(&self.update, &[colour, &b.keys, &b.texels, &b.counts], &push, [gx, gy, 1]);
+            }
+        });
+    }
+
+    /// Reads back box `index` (for its PNGs; a whole-box readback, not for every frame).
+    pub fn read(&self, index: usize) -> Result<BoxContents> {
+        let b = &self.boxes[index];
+        let n = b.texels.len();
+        let texels = Buffer::<[f32; 4]>::new(&self.ctx, "envbox.read.texels", n, Memory::Readback)?;
+        let counts = Buffer::<u32>::new(&self.ctx, "envbox.read.counts", n, Memory::Readback)?;
+        self.ctx.submit(None, |rec| {
+            rec.copy(&b.texels, &texels);
+            rec.copy(&b.counts, &counts);
+            Ok(())
+        })?;
+        Ok(BoxContents { texels: texels.read()?.to_vec(), counts: counts.read()?.to_vec() })
+    }
+}
