@@ -1,3 +1,5 @@
 //! Plain-Rust references of every kernel, with the same names as `stages/`, used by tests.
 
 pub mod bilateral;
+pub mod envbox;
+pub mod lights;

@@ -131,6 +131,11 @@ impl Lights {
         });
     }
 
+    /// The cell sums of object `index` from the last submit that recorded this stage.
+    pub fn cells(&self, index: usize) -> Result<&[CellSums]> {
+        self.cells[index].1.read()
+    }
+
     /// After the frame's submit: turns the cell sums into lights and coverage, per object.
     pub fn update(&mut self, frame: usize, envbox: &Envbox) -> Result<Vec<ObjectLights>> {
         let mut out = Vec::new();

@@ -1,0 +1,229 @@
+//! The environment box and the light cells: GPU against the CPU references, determinism,
+//! addressing against the cube-map geometry, and the synthetic room's lights against its
+//! known emitters.
+
+mod common;
+
+use arlight::config::{EnvboxConfig, LightsConfig, Material, ObjectKind, SyntheticConfig, VirtualObject};
+use arlight::cpu::envbox::BoxState;
+use arlight::io::synthetic::SyntheticSource;
+use arlight::io::FrameSource;
+use arlight::stages::envbox::{cube_face, cube_texel, face_direction, Envbox};
+use arlight::stages::lights::{CellSums, Lights};
+use arlight::stages::source::Source;
+use glam::Vec3;
+
+const N: u32 = 40;
+
+fn small_object() -> VirtualObject {
+    let (centre, radius) = arlight::io::synthetic::Scene::room().default_object;
+    VirtualObject { kind: ObjectKind::Sphere, centre, radius, material: Material::Phong }
+}
+
+struct Small {
+    gpu: BoxState,
+    gpu_cells: Vec<CellSums>,
+    cpu: BoxState,
+}
+
+/// Runs 8 frames of a small synthetic room (96 x 72, the whole camera path) into a 6 x 40 x 40
+/// box on the GPU and in the CPU reference, then the light cells on the GPU.
+fn run_small() -> Small {
+    let ctx = common::context();
+    let cfg = EnvboxConfig { face_size: N, ..Default::default() };
+    let syn = SyntheticConfig { frames: 8, width: 96, height: 72, ..Default::default() };
+    let mut frames = SyntheticSource::new(&ctx, &syn, None).unwrap();
+    let object = small_object();
+    let envbox = Envbox::new(&ctx, &cfg, std::slice::from_ref(&object)).unwrap();
+    let lights = Lights::new(&ctx, &LightsConfig::default(), &envbox).unwrap();
+    let mut source = Source::new(&ctx, 96, 72).unwrap();
+    let mut cpu = BoxState::new(N);
+    let centre = Vec3::from(object.centre.map(|x| x as f32));
+    while let Some(f) = frames.next_frame().unwrap() {
+        let pose = f.ground_truth.unwrap();
+        source.stage(&f).unwrap();
+        ctx.submit(None, |rec| {
+            source.record(rec);
+            envbox.record(rec, &source.depth, &source.colour, &pose, &f.intrinsics, (96, 72));
+            Ok(())
+        })
+        .unwrap();
+        arlight::cpu::envbox::update(&mut cpu, &f.depth, &f.colour, (96, 72), &f.intrinsics, &pose, centre, object.radius as f32, &cfg);
+    }
+    ctx.submit(None, |rec| {
+        lights.record(rec, &envbox);
+        Ok(())
+    })
+    .unwrap();
+    let got = envbox.read(0).unwrap();
+    let gpu_cells = lights.cells(0).unwrap().to_vec();
+    common::assert_no_validation_messages(&ctx);
+    Small { gpu: BoxState { texels: got.texels, counts: got.counts }, gpu_cells, cpu }
+}
+
+#[test]
+fn gpu_box_matches_cpu_reference_and_is_deterministic() {
+    let a = run_small();
+    let observed = a.cpu.counts.iter().filter(|&&c| c > 0).count();
+    assert!(observed > 500, "the test must observe a good part of the box: {observed} texels");
+    assert_eq!(a.gpu.counts, a.cpu.counts, "observation counts, texel for texel");
+    let (mut max_d, mut max_c) = (0.0f32, 0.0f32);
+    for (g, c) in a.gpu.texels.iter().zip(&a.cpu.texels) {
+        max_d = max_d.max((g[3] - c[3]).abs());
+        for k in 0..3 {
+            max_c = max_c.max((g[k] - c[k]).abs());
+        }
+    }
+    println!("{observed} texels observed; max |distance| difference {max_d:e} m, max colour difference {max_c:e}");
+    // The same points win (same distances, to float rounding of the pose transform); the
+    // colours differ by pow()'s rounding only.
+    assert!(max_d < 1e-5, "distance differs by {max_d} m");
+    assert!(max_c < 1e-5, "colour differs by {max_c}");
+    let b = run_small();
+    assert!(a.gpu == b.gpu, "two runs give the same box, bit for bit");
+    assert_eq!(a.gpu_cells, b.gpu_cells);
+}
+
+#[test]
+fn gpu_cells_match_cpu_reference() {
+    let a = run_small();
+    let cpu = arlight::cpu::lights::cells(&a.gpu.texels, &a.gpu.counts, N, &LightsConfig::default());
+    assert_eq!(cpu.len(), a.gpu_cells.len());
+    let mut candidates = 0;
+    for (g, c) in a.gpu_cells.iter().zip(&cpu) {
+        assert_eq!((g.observed, g.candidates), (c.observed, c.candidates));
+        candidates += c.candidates;
+        let close = |x: f32, y: f32| (x - y).abs() <= 1e-4 * (1.0 + y.abs());
+        assert!(close(g.distance, c.distance), "{} vs {}", g.distance, c.distance);
+        for k in 0..3 {
+            assert!(close(g.direction[k], c.direction[k]) && close(g.colour[k], c.colour[k]));
+        }
+    }
+    assert!(candidates > 0, "the room's emitters give candidates");
+}
+
+#[test]
+fn addressing_follows_the_cube_map_table() {
+    // The Vulkan spec's face table: +x: sc = -rz, tc = -ry; -y: sc = rx, tc = -rz; -z: sc = -rx.
+    let (f, uv) = cube_face(Vec3::new(1.0, -0.5, 0.25));
+    assert_eq!(f, 0);
+    assert_eq!(uv, [0.375, 0.75]);
+    let (f, uv) = cube_face(Vec3::new(0.5, -2.0, 1.0));
+    assert_eq!(f, 3);
+    assert_eq!(uv, [0.625, 0.25]);
+    let (f, uv) = cube_face(Vec3::new(0.5, 0.0, -1.0));
+    assert_eq!(f, 5);
+    assert_eq!(uv, [0.25, 0.5]);
+    // Ties: x wins over y, y over z.
+    assert_eq!(cube_face(Vec3::new(1.0, 1.0, 1.0)).0, 0);
+    assert_eq!(cube_face(Vec3::new(0.0, -1.0, 1.0)).0, 3);
+    // The texel of u = 1 is the last one; face_direction inverts cube_face.
+    assert_eq!(cube_texel([1.0, 0.0], 640), (639, 0));
+    for face in 0..6 {
+        for uv in [[0.1, 0.2], [0.5, 0.5], [0.9, 0.7]] {
+            let d = face_direction(face, uv).as_vec3();
+            let (f2, uv2) = cube_face(d);
+            assert_eq!(f2, face);
+            assert!((uv2[0] as f64 - uv[0]).abs() < 1e-6 && (uv2[1] as f64 - uv[1]).abs() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn synthetic_room_lights_are_its_emitters() {
+    // The whole run, with the room's ground-truth poses: every emitter has a light within
+    // 15 cm of its surface, every light is within 15 cm of an emitter, and neither distractor
+    // (the white paper, rejected by distance only; the red box, by saturation only) yields one.
+    let out = common::temp_dir("synthetic-lights");
+    let (code, _, err) = common::arlight(&["run", "--headless", "--out", out.to_str().unwrap(), "--set", "output.depth_png=false"]);
+    assert_eq!(code, 0, "{err}");
+    let scene: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
+    let lights: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    assert_eq!(lights["frame_of_reference"], "world");
+    let lights: Vec<[f64; 3]> = lights["lights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| [0, 1, 2].map(|k| l["position"][k].as_f64().unwrap()))
+        .collect();
+    let boxes = |key: &str| -> Vec<(String, [f64; 3], [f64; 3])> {
+        scene[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| {
+                let v = |k: &str| [0, 1, 2].map(|i| b[k][i].as_f64().unwrap());
+                (b["name"].as_str().unwrap().to_string(), v("centre"), v("half_extent"))
+            })
+            .collect()
+    };
+    // Distance from p to a box's surface region (0 inside the box).
+    let dist = |p: &[f64; 3], b: &(String, [f64; 3], [f64; 3])| -> f64 {
+        (0..3).map(|i| ((p[i] - b.1[i]).abs() - b.2[i]).max(0.0).powi(2)).sum::<f64>().sqrt()
+    };
+    let emitters = boxes("emitters");
+    let mut errors = Vec::new();
+    for l in &lights {
+        let e = emitters.iter().map(|e| dist(l, e)).fold(f64::INFINITY, f64::min);
+        assert!(e < 0.15, "light at {l:?} is {e} m from every emitter");
+        errors.push(e);
+    }
+    for e in &emitters {
+        let n = lights.iter().filter(|l| dist(l, e) < 0.15).count();
+        assert!(n > 0, "emitter {} yields no light", e.0);
+        println!("{}: {n} lights", e.0);
+    }
+    for d in boxes("distractors") {
+        assert!(lights.iter().all(|l| dist(l, &d) > 0.15), "distractor {} yields a light", d.0);
+    }
+    errors.sort_by(f64::total_cmp);
+    println!("{} lights; median distance to the nearest emitter {:.4} m", lights.len(), errors[errors.len() / 2]);
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["lights"].as_u64().unwrap() as usize, lights.len());
+    let cov = report["coverage"]["sphere0"]["overall"].as_f64().unwrap();
+    assert!(cov > 0.0 && cov <= 1.0);
+    for f in ["+x_colour.png", "-y_distance.png", "+z_coverage.png", "preview.png"] {
+        assert!(out.join("envbox/sphere0").join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn bad_poses_and_empty_boxes() {
+    let out = common::temp_dir("poses");
+    let o = out.to_str().unwrap();
+    // A pose file that covers only the first frames of the path.
+    let poses = out.join("poses.txt");
+    let gt: String = arlight::io::synthetic::ground_truth(120)
+        .iter()
+        .take(3)
+        .map(|(t, p)| arlight::io::trajectory::format_line(*t, p) + "\n")
+        .collect();
+    std::fs::write(&poses, gt).unwrap();
+    let p = poses.to_str().unwrap();
+    let (code, _, err) = common::arlight(&["run", "--headless", "--frames", "5", "--out", o, "--poses", p]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("poses.txt") && err.contains("frame 3"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    // The frames processed before the error are reported.
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["frames"]["processed"], 3);
+    let (code, _, err) = common::arlight(&[
+        "run", "--headless", "--frames", "5", "--out", o, "--poses", p, "--set", "poses.skip_uncovered=true",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!((report["frames"]["processed"].as_u64(), report["frames"]["skipped"].as_u64()), (Some(3), Some(2)));
+    // An object whose box lies 40 m behind all the data: every point lies in its +z direction
+    // (|x|, |y| <= 2.6 m against z >= 38.5 m), so only the +z face is observed.
+    let (code, _, err) = common::arlight(&["run", "--headless", "--frames", "3", "--out", o, "--object", "sphere@0,0,-40:0.1"]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let faces = &report["coverage"]["sphere0"]["faces"];
+    assert!(faces["+z"].as_f64().unwrap() > 0.0);
+    for f in ["+x", "-x", "+y", "-y", "-z"] {
+        assert_eq!(faces[f].as_f64(), Some(0.0), "face {f}");
+    }
+    let (code, _, err) = common::arlight(&["run", "--headless", "--out", o, "--object", "torus@0,0,1"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("torus"), "{err}");
+}
