@@ -39,6 +39,10 @@ void main() {
             }
             s.observed += 1u;
             vec4 texel = texels[t];
+            // Most texels are far from over-exposed: reject them before the sRGB conversion.
+            if (max(texel.r, max(texel.g, texel.b)) < pc.reject_linear) {
+                continue;
+            }
             vec3 srgb = linear_to_srgb(texel.rgb);
             float v = max(srgb.r, max(srgb.g, srgb.b));
             float saturation = v > 0.0 ? (v - min(srgb.r, min(srgb.g, srgb.b))) / v : 0.0;

@@ -5,6 +5,8 @@ layout(push_constant, std430) uniform LightsPush {
     float min_value;        // HSV value of a candidate, >= (sRGB)
     float max_saturation;   // HSV saturation of a candidate, <=
     float min_distance;     // distance of a candidate from the centre, >= (m)
+    float reject_linear;    // a texel whose brightest linear channel is below this cannot reach
+                            // min_value in sRGB (set a little below the exact bound)
 } pc;
 
 // One cell's sums, read by the host. Twin of `stages::lights::CellSums`.

@@ -9,6 +9,8 @@
 //! - **Mirroring.** Images are delivered un-mirrored: a stream that mirrors and cannot be told
 //!   not to is flipped horizontally here. Quirk (measured on `kinect_window.oni`): a file's
 //!   streams read mirroring on and refuse to turn it off, so both are flipped.
+//! - **Recordings** play at speed -1 (manual: no frame is dropped) with repeat on, and are read
+//!   up to the frame counts they announce; see [`Capture`] for why repeat is on.
 //! - **Pairing** is TUM's `associate.py`: one-to-one, greedy on the smallest |dt|, |dt| < 20 ms.
 //!   A recording is scanned once for its timestamps and paired up front; if fewer than half the
 //!   frames pair, its streams are taken to be offset by a constant, which is estimated (the
@@ -25,7 +27,11 @@ use std::path::{Path, PathBuf};
 
 use super::{Frame, FrameSource, Intrinsics, PairingStats};
 use crate::error::{Error, Result};
-use crate::openni::{wait_for_any, Device, PixelFormat, SensorType, Stream, VideoFrame, VideoMode};
+use crate::openni::convert::{
+    check_colour_format, check_depth_format, colour_to_rgb, depth_to_metres, COLOUR_FORMATS,
+    DEPTH_FORMATS,
+};
+use crate::openni::{wait_for_any, Device, SensorType, Stream, VideoFrame, VideoMode};
 
 /// The largest depth-colour timestamp difference of a pair, in seconds (TUM's associate.py).
 pub const MAX_PAIR_DT: f64 = 0.020;
@@ -33,9 +39,9 @@ pub const MAX_PAIR_DT: f64 = 0.020;
 /// The grey of a frame without colour (sRGB 8-bit).
 const MID_GREY: u8 = 128;
 
-/// How long to wait for a frame before a file is taken to have ended, in milliseconds.
-/// At playback speed -1 the next frame is decoded as soon as the last one was read, so any
-/// wait this long means there is none.
+/// How long to wait for a recording's next frame before it is taken to have stopped, in
+/// milliseconds. At playback speed -1 the next frame is decoded as soon as the last one was
+/// read, so any wait this long means it will not come.
 const FILE_WAIT_MS: i32 = 2000;
 
 /// How long a live sensor may go without a frame before it is an error, in milliseconds.
@@ -56,14 +62,20 @@ pub struct OniSource {
     mode: Mode,
 }
 
+/// A paired frame before it becomes a [`Frame`]: depth timestamp in microseconds, depth in
+/// metres, RGB8 colour.
+type RawPair = (u64, Vec<f32>, Vec<u8>);
+
 enum Mode {
-    File(FilePlayback),
-    Live(LiveCapture),
+    File(Box<FilePlayback>),
+    Live(Box<LiveCapture>),
 }
 
 impl OniSource {
-    /// Opens an `.oni` recording at playback speed -1 (manual) with repeat off, so that every
-    /// frame of each stream arrives, and pairs its streams by timestamp. `intrinsics` is the
+    /// Opens an `.oni` recording at playback speed -1 (manual), so that every frame of each
+    /// stream arrives, reads it once for its timestamps and pairs its streams (the frames are
+    /// then read a second time, as [`FrameSource::next_frame`] asks for them).
+    /// One reader per path at a time in a process. `intrinsics` is the
     /// user's `--intrinsics`; without it the colour stream's field of view is used where the
     /// recording reports one, else the Kinect v1 default, with a warning either way.
     ///
@@ -76,6 +88,7 @@ impl OniSource {
         if path.is_dir() {
             return Err(Error::file(path, "is a folder, expected an .oni recording"));
         }
+        let lease = FileLease::take(path)?;
         let scan = scan_file(path)?;
         let (plan, mut pairing) = plan_pairs(&scan.depth_us, scan.colour_us.as_deref());
         pairing.depth = scan.depth_us.len();
@@ -124,7 +137,9 @@ impl OniSource {
             pairing,
             len: Some(plan.len()),
             next_index: 0,
-            mode: Mode::File(FilePlayback::new(path, capture, scan, plan)),
+            mode: Mode::File(Box::new(FilePlayback::new(
+                path, capture, lease, scan, plan,
+            ))),
         })
     }
 
@@ -159,12 +174,12 @@ impl OniSource {
             pairing: PairingStats::default(),
             len: None,
             next_index: 0,
-            mode: Mode::Live(LiveCapture {
+            mode: Mode::Live(Box::new(LiveCapture {
                 capture,
                 depth_q: VecDeque::new(),
                 colour_q: VecDeque::new(),
                 colour,
-            }),
+            })),
         })
     }
 }
@@ -213,21 +228,50 @@ impl FrameSource for OniSource {
 }
 
 /// A device with its depth stream and, where it has one, its colour stream, started.
+///
+/// Quirk (measured with OpenNI2 2.2.0.33's libOniFile, 100-300 open-read-close cycles of
+/// `kinect_window.oni` in one process): the file player's thread walks its stream list without
+/// a lock whenever it is not waiting for a read. With repeat off it spins like that from the end
+/// of the file on, and destroying the streams then crashed the process (SIGSEGV in
+/// libOniFile) within 100 cycles. With repeat on, at speed -1 the player always waits inside a
+/// locked loop for the next read once it has delivered a frame, so a recording is played with
+/// repeat on, read up to its announced frame count, and closed only after the player has
+/// delivered its next frame and settled ([`FILE_SETTLE`]): no crash in 940 cycles.
 struct Capture {
     depth: Stream,
     colour: Option<Stream>,
     device: Device,
     depth_mode: VideoMode,
-    colour_mode: Option<VideoMode>,
     flip_depth: bool,
     flip_colour: bool,
     /// Whether depth is registered to colour (assumed for a recording, which cannot say).
     registered: bool,
+    /// A recording's player, which must settle before its streams are destroyed.
+    file: bool,
 }
 
-const DEPTH_FORMATS: [PixelFormat; 2] = [PixelFormat::Depth1Mm, PixelFormat::Depth100Um];
-const COLOUR_FORMATS: [PixelFormat; 5] =
-    [PixelFormat::Rgb888, PixelFormat::Yuyv, PixelFormat::Yuv422, PixelFormat::Jpeg, PixelFormat::Gray8];
+/// How long a recording's player is given, after delivering its next frame, to block in its
+/// wait for the next read before the streams are destroyed (see [`Capture`]).
+const FILE_SETTLE: std::time::Duration = std::time::Duration::from_millis(10);
+
+/// How long to wait for a recording's player to deliver its next frame before closing, in
+/// milliseconds (it takes well under 1 ms at speed -1).
+const FILE_CLOSE_WAIT_MS: i32 = 500;
+
+impl Drop for Capture {
+    fn drop(&mut self) {
+        if self.file {
+            let streams: Vec<&Stream> = self
+                .streams(true, true)
+                .into_iter()
+                .map(|(s, _)| s)
+                .collect();
+            let _ = wait_for_any(&streams, FILE_CLOSE_WAIT_MS);
+            std::thread::sleep(FILE_SETTLE);
+        }
+        // The fields drop next: both streams (stopped and destroyed), then the device.
+    }
+}
 
 impl Capture {
     /// Creates and starts the streams. `live` selects 640x480@30 (or the nearest) modes and
@@ -237,29 +281,52 @@ impl Capture {
     /// frame of `kinect_window.oni` at playback speed -1.
     fn open(device: Device, live: bool) -> Result<Capture> {
         if !device.has_sensor(SensorType::Depth) {
-            return Err(Error::input(format!("OpenNI2 device '{}' has no depth stream", device.info().uri)));
+            return Err(Error::input(format!(
+                "OpenNI2 device '{}' has no depth stream",
+                device.info().uri
+            )));
         }
         let mut depth = device.create_stream(SensorType::Depth)?;
-        let depth_mode =
-            if live { depth.select_mode(640, 480, 30, &DEPTH_FORMATS)? } else { depth.video_mode()? };
+        let depth_mode = if live {
+            depth.select_mode(640, 480, 30, &DEPTH_FORMATS)?
+        } else {
+            depth.video_mode()?
+        };
         check_depth_format(depth_mode.format)?;
         let flip_depth = unmirror(&mut depth, !live);
         depth.start()?;
 
-        let (colour, colour_mode, flip_colour) = if device.has_sensor(SensorType::Colour) {
+        let (colour, flip_colour) = if device.has_sensor(SensorType::Colour) {
             let mut colour = device.create_stream(SensorType::Colour)?;
             let mode = if live {
-                colour.select_mode(depth_mode.width, depth_mode.height, depth_mode.fps, &COLOUR_FORMATS)?
+                colour.select_mode(
+                    depth_mode.width,
+                    depth_mode.height,
+                    depth_mode.fps,
+                    &COLOUR_FORMATS,
+                )?
             } else {
                 colour.video_mode()?
             };
             check_colour_format(mode.format)?;
             let flip = unmirror(&mut colour, !live);
             colour.start()?;
-            (Some(colour), Some(mode), flip)
+            if (mode.width, mode.height) != (depth_mode.width, depth_mode.height) {
+                log::info!(
+                    "OpenNI2 colour is {}x{}, depth {}x{}: colour is resampled to the depth image",
+                    mode.width,
+                    mode.height,
+                    depth_mode.width,
+                    depth_mode.height
+                );
+            }
+            (Some(colour), flip)
         } else {
-            log::warn!("OpenNI2 device '{}' has no colour stream: frames are mid-grey", device.info().uri);
-            (None, None, false)
+            log::warn!(
+                "OpenNI2 device '{}' has no colour stream: frames are mid-grey",
+                device.info().uri
+            );
+            (None, false)
         };
 
         let registered = if colour.is_none() {
@@ -277,7 +344,10 @@ impl Capture {
                     }
                 }
             } else {
-                log::warn!("OpenNI2 device '{}' cannot register depth to colour", device.info().uri);
+                log::warn!(
+                    "OpenNI2 device '{}' cannot register depth to colour",
+                    device.info().uri
+                );
                 false
             }
         } else {
@@ -285,7 +355,16 @@ impl Capture {
             // the recorded depth is registered to colour.
             device.registration().unwrap_or(true)
         };
-        Ok(Capture { depth, colour, device, depth_mode, colour_mode, flip_depth, flip_colour, registered })
+        Ok(Capture {
+            depth,
+            colour,
+            device,
+            depth_mode,
+            flip_depth,
+            flip_colour,
+            registered,
+            file: !live,
+        })
     }
 
     /// The streams still to read, as `wait_for_any` takes them, with their sensor.
@@ -303,11 +382,21 @@ impl Capture {
     }
 
     fn depth_metres(&self, frame: &VideoFrame<'_>) -> Result<Vec<f32>> {
-        depth_to_metres(frame, self.depth_mode.width, self.depth_mode.height, self.flip_depth)
+        depth_to_metres(
+            frame,
+            self.depth_mode.width,
+            self.depth_mode.height,
+            self.flip_depth,
+        )
     }
 
     fn colour_rgb(&self, frame: &VideoFrame<'_>) -> Result<Vec<u8>> {
-        colour_to_rgb(frame, self.depth_mode.width, self.depth_mode.height, self.flip_colour)
+        colour_to_rgb(
+            frame,
+            self.depth_mode.width,
+            self.depth_mode.height,
+            self.flip_colour,
+        )
     }
 }
 
@@ -334,32 +423,6 @@ fn unmirror(stream: &mut Stream, assume: bool) -> bool {
     }
 }
 
-fn check_depth_format(format: PixelFormat) -> Result<()> {
-    match format {
-        PixelFormat::Depth1Mm | PixelFormat::Depth100Um => Ok(()),
-        PixelFormat::Shift9_2 | PixelFormat::Shift9_3 => Err(Error::input(format!(
-            "OpenNI2 depth arrives as {} (raw disparity), which arlight cannot convert to metres; \
-             expected DEPTH_1_MM or DEPTH_100_UM",
-            format.name()
-        ))),
-        other => Err(Error::input(format!(
-            "OpenNI2 depth arrives as {}; expected DEPTH_1_MM or DEPTH_100_UM",
-            other.name()
-        ))),
-    }
-}
-
-fn check_colour_format(format: PixelFormat) -> Result<()> {
-    if COLOUR_FORMATS.contains(&format) {
-        Ok(())
-    } else {
-        Err(Error::input(format!(
-            "OpenNI2 colour arrives as {}; expected RGB888, YUYV, YUV422, JPEG or GRAY8",
-            format.name()
-        )))
-    }
-}
-
 /// The pinhole intrinsics of a `width` x `height` image with these fields of view (radians):
 /// fx = w / 2 / tan(hfov / 2), fy likewise, principal point at the image centre.
 fn intrinsics_from_fov(width: u32, height: u32, hfov: f32, vfov: f32) -> Intrinsics {
@@ -379,7 +442,12 @@ fn kinect_default(width: u32, height: u32) -> Intrinsics {
         return k;
     }
     let (sx, sy) = (width as f64 / 640.0, height as f64 / 480.0);
-    Intrinsics { fx: k.fx * sx, fy: k.fy * sy, cx: (k.cx + 0.5) * sx - 0.5, cy: (k.cy + 0.5) * sy - 0.5 }
+    Intrinsics {
+        fx: k.fx * sx,
+        fy: k.fy * sy,
+        cx: (k.cx + 0.5) * sx - 0.5,
+        cy: (k.cy + 0.5) * sy - 0.5,
+    }
 }
 
 /// DESIGN.md intrinsics rules 4-5 for a live sensor.
@@ -409,129 +477,6 @@ fn live_intrinsics(capture: &Capture, width: u32, height: u32) -> Intrinsics {
     }
 }
 
-/// Checks that a frame holds `width` x `height` pixels of `bpp` bytes, and returns its stride.
-fn frame_layout(frame: &VideoFrame<'_>, width: u32, height: u32, bpp: usize, what: &str) -> Result<usize> {
-    if frame.width() != width || frame.height() != height {
-        return Err(Error::input(format!(
-            "OpenNI2 {what} frame is {}x{}, expected {width}x{height}",
-            frame.width(),
-            frame.height()
-        )));
-    }
-    let row = width as usize * bpp;
-    let stride = if frame.stride() == 0 { row } else { frame.stride() };
-    let needed = if height == 0 { 0 } else { stride * (height as usize - 1) + row };
-    if stride < row || frame.data().len() < needed {
-        return Err(Error::input(format!(
-            "OpenNI2 {what} frame holds {} bytes (stride {stride}), too few for {width}x{height}",
-            frame.data().len()
-        )));
-    }
-    Ok(stride)
-}
-
-/// Depth in metres, row-major, flipped horizontally when `flip` (0 = missing).
-fn depth_to_metres(frame: &VideoFrame<'_>, width: u32, height: u32, flip: bool) -> Result<Vec<f32>> {
-    let scale = match frame.format() {
-        PixelFormat::Depth1Mm => 0.001f32,
-        PixelFormat::Depth100Um => 0.0001f32,
-        other => return check_depth_format(other).map(|()| Vec::new()),
-    };
-    let stride = frame_layout(frame, width, height, 2, "depth")?;
-    let (w, h) = (width as usize, height as usize);
-    let data = frame.data();
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        let row = &data[y * stride..y * stride + 2 * w];
-        let dst = &mut out[y * w..(y + 1) * w];
-        for x in 0..w {
-            let v = u16::from_le_bytes([row[2 * x], row[2 * x + 1]]);
-            let xo = if flip { w - 1 - x } else { x };
-            dst[xo] = v as f32 * scale;
-        }
-    }
-    Ok(out)
-}
-
-/// RGB8 at `width` x `height` (nearest-pixel resampled if the frame's size differs), flipped
-/// horizontally when `flip`.
-fn colour_to_rgb(frame: &VideoFrame<'_>, width: u32, height: u32, flip: bool) -> Result<Vec<u8>> {
-    let (fw, fh) = (frame.width(), frame.height());
-    let (w, h) = (fw as usize, fh as usize);
-    let rgb: Vec<u8> = match frame.format() {
-        PixelFormat::Rgb888 => {
-            let stride = frame_layout(frame, fw, fh, 3, "colour")?;
-            let data = frame.data();
-            let mut out = Vec::with_capacity(w * h * 3);
-            for y in 0..h {
-                out.extend_from_slice(&data[y * stride..y * stride + 3 * w]);
-            }
-            out
-        }
-        PixelFormat::Gray8 => {
-            let stride = frame_layout(frame, fw, fh, 1, "colour")?;
-            let data = frame.data();
-            let mut out = Vec::with_capacity(w * h * 3);
-            for y in 0..h {
-                for &g in &data[y * stride..y * stride + w] {
-                    out.extend_from_slice(&[g, g, g]);
-                }
-            }
-            out
-        }
-        f @ (PixelFormat::Yuv422 | PixelFormat::Yuyv) => {
-            let stride = frame_layout(frame, fw, fh, 2, "colour")?;
-            let data = frame.data();
-            // Byte offsets of y1, u, y2, v in each 4-byte pair of pixels.
-            let (y1, u, y2, v) = if f == PixelFormat::Yuyv { (0, 1, 2, 3) } else { (1, 0, 3, 2) };
-            let mut out = Vec::with_capacity(w * h * 3);
-            for y in 0..h {
-                let row = &data[y * stride..y * stride + 2 * w];
-                for x in 0..w {
-                    let pair = &row[(x / 2) * 4..];
-                    let luma = if x % 2 == 0 { pair[y1] } else { pair.get(y2).copied().unwrap_or(pair[y1]) };
-                    let (cu, cv) = (pair.get(u).copied().unwrap_or(128), pair.get(v).copied().unwrap_or(128));
-                    out.extend_from_slice(&yuv_to_rgb(luma, cu, cv));
-                }
-            }
-            out
-        }
-        PixelFormat::Jpeg => {
-            let img = image::load_from_memory_with_format(frame.data(), image::ImageFormat::Jpeg)
-                .map_err(|e| Error::input(format!("OpenNI2 colour frame is not a valid JPEG: {e}")))?
-                .into_rgb8();
-            if img.width() != fw || img.height() != fh {
-                return Err(Error::input(format!(
-                    "OpenNI2 colour JPEG is {}x{}, the frame says {fw}x{fh}",
-                    img.width(),
-                    img.height()
-                )));
-            }
-            img.into_raw()
-        }
-        other => return check_colour_format(other).map(|()| Vec::new()),
-    };
-    let (ow, oh) = (width as usize, height as usize);
-    let mut out = vec![0u8; ow * oh * 3];
-    for y in 0..oh {
-        let sy = if oh == h { y } else { y * h / oh };
-        for x in 0..ow {
-            let sx = if ow == w { x } else { x * w / ow };
-            let xo = if flip { ow - 1 - x } else { x };
-            let s = (sy * w + sx) * 3;
-            out[(y * ow + xo) * 3..(y * ow + xo) * 3 + 3].copy_from_slice(&rgb[s..s + 3]);
-        }
-    }
-    Ok(out)
-}
-
-/// BT.601 full-range YUV to RGB.
-fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
-    let (y, u, v) = (y as f32, u as f32 - 128.0, v as f32 - 128.0);
-    let c = |x: f32| x.round().clamp(0.0, 255.0) as u8;
-    [c(y + 1.402 * v), c(y - 0.344_136 * u - 0.714_136 * v), c(y + 1.772 * u)]
-}
-
 // ---------------------------------------------------------------------------------------------
 // Recordings
 
@@ -541,50 +486,121 @@ struct Scan {
     colour_us: Option<Vec<u64>>,
 }
 
-/// Opens a recording for playback: speed -1 (manual), repeat off, streams started.
+/// Opens a recording for playback: speed -1 (manual), repeat on (see [`Capture`]), streams
+/// started.
 fn open_file_capture(path: &Path) -> Result<Capture> {
     let in_file = |e: Error| Error::file(path, e.to_string());
-    let uri = path.to_str().ok_or_else(|| Error::file(path, "the path is not valid UTF-8, which OpenNI2 needs"))?;
+    let uri = path
+        .to_str()
+        .ok_or_else(|| Error::file(path, "the path is not valid UTF-8, which OpenNI2 needs"))?;
     let device = Device::open(uri).map_err(|e| {
-        Error::file(path, format!("cannot be played as an OpenNI recording (corrupt or truncated?): {e}"))
+        Error::file(
+            path,
+            format!("cannot be played as an OpenNI recording (corrupt or truncated?): {e}"),
+        )
     })?;
-    // Quirk (measured on kinect_window.oni): only at speed -1 with repeat off do all 12 frames
-    // of each stream arrive; at 0 the first colour frame is lost, at 1 a slow reader drops some.
+    // Quirk (measured on kinect_window.oni): only at speed -1 do all 12 frames of each stream
+    // arrive; at 0 the first colour frame is lost, at 1 a slow reader drops some. Repeat is on
+    // so that the player never spins at the end of the file (see `Capture`); the readers stop
+    // at the announced frame counts.
     device.set_playback_speed(-1.0).map_err(in_file)?;
-    device.set_playback_repeat(false).map_err(in_file)?;
+    device.set_playback_repeat(true).map_err(in_file)?;
     Capture::open(device, false).map_err(in_file)
+}
+
+/// The right to play a recording in this process. Quirk (OpenNI2 2.2.0.33, measured and read
+/// in its `Context::deviceOpen`): devices are kept by URI, so a second open of the same path
+/// while the first is open shares its player; frames then go to whichever reader triggers the
+/// next one (a second reader of a recording at its end got no frame at all). One
+/// [`OniSource`] per path at a time is therefore enforced here.
+struct FileLease(String);
+
+fn open_files() -> &'static std::sync::Mutex<std::collections::HashSet<String>> {
+    static OPEN: std::sync::OnceLock<std::sync::Mutex<std::collections::HashSet<String>>> =
+        std::sync::OnceLock::new();
+    OPEN.get_or_init(Default::default)
+}
+
+impl FileLease {
+    fn take(path: &Path) -> Result<FileLease> {
+        let key = path.to_string_lossy().into_owned();
+        let mut open = open_files().lock().unwrap_or_else(|e| e.into_inner());
+        if !open.insert(key.clone()) {
+            return Err(Error::file(
+                path,
+                "is already being played in this process (OpenNI2 would share one player between the two readers)",
+            ));
+        }
+        Ok(FileLease(key))
+    }
+}
+
+impl Drop for FileLease {
+    fn drop(&mut self) {
+        open_files()
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(&self.0);
+    }
 }
 
 /// Reads a recording once, for its frame timestamps (pixels are not converted).
 fn scan_file(path: &Path) -> Result<Scan> {
     let capture = open_file_capture(path)?;
     let in_file = |e: Error| Error::file(path, e.to_string());
-    let depth_total = capture.depth.frame_count();
-    let colour_total = capture.colour.as_ref().and_then(Stream::frame_count);
-    let mut depth_us = Vec::new();
-    let mut colour_us = Vec::new();
+    // Playback repeats (see `open_file_capture`), so the announced counts are where it ends.
+    let count = |stream: &Stream| {
+        stream.frame_count().ok_or_else(|| {
+            Error::file(
+                path,
+                format!(
+                    "the recording does not say how many {} frames it holds",
+                    stream.sensor().name()
+                ),
+            )
+        })
+    };
+    let mut depth_total = count(&capture.depth)?;
+    let mut colour_total = match &capture.colour {
+        Some(c) => count(c)?,
+        None => 0,
+    };
+    let announced = (depth_total, colour_total);
+    let mut depth_us: Vec<u64> = Vec::new();
+    let mut colour_us: Vec<u64> = Vec::new();
     loop {
-        let want_depth = depth_total.is_none_or(|n| depth_us.len() < n);
-        let want_colour = capture.colour.is_some() && colour_total.is_none_or(|n| colour_us.len() < n);
+        let want_depth = depth_us.len() < depth_total;
+        let want_colour = colour_us.len() < colour_total;
         let streams = capture.streams(want_depth, want_colour);
         if streams.is_empty() {
             break;
         }
         let handles: Vec<&Stream> = streams.iter().map(|(s, _)| *s).collect();
-        let Some(i) = wait_for_any(&handles, FILE_WAIT_MS).map_err(in_file)? else { break };
+        let Some(i) = wait_for_any(&handles, FILE_WAIT_MS).map_err(in_file)? else {
+            break;
+        };
         let frame = handles[i].read_frame().map_err(in_file)?;
-        match streams[i].1 {
-            SensorType::Depth => depth_us.push(frame.timestamp_us()),
-            _ => colour_us.push(frame.timestamp_us()),
+        let t = frame.timestamp_us();
+        let (stamps, total) = match streams[i].1 {
+            SensorType::Depth => (&mut depth_us, &mut depth_total),
+            _ => (&mut colour_us, &mut colour_total),
+        };
+        if stamps.last().is_some_and(|&last| t <= last) {
+            // A frame was lost and playback has wrapped around to the start: end here.
+            *total = stamps.len();
+        } else {
+            stamps.push(t);
         }
     }
-    for (name, got, total) in
-        [("depth", depth_us.len(), depth_total), ("colour", colour_us.len(), colour_total)]
-    {
-        if let Some(n) = total {
-            if got < n {
-                log::warn!("{}: the {name} stream announces {n} frames but delivered {got}", path.display());
-            }
+    for (name, got, n) in [
+        ("depth", depth_us.len(), announced.0),
+        ("colour", colour_us.len(), announced.1),
+    ] {
+        if got < n {
+            log::warn!(
+                "{}: the {name} stream announces {n} frames but delivered {got}",
+                path.display()
+            );
         }
     }
     if depth_us.is_empty() {
@@ -592,18 +608,27 @@ fn scan_file(path: &Path) -> Result<Scan> {
     }
     let colour_us = if capture.colour.is_some() {
         if colour_us.is_empty() {
-            log::warn!("{}: the colour stream delivered no frame: frames are mid-grey", path.display());
+            log::warn!(
+                "{}: the colour stream delivered no frame: frames are mid-grey",
+                path.display()
+            );
         }
         Some(colour_us)
     } else {
         None
     };
-    Ok(Scan { depth_us, colour_us })
+    Ok(Scan {
+        depth_us,
+        colour_us,
+    })
 }
 
 /// Pairs depth and colour frames (stream sequence numbers): see the module comment. Returns
 /// the pairs in depth order and the counts (`depth` left for the caller).
-fn plan_pairs(depth_us: &[u64], colour_us: Option<&[u64]>) -> (Vec<(usize, Option<usize>)>, PairingStats) {
+fn plan_pairs(
+    depth_us: &[u64],
+    colour_us: Option<&[u64]>,
+) -> (Vec<(usize, Option<usize>)>, PairingStats) {
     let d: Vec<f64> = depth_us.iter().map(|&t| t as f64 * 1e-6).collect();
     let colour = match colour_us {
         Some(c) if !c.is_empty() => c,
@@ -646,13 +671,21 @@ fn plan_pairs(depth_us: &[u64], colour_us: Option<&[u64]>) -> (Vec<(usize, Optio
         unpaired_depth: d.len() - pairs.len(),
         unpaired_colour: c.len() - pairs.len(),
     };
-    (pairs.into_iter().map(|(i, j)| (i, Some(j))).collect(), stats)
+    (
+        pairs.into_iter().map(|(i, j)| (i, Some(j))).collect(),
+        stats,
+    )
 }
 
 /// TUM's `associate.py`: every (depth, colour) candidate with |d - (c + offset)| < max_dt,
 /// taken greedily by the smallest difference, each frame at most once. Returns the pairs
 /// sorted by depth index.
-pub(crate) fn associate(depth: &[f64], colour: &[f64], offset: f64, max_dt: f64) -> Vec<(usize, usize)> {
+pub(crate) fn associate(
+    depth: &[f64],
+    colour: &[f64],
+    offset: f64,
+    max_dt: f64,
+) -> Vec<(usize, usize)> {
     let mut sorted: Vec<(f64, usize)> = colour.iter().map(|&t| t + offset).zip(0..).collect();
     sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut candidates = Vec::new();
@@ -684,7 +717,9 @@ pub(crate) fn associate(depth: &[f64], colour: &[f64], offset: f64, max_dt: f64)
 /// the frames a later pair still needs.
 struct FilePlayback {
     path: PathBuf,
-    capture: Capture,
+    /// Closed once the last pair is delivered, with the lease.
+    capture: Option<Capture>,
+    lease: Option<FileLease>,
     scan: Scan,
     plan: Vec<(usize, Option<usize>)>,
     /// Colour sequence number -> whether a pair uses it.
@@ -698,7 +733,13 @@ struct FilePlayback {
 }
 
 impl FilePlayback {
-    fn new(path: &Path, capture: Capture, scan: Scan, plan: Vec<(usize, Option<usize>)>) -> FilePlayback {
+    fn new(
+        path: &Path,
+        capture: Capture,
+        lease: FileLease,
+        scan: Scan,
+        plan: Vec<(usize, Option<usize>)>,
+    ) -> FilePlayback {
         let mut depth_needed = vec![false; scan.depth_us.len()];
         let mut colour_needed = vec![false; scan.colour_us.as_ref().map_or(0, Vec::len)];
         for &(i, j) in &plan {
@@ -709,7 +750,8 @@ impl FilePlayback {
         }
         FilePlayback {
             path: path.to_path_buf(),
-            capture,
+            capture: Some(capture),
+            lease: Some(lease),
             scan,
             plan,
             colour_needed,
@@ -722,8 +764,11 @@ impl FilePlayback {
         }
     }
 
-    fn next_pair(&mut self) -> Result<Option<(u64, Vec<f32>, Vec<u8>)>> {
-        let Some(&(di, cj)) = self.plan.get(self.next_pair) else { return Ok(None) };
+    fn next_pair(&mut self) -> Result<Option<RawPair>> {
+        let Some(&(di, cj)) = self.plan.get(self.next_pair) else {
+            self.close();
+            return Ok(None);
+        };
         loop {
             let have_depth = self.depth.contains_key(&di);
             let have_colour = cj.is_none_or(|j| self.colour.contains_key(&j));
@@ -733,6 +778,9 @@ impl FilePlayback {
             self.read_one()?;
         }
         self.next_pair += 1;
+        if self.next_pair == self.plan.len() {
+            self.close();
+        }
         let depth = self.depth.remove(&di).unwrap_or_default();
         let colour = match cj {
             Some(j) => self.colour.remove(&j).unwrap_or_default(),
@@ -741,14 +789,24 @@ impl FilePlayback {
         Ok(Some((self.scan.depth_us[di], depth, colour)))
     }
 
+    /// Closes the device (streams first) and then gives the file back.
+    fn close(&mut self) {
+        self.capture = None;
+        self.lease = None;
+    }
+
     /// Reads the next frame of either stream, keeping it if a pair needs it.
     fn read_one(&mut self) -> Result<()> {
         let path = self.path.clone();
         let in_file = |e: Error| Error::file(&path, e.to_string());
         let colour_total = self.scan.colour_us.as_ref().map_or(0, Vec::len);
-        let streams = self
-            .capture
-            .streams(self.depth_read < self.scan.depth_us.len(), self.colour_read < colour_total);
+        let Some(capture) = &self.capture else {
+            return Err(Error::file(&path, "the recording was already closed"));
+        };
+        let streams = capture.streams(
+            self.depth_read < self.scan.depth_us.len(),
+            self.colour_read < colour_total,
+        );
         let handles: Vec<&Stream> = streams.iter().map(|(s, _)| *s).collect();
         let index = wait_for_any(&handles, FILE_WAIT_MS).map_err(in_file)?;
         let Some(i) = index else {
@@ -765,7 +823,13 @@ impl FilePlayback {
         let frame = handles[i].read_frame().map_err(in_file)?;
         let (seq, expected) = match streams[i].1 {
             SensorType::Depth => (self.depth_read, self.scan.depth_us[self.depth_read]),
-            _ => (self.colour_read, self.scan.colour_us.as_ref().map_or(0, |c| c[self.colour_read])),
+            _ => (
+                self.colour_read,
+                self.scan
+                    .colour_us
+                    .as_ref()
+                    .map_or(0, |c| c[self.colour_read]),
+            ),
         };
         let name = streams[i].1.name();
         if frame.timestamp_us() != expected {
@@ -780,14 +844,14 @@ impl FilePlayback {
         match streams[i].1 {
             SensorType::Depth => {
                 if self.depth_needed[seq] {
-                    let d = self.capture.depth_metres(&frame).map_err(in_file)?;
+                    let d = capture.depth_metres(&frame).map_err(in_file)?;
                     self.depth.insert(seq, d);
                 }
                 self.depth_read += 1;
             }
             _ => {
                 if self.colour_needed[seq] {
-                    let c = self.capture.colour_rgb(&frame).map_err(in_file)?;
+                    let c = capture.colour_rgb(&frame).map_err(in_file)?;
                     self.colour.insert(seq, c);
                 }
                 self.colour_read += 1;
@@ -811,7 +875,7 @@ struct LiveCapture {
 }
 
 impl LiveCapture {
-    fn next_pair(&mut self, stats: &mut PairingStats) -> Result<Option<(u64, Vec<f32>, Vec<u8>)>> {
+    fn next_pair(&mut self, stats: &mut PairingStats) -> Result<Option<RawPair>> {
         let max_us = (MAX_PAIR_DT * 1e6) as u64;
         loop {
             if let Some(&(dt_us, _)) = self.depth_q.front() {
@@ -822,7 +886,11 @@ impl LiveCapture {
                     return Ok(Some((t, d, grey)));
                 }
                 // Colour frames too old for this depth frame are too old for every later one.
-                while self.colour_q.front().is_some_and(|(c, _)| c + max_us <= dt_us) {
+                while self
+                    .colour_q
+                    .front()
+                    .is_some_and(|(c, _)| c + max_us <= dt_us)
+                {
                     self.colour_q.pop_front();
                     stats.unpaired_colour += 1;
                 }
@@ -920,7 +988,10 @@ mod tests {
         assert_eq!(stats.unpaired_depth + stats.unpaired_colour, 0);
         let (plan, stats) = plan_pairs(&d, None);
         assert_eq!(plan.len(), 10);
-        assert_eq!((stats.paired, stats.unpaired_depth, stats.colour), (0, 10, 0));
+        assert_eq!(
+            (stats.paired, stats.unpaired_depth, stats.colour),
+            (0, 10, 0)
+        );
     }
 
     #[test]
@@ -933,10 +1004,5 @@ mod tests {
         assert_eq!(kinect_default(640, 480), Intrinsics::KINECT_V1);
         let half = kinect_default(320, 240);
         assert_eq!((half.fx, half.cx), (262.5, 159.5));
-    }
-
-    #[test]
-    fn yuv_grey_is_grey() {
-        assert_eq!(yuv_to_rgb(100, 128, 128), [100, 100, 100]);
     }
 }

@@ -34,16 +34,23 @@ pub fn record(source: &mut dyn FrameSource, out: &Path, frames: Option<usize>) -
     let depth_list = out.join("depth.txt");
     let rgb_list = out.join("rgb.txt");
     if depth_list.exists() || rgb_list.exists() {
-        return Err(Error::file(out, "already holds a recording (depth.txt or rgb.txt); choose another --out"));
+        return Err(Error::file(
+            out,
+            "already holds a recording (depth.txt or rgb.txt); choose another --out",
+        ));
     }
     for dir in [out.to_path_buf(), out.join("rgb"), out.join("depth")] {
-        std::fs::create_dir_all(&dir).map_err(|e| Error::file(&dir, format!("cannot create the folder: {e}")))?;
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Error::file(&dir, format!("cannot create the folder: {e}")))?;
     }
 
     let k = source.intrinsics();
     let intrinsics_path = out.join("intrinsics.txt");
-    std::fs::write(&intrinsics_path, format!("{} {} {} {}\n", k.fx, k.fy, k.cx, k.cy))
-        .map_err(|e| Error::file(&intrinsics_path, format!("cannot write: {e}")))?;
+    std::fs::write(
+        &intrinsics_path,
+        format!("{} {} {} {}\n", k.fx, k.fy, k.cx, k.cy),
+    )
+    .map_err(|e| Error::file(&intrinsics_path, format!("cannot write: {e}")))?;
 
     let describe = source.describe();
     let mut rgb = List::create(&rgb_list, "color images", &describe)?;
@@ -52,7 +59,9 @@ pub fn record(source: &mut dyn FrameSource, out: &Path, frames: Option<usize>) -
     let mut written = 0usize;
     let mut last_stamp: Option<String> = None;
     while frames.is_none_or(|n| written < n) {
-        let Some(frame) = source.next_frame()? else { break };
+        let Some(frame) = source.next_frame()? else {
+            break;
+        };
         let stamp = format!("{:.6}", frame.timestamp);
         if let Some(last) = &last_stamp {
             let previous: f64 = last.parse().unwrap_or(f64::NEG_INFINITY);
@@ -73,7 +82,10 @@ pub fn record(source: &mut dyn FrameSource, out: &Path, frames: Option<usize>) -
         last_stamp = Some(stamp);
         written += 1;
     }
-    log::info!("recorded {written} frames from {describe} into {}", out.display());
+    log::info!(
+        "recorded {written} frames from {describe} into {}",
+        out.display()
+    );
     Ok(written)
 }
 
@@ -89,30 +101,35 @@ pub fn depth_to_tum(metres: f32) -> u16 {
 
 fn write_depth_png(path: &Path, frame: &Frame) -> Result<()> {
     let pixels: Vec<u16> = frame.depth.iter().map(|&d| depth_to_tum(d)).collect();
-    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(frame.width, frame.height, pixels)
-        .ok_or_else(|| {
-            Error::Internal(format!(
-                "frame {} has {} depth values for {}x{}",
-                frame.index,
-                frame.depth.len(),
-                frame.width,
-                frame.height
-            ))
-        })?;
+    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
+        frame.width,
+        frame.height,
+        pixels,
+    )
+    .ok_or_else(|| {
+        Error::Internal(format!(
+            "frame {} has {} depth values for {}x{}",
+            frame.index,
+            frame.depth.len(),
+            frame.width,
+            frame.height
+        ))
+    })?;
     img.save_with_format(path, image::ImageFormat::Png)
         .map_err(|e| Error::file(path, format!("cannot write the depth PNG: {e}")))
 }
 
 fn write_rgb_png(path: &Path, frame: &Frame) -> Result<()> {
-    let img = image::RgbImage::from_raw(frame.width, frame.height, frame.colour.clone()).ok_or_else(|| {
-        Error::Internal(format!(
-            "frame {} has {} colour bytes for {}x{}",
-            frame.index,
-            frame.colour.len(),
-            frame.width,
-            frame.height
-        ))
-    })?;
+    let img = image::RgbImage::from_raw(frame.width, frame.height, frame.colour.clone())
+        .ok_or_else(|| {
+            Error::Internal(format!(
+                "frame {} has {} colour bytes for {}x{}",
+                frame.index,
+                frame.colour.len(),
+                frame.width,
+                frame.height
+            ))
+        })?;
     img.save_with_format(path, image::ImageFormat::Png)
         .map_err(|e| Error::file(path, format!("cannot write the colour PNG: {e}")))
 }
@@ -125,9 +142,15 @@ struct List {
 
 impl List {
     fn create(path: &Path, what: &str, source: &str) -> Result<List> {
-        let file = File::create(path).map_err(|e| Error::file(path, format!("cannot create: {e}")))?;
-        let mut list = List { path: path.to_path_buf(), file: BufWriter::new(file) };
-        list.write(&format!("# {what}\n# recorded by arlight from {source}\n# timestamp filename\n"))?;
+        let file =
+            File::create(path).map_err(|e| Error::file(path, format!("cannot create: {e}")))?;
+        let mut list = List {
+            path: path.to_path_buf(),
+            file: BufWriter::new(file),
+        };
+        list.write(&format!(
+            "# {what}\n# recorded by arlight from {source}\n# timestamp filename\n"
+        ))?;
         Ok(list)
     }
 

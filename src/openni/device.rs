@@ -43,7 +43,10 @@ impl Device {
     /// `.oni` recording. The DummyDevice is refused.
     pub fn open(uri: &str) -> Result<Device> {
         initialise()?;
-        if list_all_devices()?.iter().any(|d| d.uri == uri && d.is_dummy()) {
+        if list_all_devices()?
+            .iter()
+            .any(|d| d.uri == uri && d.is_dummy())
+        {
             return Err(Error::input(format!(
                 "OpenNI2 device '{uri}' is the DummyDevice, which arlight never uses (it \
                  crashes at teardown)"
@@ -53,17 +56,30 @@ impl Device {
             .map_err(|_| Error::input(format!("OpenNI2 device URI '{uri}' contains a NUL")))?;
         let mut raw: sys::OniDeviceHandle = std::ptr::null_mut();
         // SAFETY: `c_uri` is NUL-terminated and `raw` a valid out-pointer.
-        check(unsafe { sys::oniDeviceOpen(c_uri.as_ptr(), &mut raw) }, "oniDeviceOpen")
-            .map_err(|e| Error::input(format!("cannot open '{uri}': {e}")))?;
+        check(
+            unsafe { sys::oniDeviceOpen(c_uri.as_ptr(), &mut raw) },
+            "oniDeviceOpen",
+        )
+        .map_err(|e| Error::input(format!("cannot open '{uri}': {e}")))?;
         if raw.is_null() {
-            return Err(Error::input(format!("OpenNI2 oniDeviceOpen('{uri}') gave no device")));
+            return Err(Error::input(format!(
+                "OpenNI2 oniDeviceOpen('{uri}') gave no device"
+            )));
         }
         let handle = Arc::new(DeviceHandle(raw));
         let mut info = sys::OniDeviceInfo::default();
         // SAFETY: valid handle and out-pointer.
-        check(unsafe { sys::oniDeviceGetInfo(handle.0, &mut info) }, "oniDeviceGetInfo")?;
+        check(
+            unsafe { sys::oniDeviceGetInfo(handle.0, &mut info) },
+            "oniDeviceGetInfo",
+        )?;
         let info = DeviceInfo::from_sys(&info);
-        log::info!("OpenNI2 opened {} ({} {})", info.uri, info.vendor, info.name);
+        log::info!(
+            "OpenNI2 opened {} ({} {})",
+            info.uri,
+            info.vendor,
+            info.name
+        );
         Ok(Device { handle, info })
     }
 
@@ -71,7 +87,9 @@ impl Device {
     /// [`Error::NoDevice`] with a one-line hint (USB, permissions, drivers).
     pub fn open_first() -> Result<Device> {
         let devices = super::list_devices()?;
-        let first = devices.first().ok_or_else(|| Error::NoDevice(NO_DEVICE_MESSAGE.into()))?;
+        let first = devices
+            .first()
+            .ok_or_else(|| Error::NoDevice(NO_DEVICE_MESSAGE.into()))?;
         Device::open(&first.uri)
     }
 
@@ -137,8 +155,9 @@ impl Device {
 
     /// Whether depth is registered to colour, when the device can say.
     pub fn registration(&self) -> Option<bool> {
-        let mode: sys::OniImageRegistrationMode =
-            self.get_property(sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION, "registration").ok()?;
+        let mode: sys::OniImageRegistrationMode = self
+            .get_property(sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION, "registration")
+            .ok()?;
         Some(mode == sys::OniImageRegistrationMode_ONI_IMAGE_REGISTRATION_DEPTH_TO_COLOR)
     }
 
@@ -149,7 +168,11 @@ impl Device {
         } else {
             sys::OniImageRegistrationMode_ONI_IMAGE_REGISTRATION_OFF
         };
-        self.set_property(sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION, &mode, "registration")
+        self.set_property(
+            sys::ONI_DEVICE_PROPERTY_IMAGE_REGISTRATION,
+            &mode,
+            "registration",
+        )
     }
 
     /// Turns the driver's depth-colour frame synchronisation on or off.
@@ -171,13 +194,21 @@ impl Device {
     /// -1 = manual (the next frame is read when the previous one was; no frame is dropped).
     /// Fails on a live sensor.
     pub fn set_playback_speed(&self, speed: f32) -> Result<()> {
-        self.set_property(sys::ONI_DEVICE_PROPERTY_PLAYBACK_SPEED, &speed, "playback speed")
+        self.set_property(
+            sys::ONI_DEVICE_PROPERTY_PLAYBACK_SPEED,
+            &speed,
+            "playback speed",
+        )
     }
 
     /// Turns a file device's looping on or off. Fails on a live sensor.
     pub fn set_playback_repeat(&self, repeat: bool) -> Result<()> {
         let value: sys::OniBool = repeat.into();
-        self.set_property(sys::ONI_DEVICE_PROPERTY_PLAYBACK_REPEAT_ENABLED, &value, "playback repeat")
+        self.set_property(
+            sys::ONI_DEVICE_PROPERTY_PLAYBACK_REPEAT_ENABLED,
+            &value,
+            "playback repeat",
+        )
     }
 
     fn get_property<T: Copy + Default>(&self, id: u32, what: &str) -> Result<T> {

@@ -8,6 +8,7 @@
 //! - Every failing call becomes an [`Error`] that names the call and carries
 //!   `oniGetExtendedError()`.
 
+pub mod convert;
 mod device;
 mod stream;
 
@@ -63,7 +64,9 @@ impl DeviceInfo {
     /// all-zero depth and does not join its thread on stop, so it crashes at teardown; arlight
     /// never opens it.
     pub fn is_dummy(&self) -> bool {
-        [&self.uri, &self.name, &self.vendor].iter().any(|s| s.to_ascii_lowercase().contains("dummy"))
+        [&self.uri, &self.name, &self.vendor]
+            .iter()
+            .any(|s| s.to_ascii_lowercase().contains("dummy"))
     }
 }
 
@@ -212,7 +215,14 @@ impl VideoMode {
 
 impl std::fmt::Display for VideoMode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}x{}@{} {}", self.width, self.height, self.fps, self.format.name())
+        write!(
+            f,
+            "{}x{}@{} {}",
+            self.width,
+            self.height,
+            self.fps,
+            self.format.name()
+        )
     }
 }
 
@@ -221,13 +231,19 @@ pub fn version() -> Result<String> {
     initialise()?;
     // SAFETY: OpenNI2 is initialised; the call only returns a struct by value.
     let v = unsafe { sys::oniGetVersion() };
-    Ok(format!("{}.{}.{}.{}", v.major, v.minor, v.maintenance, v.build))
+    Ok(format!(
+        "{}.{}.{}.{}",
+        v.major, v.minor, v.maintenance, v.build
+    ))
 }
 
 /// Every device OpenNI2 sees (live sensors only; files are opened by path). The DummyDevice,
 /// should a driver list it, is left out (see [`DeviceInfo::is_dummy`]).
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
-    Ok(list_all_devices()?.into_iter().filter(|d| !d.is_dummy()).collect())
+    Ok(list_all_devices()?
+        .into_iter()
+        .filter(|d| !d.is_dummy())
+        .collect())
 }
 
 /// Every device OpenNI2 lists, the DummyDevice included.
@@ -236,7 +252,10 @@ fn list_all_devices() -> Result<Vec<DeviceInfo>> {
     let mut list: *mut sys::OniDeviceInfo = std::ptr::null_mut();
     let mut count: std::os::raw::c_int = 0;
     // SAFETY: both out-pointers are valid; the list is released below.
-    check(unsafe { sys::oniGetDeviceList(&mut list, &mut count) }, "oniGetDeviceList")?;
+    check(
+        unsafe { sys::oniGetDeviceList(&mut list, &mut count) },
+        "oniGetDeviceList",
+    )?;
     let mut devices = Vec::new();
     if !list.is_null() {
         for i in 0..count.max(0) as usize {
@@ -296,8 +315,14 @@ fn extended_error() -> String {
         return String::new();
     }
     // SAFETY: non-null and NUL-terminated, valid until the next OpenNI2 call on this thread.
-    let text = unsafe { CStr::from_ptr(ptr) }.to_string_lossy().into_owned();
-    text.lines().map(str::trim).filter(|l| !l.is_empty()).collect::<Vec<_>>().join("; ")
+    let text = unsafe { CStr::from_ptr(ptr) }
+        .to_string_lossy()
+        .into_owned();
+    text.lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 fn status_name(status: sys::OniStatus) -> String {
@@ -316,6 +341,10 @@ fn status_name(status: sys::OniStatus) -> String {
 
 /// A fixed-size C string field as a `String` (up to its NUL, lossy UTF-8).
 fn c_chars(chars: &[c_char]) -> String {
-    let bytes: Vec<u8> = chars.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
+    let bytes: Vec<u8> = chars
+        .iter()
+        .take_while(|&&c| c != 0)
+        .map(|&c| c as u8)
+        .collect();
     String::from_utf8_lossy(&bytes).into_owned()
 }

@@ -34,8 +34,17 @@ impl Drop for Stream {
 }
 
 impl Stream {
-    pub(super) fn new(raw: sys::OniStreamHandle, sensor: SensorType, device: Arc<DeviceHandle>) -> Stream {
-        Stream { raw, sensor, started: false, _device: device }
+    pub(super) fn new(
+        raw: sys::OniStreamHandle,
+        sensor: SensorType,
+        device: Arc<DeviceHandle>,
+    ) -> Stream {
+        Stream {
+            raw,
+            sensor,
+            started: false,
+            _device: device,
+        }
     }
 
     /// The sensor this stream reads.
@@ -63,27 +72,44 @@ impl Stream {
 
     /// The current video mode.
     pub fn video_mode(&self) -> Result<VideoMode> {
-        let mode: sys::OniVideoMode = self.get_property(sys::ONI_STREAM_PROPERTY_VIDEO_MODE, "video mode")?;
+        let mode: sys::OniVideoMode =
+            self.get_property(sys::ONI_STREAM_PROPERTY_VIDEO_MODE, "video mode")?;
         Ok(VideoMode::from_sys(&mode))
     }
 
     /// Sets the video mode (before [`Stream::start`]).
     pub fn set_video_mode(&mut self, mode: VideoMode) -> Result<()> {
-        self.set_property(sys::ONI_STREAM_PROPERTY_VIDEO_MODE, &mode.to_sys(), "video mode")
+        self.set_property(
+            sys::ONI_STREAM_PROPERTY_VIDEO_MODE,
+            &mode.to_sys(),
+            "video mode",
+        )
     }
 
     /// Picks, among the supported modes whose format is in `formats`, the one nearest to
     /// `width` x `height` @ `fps` (resolution first, then the frame rate; earlier formats in
     /// `formats` win ties), sets it, and logs which. An empty mode list keeps the current
     /// mode if its format is acceptable.
-    pub fn select_mode(&mut self, width: u32, height: u32, fps: u32, formats: &[PixelFormat]) -> Result<VideoMode> {
+    pub fn select_mode(
+        &mut self,
+        width: u32,
+        height: u32,
+        fps: u32,
+        formats: &[PixelFormat],
+    ) -> Result<VideoMode> {
         let modes = self.supported_modes();
         let name = self.sensor.name();
         let best = modes
             .iter()
-            .filter_map(|m| formats.iter().position(|f| *f == m.format).map(|rank| (m, rank)))
+            .filter_map(|m| {
+                formats
+                    .iter()
+                    .position(|f| *f == m.format)
+                    .map(|rank| (m, rank))
+            })
             .min_by_key(|(m, rank)| {
-                let res = (m.width as i64 - width as i64).abs() + (m.height as i64 - height as i64).abs();
+                let res =
+                    (m.width as i64 - width as i64).abs() + (m.height as i64 - height as i64).abs();
                 (res, (m.fps as i64 - fps as i64).abs(), *rank)
             })
             .map(|(m, _)| *m);
@@ -99,7 +125,11 @@ impl Stream {
                     return Err(Error::input(format!(
                         "the OpenNI2 {name} stream offers no mode in {} (it offers: {})",
                         wanted.join(", "),
-                        if offered.is_empty() { current.to_string() } else { offered.join(", ") }
+                        if offered.is_empty() {
+                            current.to_string()
+                        } else {
+                            offered.join(", ")
+                        }
                     )));
                 }
             }
@@ -117,7 +147,9 @@ impl Stream {
 
     /// Whether the stream mirrors its images horizontally, when it can say.
     pub fn mirroring(&self) -> Option<bool> {
-        let on: sys::OniBool = self.get_property(sys::ONI_STREAM_PROPERTY_MIRRORING, "mirroring").ok()?;
+        let on: sys::OniBool = self
+            .get_property(sys::ONI_STREAM_PROPERTY_MIRRORING, "mirroring")
+            .ok()?;
         Some(on != 0)
     }
 
@@ -130,7 +162,12 @@ impl Stream {
 
     /// The number of frames of a file stream (`None` for a live sensor).
     pub fn frame_count(&self) -> Option<usize> {
-        let n: c_int = self.get_property(sys::ONI_STREAM_PROPERTY_NUMBER_OF_FRAMES, "number of frames").ok()?;
+        let n: c_int = self
+            .get_property(
+                sys::ONI_STREAM_PROPERTY_NUMBER_OF_FRAMES,
+                "number of frames",
+            )
+            .ok()?;
         usize::try_from(n).ok()
     }
 
@@ -139,9 +176,18 @@ impl Stream {
     /// (1.0145 x 0.7898 rad, fx = 575.8 at 640 px), wrong for depth registered to colour, and
     /// the colour stream's query fails.
     pub fn field_of_view(&self) -> Option<(f32, f32)> {
-        let h: f32 = self.get_property(sys::ONI_STREAM_PROPERTY_HORIZONTAL_FOV, "horizontal FOV").ok()?;
-        let v: f32 = self.get_property(sys::ONI_STREAM_PROPERTY_VERTICAL_FOV, "vertical FOV").ok()?;
-        (h.is_finite() && v.is_finite() && h > 0.0 && v > 0.0 && h < std::f32::consts::PI && v < std::f32::consts::PI)
+        let h: f32 = self
+            .get_property(sys::ONI_STREAM_PROPERTY_HORIZONTAL_FOV, "horizontal FOV")
+            .ok()?;
+        let v: f32 = self
+            .get_property(sys::ONI_STREAM_PROPERTY_VERTICAL_FOV, "vertical FOV")
+            .ok()?;
+        (h.is_finite()
+            && v.is_finite()
+            && h > 0.0
+            && v > 0.0
+            && h < std::f32::consts::PI
+            && v < std::f32::consts::PI)
             .then_some((h, v))
     }
 
@@ -149,7 +195,10 @@ impl Stream {
     pub fn start(&mut self) -> Result<()> {
         if !self.started {
             // SAFETY: valid handle.
-            check(unsafe { sys::oniStreamStart(self.raw) }, &format!("oniStreamStart({})", self.sensor.name()))?;
+            check(
+                unsafe { sys::oniStreamStart(self.raw) },
+                &format!("oniStreamStart({})", self.sensor.name()),
+            )?;
             self.started = true;
         }
         Ok(())
@@ -174,9 +223,15 @@ impl Stream {
             &format!("oniStreamReadFrame({})", self.sensor.name()),
         )?;
         if raw.is_null() {
-            return Err(Error::input(format!("OpenNI2 oniStreamReadFrame({}) gave no frame", self.sensor.name())));
+            return Err(Error::input(format!(
+                "OpenNI2 oniStreamReadFrame({}) gave no frame",
+                self.sensor.name()
+            )));
         }
-        Ok(VideoFrame { raw, _stream: PhantomData })
+        Ok(VideoFrame {
+            raw,
+            _stream: PhantomData,
+        })
     }
 
     fn get_property<T: Copy + Default>(&self, id: u32, what: &str) -> Result<T> {
@@ -184,7 +239,14 @@ impl Stream {
         let mut size = std::mem::size_of::<T>() as c_int;
         // SAFETY: `value` has `size` writable bytes; OpenNI2 checks the size.
         check(
-            unsafe { sys::oniStreamGetProperty(self.raw, id as c_int, (&mut value as *mut T).cast::<c_void>(), &mut size) },
+            unsafe {
+                sys::oniStreamGetProperty(
+                    self.raw,
+                    id as c_int,
+                    (&mut value as *mut T).cast::<c_void>(),
+                    &mut size,
+                )
+            },
             &format!("oniStreamGetProperty({} {what})", self.sensor.name()),
         )?;
         Ok(value)
@@ -215,7 +277,9 @@ pub fn wait_for_any(streams: &[&Stream], timeout_ms: i32) -> Result<Option<usize
     let mut raw: Vec<sys::OniStreamHandle> = streams.iter().map(|s| s.raw).collect();
     let mut index: c_int = -1;
     // SAFETY: `raw` holds `len` valid stream handles; `index` is a valid out-pointer.
-    let status = unsafe { sys::oniWaitForAnyStream(raw.as_mut_ptr(), raw.len() as c_int, &mut index, timeout_ms) };
+    let status = unsafe {
+        sys::oniWaitForAnyStream(raw.as_mut_ptr(), raw.len() as c_int, &mut index, timeout_ms)
+    };
     if status == sys::OniStatus_ONI_STATUS_TIME_OUT {
         return Ok(None);
     }
@@ -224,7 +288,11 @@ pub fn wait_for_any(streams: &[&Stream], timeout_ms: i32) -> Result<Option<usize
         .ok()
         .filter(|&i| i < streams.len())
         .map(Some)
-        .ok_or_else(|| Error::input(format!("OpenNI2 oniWaitForAnyStream gave stream index {index}")))
+        .ok_or_else(|| {
+            Error::input(format!(
+                "OpenNI2 oniWaitForAnyStream gave stream index {index}"
+            ))
+        })
 }
 
 /// One frame of a stream, released (`oniFrameRelease`) when dropped.

@@ -24,6 +24,7 @@ pub struct LightsPush {
     pub min_value: f32,
     pub max_saturation: f32,
     pub min_distance: f32,
+    pub reject_linear: f32,
 }
 
 /// Twin of `CellSums` in `glsl/common/lights.glsl`: one cell's sums.
@@ -122,6 +123,9 @@ impl Lights {
             min_value: self.cfg.min_value,
             max_saturation: self.cfg.max_saturation,
             min_distance: self.cfg.min_distance,
+            // sRGB -> linear of min_value (IEC 61966-2-1), less a margin that keeps the early
+            // rejection exact: a texel this dark is darker than min_value whatever the rounding.
+            reject_linear: (srgb_to_linear(self.cfg.min_value as f64) * (1.0 - 1e-4)) as f32,
         };
         rec.scope("lights", |rec| {
             for (b, (cells, read)) in envbox.boxes.iter().zip(&self.cells) {
@@ -147,6 +151,15 @@ impl Lights {
             out.push(ObjectLights { lights, coverage: coverage(cells, self.face_size, self.cfg.cell) });
         }
         Ok(out)
+    }
+}
+
+/// sRGB to linear (IEC 61966-2-1), in f64.
+fn srgb_to_linear(c: f64) -> f64 {
+    if c > 0.04045 {
+        ((c + 0.055) / 1.055).powf(2.4)
+    } else {
+        c / 12.92
     }
 }
 
