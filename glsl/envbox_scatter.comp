@@ -3,7 +3,8 @@
 // its segment to the box centre onto the face texel it crosses. Per texel, the point nearest the
 // centre wins (DESIGN.md, ours): a 64-bit atomicMin on (distance bits << 32 | pixel index),
 // which is deterministic whatever the order of the invocations (positive floats order like
-// their bits).
+// their bits). The first point to reach a texel this frame appends the texel to the touched
+// list, so that the update visits only the texels that changed.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_EXT_shader_atomic_int64 : require
@@ -14,6 +15,8 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
 layout(std430, set = 0, binding = 1) buffer Keys { uint64_t keys[]; };
+// [0]: how many texels were touched; [1 + k]: the k-th touched texel (in no fixed order).
+layout(std430, set = 0, binding = 2) buffer Touched { uint touched[]; };
 
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
@@ -37,5 +40,7 @@ void main() {
     uvec2 ij = cube_texel(uv, pc.face_size);
     uint texel = (face * pc.face_size + ij.y) * pc.face_size + ij.x;
     uint64_t key = (uint64_t(floatBitsToUint(length(r))) << 32) | uint64_t(idx);
-    atomicMin(keys[texel], key);
+    if (atomicMin(keys[texel], key) == 0xffffffffffffffffUL) {
+        touched[1u + atomicAdd(touched[0], 1u)] = texel;
+    }
 }

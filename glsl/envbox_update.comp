@@ -4,7 +4,8 @@
 //       overwrite the side the centre sees);
 //   (2) |d_in - d| < alpha: C = (C_in + C)/2, d = (d_in + d)/2;
 //   (3) otherwise, and for a texel never observed: C = C_in, d = d_in.
-// It then clears the texel's key for the next frame.
+// One invocation per texel of the touched list: the result per texel does not depend on the
+// list's order. It then clears the texel's key for the next frame.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #include "envbox_params.glsl"
@@ -14,20 +15,19 @@ layout(local_size_x = 64) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Colour { uint colour[]; };
 layout(std430, set = 0, binding = 1) buffer Keys { uint64_t keys[]; };
-layout(std430, set = 0, binding = 2) buffer Texels { vec4 texels[]; };  // rgb linear, a = d (m)
-layout(std430, set = 0, binding = 3) buffer Counts { uint counts[]; };  // observations
+layout(std430, set = 0, binding = 2) readonly buffer Touched { uint touched[]; };
+layout(std430, set = 0, binding = 3) buffer Texels { vec4 texels[]; };  // rgb linear, a = d (m)
+layout(std430, set = 0, binding = 4) buffer Counts { uint counts[]; };  // observations
 
 const uint64_t EMPTY = 0xffffffffffffffffUL;
 
 void main() {
-    uint t = gl_GlobalInvocationID.y * gl_NumWorkGroups.x * 64u + gl_GlobalInvocationID.x;
-    if (t >= 6u * pc.face_size * pc.face_size) {
+    uint k = gl_GlobalInvocationID.x;
+    if (k >= touched[0]) {
         return;
     }
+    uint t = touched[1u + k];
     uint64_t key = keys[t];
-    if (key == EMPTY) {
-        return;
-    }
     keys[t] = EMPTY;
     float d_in = uintBitsToFloat(uint(key >> 32));
     vec3 c_in = srgb_to_linear(unpack_rgb8(colour[uint(key & 0xffffffffUL)]));

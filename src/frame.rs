@@ -70,7 +70,8 @@ impl Engine {
     /// Places the virtual objects: from now on every frame updates their environment boxes
     /// and lights.
     pub fn set_objects(&mut self, objects: &[VirtualObject]) -> Result<()> {
-        let envbox = Envbox::new(&self.ctx, &self.config.envbox, objects)?;
+        let points = (self.width * self.height) as usize;
+        let envbox = Envbox::new(&self.ctx, &self.config.envbox, objects, points)?;
         let lights = Lights::new(&self.ctx, &self.config.lights, &envbox)?;
         self.boxes = Some((envbox, lights));
         Ok(())

@@ -34,7 +34,7 @@ fn run_small() -> Small {
     let syn = SyntheticConfig { frames: 8, width: 96, height: 72, ..Default::default() };
     let mut frames = SyntheticSource::new(&ctx, &syn, None).unwrap();
     let object = small_object();
-    let envbox = Envbox::new(&ctx, &cfg, std::slice::from_ref(&object)).unwrap();
+    let envbox = Envbox::new(&ctx, &cfg, std::slice::from_ref(&object), 96 * 72).unwrap();
     let lights = Lights::new(&ctx, &LightsConfig::default(), &envbox).unwrap();
     let mut source = Source::new(&ctx, 96, 72).unwrap();
     let mut cpu = BoxState::new(N);
@@ -45,16 +45,12 @@ fn run_small() -> Small {
         ctx.submit(None, |rec| {
             source.record(rec);
             envbox.record(rec, &source.depth, &source.colour, &pose, &f.intrinsics, (96, 72));
+            lights.record(rec, &envbox);
             Ok(())
         })
         .unwrap();
         arlight::cpu::envbox::update(&mut cpu, &f.depth, &f.colour, (96, 72), &f.intrinsics, &pose, centre, object.radius as f32, &cfg);
     }
-    ctx.submit(None, |rec| {
-        lights.record(rec, &envbox);
-        Ok(())
-    })
-    .unwrap();
     let got = envbox.read(0).unwrap();
     let gpu_cells = lights.cells(0).unwrap().to_vec();
     common::assert_no_validation_messages(&ctx);

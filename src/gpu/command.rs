@@ -216,12 +216,22 @@ impl<'a> Recorder<'a> {
 
     /// Fills `dst` with the 32-bit pattern `value`.
     pub fn fill<T: Pod>(&mut self, dst: &Buffer<T>, value: u32) {
+        self.fill_range(dst, 0..dst.len(), value);
+    }
+
+    /// Fills elements `range` of `dst` with the 32-bit pattern `value` (`T` a multiple of 4 bytes).
+    pub fn fill_range<T: Pod>(&mut self, dst: &Buffer<T>, range: std::ops::Range<usize>, value: u32) {
+        let size = std::mem::size_of::<T>() as u64;
         self.before_command();
-        // SAFETY: whole-buffer fill; buffer sizes are multiples of 4 for the types used.
+        // SAFETY: the range lies inside the buffer; offsets and sizes are multiples of 4.
         unsafe {
-            self.ctx
-                .device
-                .cmd_fill_buffer(self.cmd, dst.raw(), 0, vk::WHOLE_SIZE, value)
+            self.ctx.device.cmd_fill_buffer(
+                self.cmd,
+                dst.raw(),
+                range.start as u64 * size,
+                (range.end - range.start) as u64 * size,
+                value,
+            )
         };
     }
 

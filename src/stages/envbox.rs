@@ -102,6 +102,8 @@ pub struct ObjectBox {
     /// Half-extent of the box (the object's bounding radius), metres.
     pub half: f64,
     keys: Buffer<u64>,
+    /// [0]: texels touched this frame; then their indices.
+    pub touched: Buffer<u32>,
     /// rgb: linear colour; a: distance from the centre (m). Face-major, then row, then column.
     pub texels: Buffer<[f32; 4]>,
     /// How often each texel was observed.
@@ -122,11 +124,12 @@ pub struct Envbox {
     update: Kernel,
     /// One box per object, in the objects' order.
     pub boxes: Vec<ObjectBox>,
+    points: usize,
 }
 
 impl Envbox {
-    /// Creates a box per object, cleared (never observed).
-    pub fn new(ctx: &Arc<Context>, cfg: &EnvboxConfig, objects: &[VirtualObject]) -> Result<Self> {
+    /// Creates a box per object, cleared (never observed), for frames of `points` pixels.
+    pub fn new(ctx: &Arc<Context>, cfg: &EnvboxConfig, objects: &[VirtualObject], points: usize) -> Result<Self> {
         if !ctx.info.shader_int64_atomics {
             return Err(Error::NoDevice(format!(
                 "{}: the environment box needs 64-bit buffer atomics (shaderBufferInt64Atomics)",
@@ -145,7 +148,7 @@ impl Envbox {
             ctx,
             "envbox_scatter",
             spirv!("envbox_scatter"),
-            &[Binding::Buffer, Binding::Buffer],
+            &[Binding::Buffer; 3],
             std::mem::size_of::<EnvboxPush>(),
             &[],
         )?;
@@ -153,7 +156,7 @@ impl Envbox {
             ctx,
             "envbox_update",
             spirv!("envbox_update"),
-            &[Binding::Buffer; 4],
+            &[Binding::Buffer; 5],
             std::mem::size_of::<EnvboxPush>(),
             &[],
         )?;
@@ -164,12 +167,13 @@ impl Envbox {
                 centre: DVec3::from(o.centre),
                 half: o.radius,
                 keys: Buffer::new(ctx, &format!("envbox.{name}.keys"), texels, Memory::Device)?,
+                touched: Buffer::new(ctx, &format!("envbox.{name}.touched"), 1 + points.min(texels), Memory::Device)?,
                 texels: Buffer::new(ctx, &format!("envbox.{name}.texels"), texels, Memory::Device)?,
                 counts: Buffer::new(ctx, &format!("envbox.{name}.counts"), texels, Memory::Device)?,
                 name,
             });
         }
-        let envbox = Envbox { ctx: ctx.clone(), cfg: cfg.clone(), scatter, update, boxes };
+        let envbox = Envbox { ctx: ctx.clone(), cfg: cfg.clone(), scatter, update, boxes, points };
         ctx.submit(None, |rec| {
             for b in &envbox.boxes {
                 rec.fill(&b.keys, u32::MAX);
@@ -181,6 +185,11 @@ impl Envbox {
         Ok(envbox)
     }
 
+    /// Pixels per frame (the most texels a frame can touch).
+    pub fn points(&self) -> usize {
+        self.points
+    }
+
     /// The stage's config.
     pub fn config(&self) -> &EnvboxConfig {
         &self.cfg
@@ -189,14 +198,14 @@ impl Envbox {
     /// Records the update of every box by a frame: `depth` (m) and `colour` (RGBA8 sRGB) seen
     /// from `t_wc` with intrinsics `k`.
     pub fn record(&self, rec: &mut Recorder, depth: &Buffer<f32>, colour: &Buffer<u32>, t_wc: &DMat4, k: &Intrinsics, size: (u32, u32)) {
-        let texels = 6 * self.cfg.face_size * self.cfg.face_size;
-        let groups_1d = groups(texels, 64);
-        let (gx, gy) = (groups_1d.min(65535), groups_1d.div_ceil(65535));
+        debug_assert!((size.0 * size.1) as usize <= self.points);
+        let touched = groups((self.boxes.first().map_or(1, |b| b.touched.len()) - 1) as u32, 64);
         rec.scope("envbox", |rec| {
             for b in &self.boxes {
                 let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
-                rec.dispatch(&self.scatter, &[depth, &b.keys], &push, [groups(size.0, 8), groups(size.1, 8), 1]);
-                rec.dispatch(&self.update, &[colour, &b.keys, &b.texels, &b.counts], &push, [gx, gy, 1]);
+                rec.fill_range(&b.touched, 0..1, 0);
+                rec.dispatch(&self.scatter, &[depth, &b.keys, &b.touched], &push, [groups(size.0, 8), groups(size.1, 8), 1]);
+                rec.dispatch(&self.update, &[colour, &b.keys, &b.touched, &b.texels, &b.counts], &push, [touched, 1, 1]);
             }
         });
     }

@@ -85,8 +85,11 @@ pub struct ObjectLights {
 /// The lights stage: its kernel, each object's cell sums, and the lights kept across frames.
 pub struct Lights {
     cfg: LightsConfig,
+    mark: Kernel,
     kernel: Kernel,
-    cells: Vec<(Buffer<CellSums>, Buffer<CellSums>)>,
+    /// Per object: the cell sums, their readback, and the cells marked dirty this frame.
+    cells: Vec<(Buffer<CellSums>, Buffer<CellSums>, Buffer<u32>)>,
+    points: usize,
     face_size: u32,
     kept: Vec<Vec<Light>>,
     next_id: u32,
@@ -95,11 +98,19 @@ pub struct Lights {
 impl Lights {
     /// Creates the stage for the boxes of `envbox`.
     pub fn new(ctx: &Arc<Context>, cfg: &LightsConfig, envbox: &Envbox) -> Result<Self> {
+        let mark = Kernel::new(
+            ctx,
+            "lights_mark",
+            spirv!("lights_mark"),
+            &[Binding::Buffer; 2],
+            std::mem::size_of::<LightsPush>(),
+            &[],
+        )?;
         let kernel = Kernel::new(
             ctx,
-            "lights",
-            spirv!("lights"),
-            &[Binding::Buffer; 3],
+            "lights_cells",
+            spirv!("lights_cells"),
+            &[Binding::Buffer; 4],
             std::mem::size_of::<LightsPush>(),
             &[],
         )?;
@@ -110,9 +121,26 @@ impl Lights {
             cells.push((
                 Buffer::new(ctx, &format!("lights.{}.cells", b.name), n, Memory::Device)?,
                 Buffer::new(ctx, &format!("lights.{}.cells.read", b.name), n, Memory::Readback)?,
+                Buffer::new(ctx, &format!("lights.{}.dirty", b.name), n, Memory::Device)?,
             ));
         }
-        Ok(Lights { cfg: cfg.clone(), kernel, cells, face_size, kept: vec![Vec::new(); envbox.boxes.len()], next_id: 0 })
+        ctx.submit(None, |rec| {
+            for (sums, _, dirty) in &cells {
+                rec.fill(sums, 0);
+                rec.fill(dirty, 0);
+            }
+            Ok(())
+        })?;
+        Ok(Lights {
+            cfg: cfg.clone(),
+            mark,
+            kernel,
+            cells,
+            points: envbox.points(),
+            face_size,
+            kept: vec![Vec::new(); envbox.boxes.len()],
+            next_id: 0,
+        })
     }
 
     /// Records the cell sums of every box and their copy to the host.
@@ -128,8 +156,9 @@ impl Lights {
             reject_linear: (srgb_to_linear(self.cfg.min_value as f64) * (1.0 - 1e-4)) as f32,
         };
         rec.scope("lights", |rec| {
-            for (b, (cells, read)) in envbox.boxes.iter().zip(&self.cells) {
-                rec.dispatch(&self.kernel, &[&b.texels, &b.counts, cells], &push, [groups(cells.len() as u32, 64), 1, 1]);
+            for (b, (cells, read, dirty)) in envbox.boxes.iter().zip(&self.cells) {
+                rec.dispatch(&self.mark, &[&b.touched, dirty], &push, [groups(self.points as u32, 64), 1, 1]);
+                rec.dispatch(&self.kernel, &[&b.texels, &b.counts, cells, dirty], &push, [groups(cells.len() as u32, 64), 1, 1]);
                 rec.copy(cells, read);
             }
         });

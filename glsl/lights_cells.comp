@@ -3,7 +3,9 @@
 // and the light candidates — texels whose stored colour, back in sRGB, is over-exposed (HSV
 // V >= 0.95 and S <= 0.25) and whose distance from the centre is >= 1.5 m — and sum the
 // candidates' directions, distances and colours. One invocation per cell walks its texels in a
-// fixed order: deterministic, no barriers, and a cost independent of the frames seen.
+// fixed order: deterministic, no barriers, and a cost independent of the frames seen. Only the
+// cells that lights_mark.comp marked (their texels changed this frame) are summed again; the
+// others keep their sums.
 #extension GL_GOOGLE_include_directive : require
 #include "lights.glsl"
 #include "envbox.glsl"
@@ -13,7 +15,8 @@ layout(local_size_x = 64) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Texels { vec4 texels[]; };
 layout(std430, set = 0, binding = 1) readonly buffer Counts { uint counts[]; };
-layout(std430, set = 0, binding = 2) writeonly buffer Cells { CellSums cells[]; };
+layout(std430, set = 0, binding = 2) buffer Cells { CellSums cells[]; };
+layout(std430, set = 0, binding = 3) buffer Dirty { uint dirty[]; };
 
 void main() {
     uint cells_per_side = pc.face_size / pc.cell;
@@ -21,6 +24,10 @@ void main() {
     if (id >= 6u * cells_per_side * cells_per_side) {
         return;
     }
+    if (dirty[id] == 0u) {
+        return;
+    }
+    dirty[id] = 0u;
     uint face = id / (cells_per_side * cells_per_side);
     uint cv = (id / cells_per_side) % cells_per_side;
     uint cu = id % cells_per_side;
