@@ -51,11 +51,12 @@ void main() {
                 if (dx * dx + dy * dy > RADIUS * RADIUS) {
                     continue;
                 }
-                float w_space = exp(float(dx * dx + dy * dy) * pc.space_coeff);
+                // exp(r^2 ks) exp(dz^2 kr) as one exp: the spatial term is a per-tap constant.
+                float space = float(dx * dx + dy * dy) * pc.space_coeff;
                 int i = dx + RADIUS;
                 vec4 z = vec4(row[i], row[i + 1], row[i + 2], row[i + 3]);
                 vec4 dz = z - centre;
-                vec4 w = w_space * exp(dz * dz * pc.range_coeff);
+                vec4 w = exp(dz * dz * pc.range_coeff + space);
                 bvec4 ok = bvec4(uvec4(greaterThan(z, vec4(0.0))) & uvec4(lessThanEqual(abs(dz), vec4(pc.range_cutoff))));
                 w = mix(vec4(0.0), w, ok);
                 sum_w += w;

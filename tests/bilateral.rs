@@ -73,8 +73,11 @@ fn gpu_matches_cpu_reference() {
             max_err = max_err.max((gpu[i] - cpu[i]).abs());
         }
         println!("{w}x{h}: max |gpu - cpu| = {max_err:e} m");
-        // Float rounding of exp and of the sums, not an approximation: 2 um.
-        assert!(max_err < 2e-6, "{w}x{h}: max error {max_err} m");
+        // Rounding, not approximation: the result moves by at most max|dz| (3 sigma = 9 cm)
+        // times the relative error of the weights; lavapipe's exp() is good to about 2^-16
+        // relative, which bounds the difference by 0.09 m * 2^-16 = 1.4 um; 5 um leaves room
+        // for the sums' rounding.
+        assert!(max_err < 5e-6, "{w}x{h}: max error {max_err} m");
     }
 }
 
@@ -95,7 +98,7 @@ fn other_radius_matches_cpu_reference() {
             .zip(&cpu)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
-        assert!(max_err < 2e-6, "radius {radius}: max error {max_err} m");
+        assert!(max_err < 5e-6, "radius {radius}: max error {max_err} m");
     }
 }
 

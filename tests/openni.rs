@@ -339,6 +339,13 @@ fn live_input_without_a_sensor_is_a_clear_error() {
         devices.iter().all(|d| !d.is_dummy()),
         "the DummyDevice is never listed"
     );
+    // Recordings opened earlier in this process are not sensors.
+    drop(OniSource::open_file(&oni_path(), None).expect("open kinect_window.oni"));
+    let devices = arlight::openni::list_devices().expect("list devices");
+    assert!(
+        devices.iter().all(|d| !d.is_file()),
+        "recordings are never listed: {devices:?}"
+    );
     match OniSource::open_live(None, None) {
         Ok(mut source) => {
             // A sensor is plugged in: then it must deliver.
@@ -369,6 +376,11 @@ fn live_input_without_a_sensor_is_a_clear_error() {
             assert_eq!(e.exit_code(), 2);
         }
     }
+    let file = oni_path().display().to_string();
+    let e = OniSource::open_live(Some(&file), None)
+        .err()
+        .expect("a recording is not a sensor");
+    assert!(e.to_string().contains("use --input oni:"), "{e}");
     let e = OniSource::open_live(Some("usb://no/such/sensor"), None)
         .err()
         .expect("a bogus URI fails");

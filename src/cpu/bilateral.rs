@@ -3,8 +3,8 @@
 use crate::config::BilateralConfig;
 
 /// Filters `depth` (metres, 0 = missing, `width` x `height`, row-major) as DESIGN.md stage 2
-/// defines: taps in the disc of radius `radius`, spatial weight exp(-r^2 / 2 sigma_space^2),
-/// range weight exp(-dz^2 / 2 sigma_range^2), no weight for missing or outside neighbours or
+/// defines: taps in the disc of radius `radius`, weight exp(-r^2 / 2 sigma_space^2) *
+/// exp(-dz^2 / 2 sigma_range^2) (computed as one exp), no weight for missing or outside neighbours or
 /// for |dz| > 3 sigma_range; a missing centre stays missing.
 pub fn bilateral(depth: &[f32], width: usize, height: usize, cfg: &BilateralConfig) -> Vec<f32> {
     let r = cfg.radius as i32;

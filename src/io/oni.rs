@@ -10,7 +10,7 @@
 //!   not to is flipped horizontally here. Quirk (measured on `kinect_window.oni`): a file's
 //!   streams read mirroring on and refuse to turn it off, so both are flipped.
 //! - **Recordings** play at speed -1 (manual: no frame is dropped) with repeat on, and are read
-//!   up to the frame counts they announce; see [`Capture`] for why repeat is on.
+//!   up to the frame counts they announce; `Capture` says why repeat is on.
 //! - **Pairing** is TUM's `associate.py`: one-to-one, greedy on the smallest |dt|, |dt| < 20 ms.
 //!   A recording is scanned once for its timestamps and paired up front; if fewer than half the
 //!   frames pair, its streams are taken to be offset by a constant, which is estimated (the
@@ -152,6 +152,11 @@ impl OniSource {
     /// error (with its extended message) when the device cannot be opened or configured.
     pub fn open_live(uri: Option<&str>, intrinsics: Option<Intrinsics>) -> Result<OniSource> {
         let device = match uri {
+            Some(uri) if uri.to_ascii_lowercase().ends_with(".oni") || Path::new(uri).is_file() => {
+                return Err(Error::input(format!(
+                    "'{uri}' is a recording, not a sensor: use --input oni:{uri}"
+                )));
+            }
             Some(uri) => Device::open(uri)?,
             None => Device::open_first()?,
         };

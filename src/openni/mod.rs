@@ -60,6 +60,15 @@ impl DeviceInfo {
         }
     }
 
+    /// Whether this is a recording rather than a sensor. Quirk (measured with OpenNI2
+    /// 2.2.0.33): once a file has been opened, OpenNI2 lists it among the devices for the rest
+    /// of the process (its URI is the path, its USB ids 0).
+    pub fn is_file(&self) -> bool {
+        self.name == "oni File"
+            || self.uri.to_ascii_lowercase().ends_with(".oni")
+            || std::path::Path::new(&self.uri).is_file()
+    }
+
     /// Whether this is OpenNI2's DummyDevice. Quirk (measured with OpenNI2 2.2.0.33): it gives
     /// all-zero depth and does not join its thread on stop, so it crashes at teardown; arlight
     /// never opens it.
@@ -237,12 +246,12 @@ pub fn version() -> Result<String> {
     ))
 }
 
-/// Every device OpenNI2 sees (live sensors only; files are opened by path). The DummyDevice,
-/// should a driver list it, is left out (see [`DeviceInfo::is_dummy`]).
+/// Every sensor OpenNI2 sees. Recordings that were opened earlier (see
+/// [`DeviceInfo::is_file`]) and the DummyDevice (see [`DeviceInfo::is_dummy`]) are left out.
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
     Ok(list_all_devices()?
         .into_iter()
-        .filter(|d| !d.is_dummy())
+        .filter(|d| !d.is_dummy() && !d.is_file())
         .collect())
 }
 
