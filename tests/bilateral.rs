@@ -74,9 +74,8 @@ fn gpu_matches_cpu_reference() {
         }
         println!("{w}x{h}: max |gpu - cpu| = {max_err:e} m");
         // Rounding, not approximation: the result moves by at most max|dz| (3 sigma = 9 cm)
-        // times the relative error of the weights; lavapipe's exp() is good to about 2^-16
-        // relative, which bounds the difference by 0.09 m * 2^-16 = 1.4 um; 5 um leaves room
-        // for the sums' rounding.
+        // times the relative error of the weights. Measured on lavapipe: 1.7 um at most (its
+        // exp() is less exact than Rust's f32 exp); 5 um is 0.4 % of the Kinect's 1.2 mm noise.
         assert!(max_err < 5e-6, "{w}x{h}: max error {max_err} m");
     }
 }
