@@ -85,6 +85,21 @@ enum Command {
         #[arg(long)]
         plot: Option<PathBuf>,
     },
+    /// Record an OpenNI2 sensor or recording into a TUM folder that `--input tum:DIR` replays.
+    Record {
+        /// openni, openni:URI or oni:FILE.
+        #[arg(long)]
+        input: Input,
+        /// The TUM folder to write (rgb/, depth/, rgb.txt, depth.txt, intrinsics.txt).
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after N frames.
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Camera intrinsics fx,fy,cx,cy (written to intrinsics.txt).
+        #[arg(long, value_parser = Intrinsics::parse)]
+        intrinsics: Option<Intrinsics>,
+    },
     /// Median GPU milliseconds per stage.
     Bench {
         #[command(flatten)]
@@ -113,7 +128,38 @@ fn load_config(common: &Common) -> Result<Config> {
     Ok(config)
 }
 
+#[cfg(feature = "openni")]
+fn openni_devices() {
+    match arlight::openni::list_devices() {
+        Ok(list) if list.is_empty() => println!("OpenNI2 sensors: none (check lsusb and the device's permissions)"),
+        Ok(list) => {
+            println!("OpenNI2 sensors:");
+            for d in list {
+                println!("  {} ({}, USB {:04x}:{:04x}) uri {}", d.name, d.vendor, d.usb_vendor_id, d.usb_product_id, d.uri);
+            }
+        }
+        Err(e) => println!("OpenNI2 sensors: {e}"),
+    }
+}
+
+#[cfg(not(feature = "openni"))]
+fn openni_devices() {
+    println!("OpenNI2 sensors: not built in (built with --no-default-features)");
+}
+
+fn record(input: &Input, out: &std::path::Path, frames: Option<usize>, intrinsics: Option<Intrinsics>) -> Result<()> {
+    if !matches!(input, Input::Oni(_) | Input::OpenNi(_)) {
+        return Err(Error::input("arlight record --input: expected openni, openni:URI or oni:FILE"));
+    }
+    let mut source = arlight::run::open_openni(input, intrinsics)?;
+    let n = arlight::io::record::record(source.as_mut(), out, frames)?;
+    println!("arlight: recorded {n} frames -> {} (replay with --input tum:{})", out.display(), out.display());
+    Ok(())
+}
+
 fn devices() -> Result<()> {
+    // OpenNI2 first: once a recording is open it stays in OpenNI2's device list.
+    openni_devices();
     let list = arlight::gpu::list_devices()?;
     println!("Vulkan devices:");
     for d in &list {
@@ -175,6 +221,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Devices => devices(),
+        Command::Record { input, out, frames, intrinsics } => record(&input, &out, frames, intrinsics),
         Command::Eval {
             trajectory,
             groundtruth,

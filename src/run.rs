@@ -52,6 +52,22 @@ impl std::str::FromStr for Input {
     }
 }
 
+/// Opens an OpenNI2 source (`oni:FILE` or `openni[:URI]`), which needs no GPU.
+pub fn open_openni(input: &Input, intrinsics: Option<Intrinsics>) -> Result<Box<dyn FrameSource>> {
+    match input {
+        #[cfg(feature = "openni")]
+        Input::Oni(file) => Ok(Box::new(crate::io::oni::OniSource::open_file(file, intrinsics)?)),
+        #[cfg(feature = "openni")]
+        Input::OpenNi(uri) => Ok(Box::new(crate::io::oni::OniSource::open_live(uri.as_deref(), intrinsics)?)),
+        #[cfg(not(feature = "openni"))]
+        Input::Oni(_) | Input::OpenNi(_) => {
+            let _ = intrinsics;
+            Err(Error::input("--input oni:/openni: this build has no OpenNI2 support (it was built with --no-default-features)"))
+        }
+        _ => Err(Error::input("expected an OpenNI2 input: openni, openni:URI or oni:FILE")),
+    }
+}
+
 /// Opens the frame source for `input`. `intrinsics` is the user's `--intrinsics`.
 pub fn open_source(
     ctx: &Arc<Context>,
@@ -62,14 +78,7 @@ pub fn open_source(
     match input {
         Input::Synthetic => Ok(Box::new(SyntheticSource::new(ctx, &config.synthetic, intrinsics)?)),
         Input::Tum(dir) => Ok(Box::new(TumSource::open(dir, &config.source, intrinsics)?)),
-        #[cfg(feature = "openni")]
-        Input::Oni(file) => Ok(Box::new(crate::io::oni::OniSource::open_file(file, intrinsics)?)),
-        #[cfg(feature = "openni")]
-        Input::OpenNi(uri) => Ok(Box::new(crate::io::oni::OniSource::open_live(uri.as_deref(), intrinsics)?)),
-        #[cfg(not(feature = "openni"))]
-        Input::Oni(_) | Input::OpenNi(_) => Err(Error::input(
-            "--input oni:/openni: this build has no OpenNI2 support (it was built with --no-default-features)",
-        )),
+        Input::Oni(_) | Input::OpenNi(_) => open_openni(input, intrinsics),
     }
 }
 

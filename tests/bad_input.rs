@@ -149,3 +149,14 @@ fn unpaired_frames_are_counted_not_fatal() {
     );
     assert!(frames["unpaired_depth"].as_u64().unwrap() >= 1);
 }
+
+#[cfg(feature = "openni")]
+#[test]
+fn absent_sensor_and_missing_recording() {
+    expect_bad(&["--input", "openni"], "no OpenNI2 device found");
+    expect_bad(&["--input", "oni:/nonexistent/room.oni"], "/nonexistent/room.oni");
+    let (code, _, err) = common::arlight(&["record", "--input", "openni", "--out", "/tmp/arlight-never-written"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("no OpenNI2 device found"), "{err}");
+    assert!(!std::path::Path::new("/tmp/arlight-never-written/depth.txt").exists());
+}

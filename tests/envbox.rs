@@ -223,3 +223,47 @@ fn bad_poses_and_empty_boxes() {
     assert_eq!(code, 2);
     assert!(err.contains("torus"), "{err}");
 }
+
+#[cfg(feature = "openni")]
+#[test]
+fn kinect_window_lights_are_on_the_window() {
+    // The real Kinect v1 recording: a bright curtained window at about 3.9 m and a dark
+    // foreground, a nearly static camera. With the default object (on the first camera's axis,
+    // at most 1 m away), lights must sit where the camera saw over-exposed pixels, 3.5-4.5 m
+    // away, and none in the foreground.
+    let file = common::data_dir().join("oni_kinect_window/kinect_window.oni");
+    let out = common::temp_dir("oni-lights");
+    let input = format!("oni:{}", file.display());
+    let (code, _, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let lights: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    let lights = lights["lights"].as_array().unwrap().clone();
+    assert!(!lights.is_empty(), "the window yields lights");
+    // The first colour frame, un-mirrored as the run sees it.
+    let mut source = arlight::io::oni::OniSource::open_file(&file, None).unwrap();
+    let frame = source.next_frame().unwrap().unwrap();
+    let k = frame.intrinsics;
+    let over_exposed = |x: i64, y: i64| -> bool {
+        if x < 0 || y < 0 || x >= 640 || y >= 480 {
+            return false;
+        }
+        let i = 3 * (y as usize * 640 + x as usize);
+        let c = &frame.colour[i..i + 3];
+        let v = *c.iter().max().unwrap() as f64 / 255.0;
+        let min = *c.iter().min().unwrap() as f64 / 255.0;
+        v >= 0.95 && (v - min) / v <= 0.25
+    };
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let coverage = report["coverage"]["sphere0"]["overall"].as_f64().unwrap();
+    println!("{} lights, coverage {:.1} %", lights.len(), 100.0 * coverage);
+    for l in &lights {
+        let p: Vec<f64> = (0..3).map(|i| l["position"][i].as_f64().unwrap()).collect();
+        let range = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        assert!((3.5..4.5).contains(&range), "light at {p:?} is {range} m from the camera");
+        // The world is the first camera's frame: project the light into its image.
+        let (u, v) = (k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy);
+        let near = (-6..=6).any(|dy| (-6..=6).any(|dx| over_exposed(u.round() as i64 + dx, v.round() as i64 + dy)));
+        assert!(near, "light at {p:?} projects to ({u:.0}, {v:.0}), where the camera saw nothing over-exposed");
+    }
+    assert!(coverage > 0.05 && coverage < 0.2, "a static camera observes a small part of the box: {coverage}");
+}

@@ -312,6 +312,21 @@ fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
     assert_eq!(k_text.lines().count(), 1);
     assert_eq!(k, vec![525.0, 525.0, 319.5, 239.5]);
 
+    // `--input tum:` on the result replays the same frames: the same count, the same depth to
+    // the millimetre, and the recording's intrinsics from intrinsics.txt.
+    let mut tum = arlight::io::tum::TumSource::open(&out, &arlight::config::SourceConfig::default(), None).unwrap();
+    assert_eq!(tum.len(), Some(12));
+    let k = tum.intrinsics();
+    assert_eq!((k.fx, k.fy, k.cx, k.cy), (525.0, 525.0, 319.5, 239.5));
+    let mut n = 0;
+    while let Some(f) = tum.next_frame().unwrap() {
+        let worst = f.depth.iter().zip(&fresh[n].depth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 0.0005, "frame {n}: replayed depth differs by {worst} m");
+        assert_eq!(f.colour, fresh[n].colour, "frame {n}: replayed colour");
+        n += 1;
+    }
+    assert_eq!(n, 12);
+
     // A second recording into the same folder is refused; a limited one writes that many.
     assert!(record(
         &mut OniSource::open_file(&oni_path(), None).unwrap(),

@@ -17,7 +17,7 @@ fn profiler_is_consistent() {
     let mut engine = Engine::new(&ctx, &config, 640, 480).unwrap();
     for _ in 0..4 {
         let frame = source.next_frame().unwrap().unwrap();
-        let t = engine.process(&frame, true).unwrap().timings;
+        let t = engine.process(&frame, &frame.ground_truth.unwrap(), true).unwrap().timings;
         let names: Vec<&str> = t.scopes.iter().map(|s| s.name).collect();
         assert_eq!(names, ["source", "bilateral"]);
         let mut sum = 0.0;
