@@ -44,8 +44,11 @@ fn expect_bad(args: &[&str], needle: &str) {
     all.extend_from_slice(args);
     let (code, _, err) = common::arlight(&all);
     assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "{args:?}: expected one line, got: {err}");
+    // One error line (log warnings before it, such as a default intrinsics notice, are not
+    // errors and may precede it).
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("arlight:")).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: expected one error line, got: {err}");
+    assert!(err.lines().all(|l| l.starts_with("arlight:") || l.contains(" WARN ")), "{args:?}: {err}");
     assert!(
         lines[0].contains(needle),
         "{args:?}: '{}' does not name '{needle}'",
