@@ -61,6 +61,90 @@ impl Default for BilateralConfig {
     }
 }
 
+/// Stage 3, `maps`: vertex, normal and intensity maps and their pyramid.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapsConfig {
+    /// Pyramid levels (1 = full resolution only); each level halves the size.
+    pub levels: u32,
+    /// Range sigma of the pyramid's 2x2 mean, in metres: depths more than 3 sigma from the
+    /// block's top-left depth are left out.
+    pub sigma_range: f32,
+}
+
+impl Default for MapsConfig {
+    fn default() -> Self {
+        MapsConfig { levels: 3, sigma_range: 0.03 }
+    }
+}
+
+/// Stage 4, `tracking`: projective point-to-plane ICP plus a photometric term, against the model.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackingConfig {
+    /// Gauss-Newton iterations per pyramid level, finest (full resolution) first.
+    pub iterations: Vec<u32>,
+    /// Pairs further apart than this are rejected, in metres.
+    pub max_distance: f32,
+    /// Pairs whose normals differ by more than this are rejected, in degrees.
+    pub max_angle_deg: f32,
+    /// Huber threshold of the point-to-plane residual, in metres.
+    pub huber_k: f32,
+    /// Weight of the photometric residual (intensity 0..1, squared) against the point-to-plane
+    /// residual (metres, squared); 0 = depth-only ICP.
+    pub photometric_weight: f32,
+    /// Huber threshold of the photometric residual, in intensity units (0..1).
+    pub photometric_huber: f32,
+    /// Nearest depth used, in metres.
+    pub depth_min: f32,
+    /// Farthest depth used, in metres.
+    pub depth_max: f32,
+    /// Stop a level's iterations when the update's norm (radians and metres) is below this.
+    pub min_update: f64,
+    /// A frame is lost when the share of usable current pixels that found a pair is below this.
+    pub min_inlier_share: f64,
+    /// A frame is lost when the condition number of the 6x6 system (translation scaled by the
+    /// mean depth) is above this.
+    pub max_condition: f64,
+    /// Re-initialise the model after this many lost frames in a row.
+    pub reinit_after: u32,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        TrackingConfig {
+            iterations: vec![10, 5, 4],
+            max_distance: 0.10,
+            max_angle_deg: 20.0,
+            huber_k: 0.02,
+            photometric_weight: 0.0,
+            photometric_huber: 0.1,
+            depth_min: 0.3,
+            depth_max: 4.0,
+            min_update: 1e-5,
+            min_inlier_share: 0.3,
+            max_condition: 1e5,
+            reinit_after: 10,
+        }
+    }
+}
+
+/// Stage 5, `accumulate`: eq. 1, the temporal merge of the depth and intensity.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AccumulateConfig {
+    /// Eq. 1's delta, in metres: a new depth further than this from the warped one replaces it.
+    pub delta: f32,
+    /// Eq. 1's weight of the new depth (and intensity) in the blend, 0..1.
+    pub blend: f32,
+}
+
+impl Default for AccumulateConfig {
+    fn default() -> Self {
+        AccumulateConfig { delta: 0.05, blend: 0.2 }
+    }
+}
+
 /// Output settings.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -84,6 +168,9 @@ pub struct Config {
     pub source: SourceConfig,
     pub synthetic: SyntheticConfig,
     pub bilateral: BilateralConfig,
+    pub maps: MapsConfig,
+    pub tracking: TrackingConfig,
+    pub accumulate: AccumulateConfig,
     pub output: OutputConfig,
 }
 
@@ -151,6 +238,28 @@ impl Config {
         }
         if !(self.bilateral.sigma_space > 0.0) || !(self.bilateral.sigma_range > 0.0) {
             return bad("bilateral.sigma_space / sigma_range", "positive sigmas");
+        }
+        if !(1..=6).contains(&self.maps.levels) || !(self.maps.sigma_range > 0.0) {
+            return bad("maps.levels / sigma_range", "1 to 6 levels and a positive sigma in metres");
+        }
+        let t = &self.tracking;
+        if t.iterations.len() != self.maps.levels as usize {
+            return bad("tracking.iterations", "one iteration count per maps level, finest first");
+        }
+        if !(t.max_distance > 0.0) || !(t.max_angle_deg > 0.0 && t.max_angle_deg <= 180.0) || !(t.huber_k > 0.0) {
+            return bad("tracking.max_distance / max_angle_deg / huber_k", "positive metres and 0..180 degrees");
+        }
+        if !(t.photometric_weight >= 0.0 && t.photometric_weight.is_finite()) || !(t.photometric_huber > 0.0) {
+            return bad("tracking.photometric_weight / photometric_huber", "a weight >= 0 and a positive threshold");
+        }
+        if !(t.depth_min >= 0.0 && t.depth_max > t.depth_min) {
+            return bad("tracking.depth_min / depth_max", "0 <= depth_min < depth_max metres");
+        }
+        if !(t.min_update >= 0.0) || !(0.0..=1.0).contains(&t.min_inlier_share) || !(t.max_condition > 1.0) {
+            return bad("tracking.min_update / min_inlier_share / max_condition", "an update >= 0, a share in 0..1, a condition > 1");
+        }
+        if !(self.accumulate.delta > 0.0) || !(0.0..=1.0).contains(&self.accumulate.blend) {
+            return bad("accumulate.delta / blend", "a positive distance in metres and a blend in 0..1");
         }
         let s = &self.synthetic;
         if s.frames == 0 || s.width < 16 || s.height < 16 || s.width > 4096 || s.height > 4096 {

@@ -61,12 +61,26 @@ struct StageSummary {
     median_ms: f64,
 }
 
+/// Pairs rejected by tracking, summed over the run (the last iteration of each frame).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Rejected {
+    pub distance: u64,
+    pub angle: u64,
+    pub invalid: u64,
+}
+
+#[derive(Serialize)]
+struct TrackingSummary {
+    rejected: Rejected,
+}
+
 #[derive(Serialize)]
 struct Report<'a> {
     input: &'a str,
     device: &'a DeviceInfo,
     frames: &'a FrameCounts,
     stages: BTreeMap<&'static str, StageSummary>,
+    tracking: TrackingSummary,
 }
 
 struct TraceEvent {
@@ -83,6 +97,7 @@ pub struct RunRecorder {
     per_stage: BTreeMap<&'static str, Vec<f64>>,
     trace: Vec<TraceEvent>,
     start: std::time::Instant,
+    rejected: Rejected,
 }
 
 impl RunRecorder {
@@ -92,7 +107,7 @@ impl RunRecorder {
         let file = File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
         let mut timings_csv = BufWriter::new(file);
         writeln!(timings_csv, "frame,stage,gpu_ms").map_err(|e| Error::file(&path, e.to_string()))?;
-        Ok(RunRecorder { out: out.to_path_buf(), timings_csv, per_stage: BTreeMap::new(), trace: Vec::new(), start: std::time::Instant::now() })
+        Ok(RunRecorder { out: out.to_path_buf(), timings_csv, per_stage: BTreeMap::new(), trace: Vec::new(), start: std::time::Instant::now(), rejected: Rejected::default() })
     }
 
     /// Microseconds since the run started (host clock, for the trace's host track).
@@ -125,6 +140,15 @@ impl RunRecorder {
         Ok(())
     }
 
+    /// Adds a frame's tracking rejections to the run's totals.
+    pub fn tracking(&mut self, t: &crate::stages::tracking::TrackingResult) {
+        if let Some(h) = &t.health {
+            self.rejected.distance += h.rejected_distance;
+            self.rejected.angle += h.rejected_angle;
+            self.rejected.invalid += h.rejected_invalid;
+        }
+    }
+
     /// Per-stage GPU ms of every frame so far.
     pub fn per_stage(&self) -> &BTreeMap<&'static str, Vec<f64>> {
         &self.per_stage
@@ -133,7 +157,7 @@ impl RunRecorder {
     /// Writes report.json and trace.json.
     pub fn finish(&self, input: &str, device: &DeviceInfo, frames: &FrameCounts) -> Result<()> {
         let stages = self.per_stage.iter().map(|(k, v)| (*k, StageSummary { median_ms: median(v) })).collect();
-        let report = Report { input, device, frames, stages };
+        let report = Report { input, device, frames, stages, tracking: TrackingSummary { rejected: self.rejected } };
         write_json(&self.out.join("report.json"), &report)?;
         let events: Vec<serde_json::Value> = [(1, "GPU stages"), (2, "host")]
             .iter()

@@ -116,6 +116,8 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
         create_dir(&depth_dir)?;
     }
     let mut recorder = RunRecorder::new(out)?;
+    let mut trajectory = crate::io::trajectory::TrajectoryWriter::create(out.join("trajectory.txt"))?;
+    let mut frames_csv = FramesCsv::create(&out.join("frames.csv"))?;
     let mut counts = FrameCounts::from_pairing(source.pairing());
     let total = match (source.len(), options.frames) {
         (Some(n), Some(m)) => Some(n.min(m)),
@@ -142,6 +144,12 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
             let output = engine.process(&frame, config.output.depth_png)?;
             recorder.host_span("record + submit + wait", t1);
             recorder.frame(frame.index, &output.timings, t1)?;
+            recorder.tracking(&output.tracking);
+            trajectory.write(frame.timestamp, &output.pose())?;
+            frames_csv.write(frame.index, frame.timestamp, &output.tracking)?;
+            if output.tracking.state == crate::stages::tracking::TrackingState::Lost {
+                counts.lost += 1;
+            }
             if let Some((raw, filtered)) = &output.readback.depth {
                 let t2 = recorder.now_us();
                 let path = depth_dir.join(format!("{:06}.png", frame.index));
@@ -160,6 +168,40 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
         return Err(Error::Internal(format!("{} validation messages, the first: {}", messages.len(), messages[0])));
     }
     Ok(RunSummary { out: out.clone(), frames: counts, device: ctx.info.clone() })
+}
+
+/// `frames.csv`: `frame,timestamp,state,inlier_share,residual,condition,coverage`, flushed
+/// per frame. The health fields are empty for a frame that started the model; coverage is
+/// empty until the environment box exists.
+struct FramesCsv {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl FramesCsv {
+    fn create(path: &Path) -> Result<Self> {
+        let file = std::fs::File::create(path).map_err(|e| Error::file(path, format!("cannot create: {e}")))?;
+        let mut f = FramesCsv { file, path: path.to_path_buf() };
+        f.line("frame,timestamp,state,inlier_share,residual,condition,coverage\n")?;
+        Ok(f)
+    }
+
+    fn write(&mut self, index: usize, timestamp: f64, t: &crate::stages::tracking::TrackingResult) -> Result<()> {
+        let health = match &t.health {
+            Some(h) => {
+                // An infinite condition (a singular system) is written as "inf".
+                let cond = if h.condition.is_finite() { format!("{:.3e}", h.condition) } else { "inf".into() };
+                format!("{:.6},{:.6},{cond}", h.inlier_share, h.residual)
+            }
+            None => ",,".into(),
+        };
+        self.line(&format!("{index},{timestamp:.6},{},{health},\n", t.state.name()))
+    }
+
+    fn line(&mut self, text: &str) -> Result<()> {
+        use std::io::Write;
+        self.file.write_all(text.as_bytes()).and_then(|_| self.file.flush()).map_err(|e| Error::file(&self.path, format!("cannot write: {e}")))
+    }
 }
 
 /// Options of `arlight bench`.

@@ -1,5 +1,8 @@
 //! One module per stage (DESIGN.md's table); each owns its kernels and persistent resources
 //! and records its dispatches into the frame under a profiler scope of its name.
 
+pub mod accumulate;
 pub mod bilateral;
+pub mod maps;
 pub mod source;
+pub mod tracking;

@@ -1,0 +1,46 @@
+#version 460
+// Stage 5, `accumulate`, eq. 1's Dprev: forward-warps the accumulated map (at the model
+// camera) into the current camera with a depth test. PASS 0: atomicMin of the warped depth's
+// bits per target pixel (positive floats order as their bits). PASS 1: among the points whose
+// depth won, atomicMin of the source index, so that the intensity carried along is chosen
+// deterministically. Both are integer atomics: the result does not depend on the order.
+#extension GL_GOOGLE_include_directive : require
+#include "accumulate.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+layout(constant_id = 0) const uint PASS = 0;
+
+layout(std430, set = 0, binding = 0) readonly buffer ModelDepth { float model_depth[]; };
+layout(std430, set = 0, binding = 1) buffer WarpDepth { uint warp_depth[]; };
+layout(std430, set = 0, binding = 2) buffer WarpIndex { uint warp_index[]; };
+
+void main() {
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    int w = int(pc.width);
+    int h = int(pc.height);
+    if (p.x >= w || p.y >= h) {
+        return;
+    }
+    uint i = uint(p.y * w + p.x);
+    float z = model_depth[i];
+    if (z <= 0.0) {
+        return;
+    }
+    vec4 k = pc.intrinsics;
+    vec3 v = vec3((float(p.x) - k.z) / k.x * z, (float(p.y) - k.w) / k.y * z, z);
+    vec3 c = (pc.t_cm * vec4(v, 1.0)).xyz;
+    if (c.z <= 0.0) {
+        return;
+    }
+    ivec2 q = ivec2(floor(vec2(k.x * c.x / c.z + k.z, k.y * c.y / c.z + k.w) + 0.5));
+    if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h) {
+        return;
+    }
+    uint j = uint(q.y * w + q.x);
+    uint bits = floatBitsToUint(c.z);
+    if (PASS == 0) {
+        atomicMin(warp_depth[j], bits);
+    } else if (warp_depth[j] == bits) {
+        atomicMin(warp_index[j], i);
+    }
+}

@@ -1,0 +1,29 @@
+#version 460
+// Stage 3, `maps`: one level of the pyramid from the finer one. Depth: the mean of the 2x2
+// block's valid depths within 3 sigma_range of its top-left depth (KinectFusion's rule, with
+// the top-left pixel as the block's centre); missing when the top-left depth is missing.
+// Intensity: the plain 2x2 mean (intensity is never missing).
+#extension GL_GOOGLE_include_directive : require
+#include "maps.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(std430, set = 0, binding = 0) readonly buffer SrcDepth { float src_depth[]; };
+layout(std430, set = 0, binding = 1) readonly buffer SrcIntensity { float src_intensity[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer Depth { float depth[]; };
+layout(std430, set = 0, binding = 3) writeonly buffer Intensity { float intensity[]; };
+
+void main() {
+    uvec2 p = gl_GlobalInvocationID.xy;
+    if (p.x >= pc.width || p.y >= pc.height) {
+        return;
+    }
+    uint s = 2u * p.y * pc.src_width + 2u * p.x;
+    vec4 d = vec4(src_depth[s], src_depth[s + 1u], src_depth[s + pc.src_width], src_depth[s + pc.src_width + 1u]);
+    vec4 c = vec4(src_intensity[s], src_intensity[s + 1u], src_intensity[s + pc.src_width], src_intensity[s + pc.src_width + 1u]);
+    vec4 ok = vec4(greaterThan(d, vec4(0.0))) * vec4(lessThanEqual(abs(d - d.x), vec4(pc.range_cutoff)));
+    float n = dot(ok, vec4(1.0));
+    uint i = p.y * pc.width + p.x;
+    depth[i] = d.x > 0.0 ? dot(ok, d) / n : 0.0;
+    intensity[i] = dot(c, vec4(0.25));
+}

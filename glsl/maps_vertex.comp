@@ -1,0 +1,55 @@
+#version 460
+// Stage 3, `maps`: the vertex and normal maps of one level (camera frame, metres) and the
+// intensity's image gradient. Vertex: the back-projected depth. Normal: the cross product of
+// the central differences of the neighbours' vertices, towards the camera; invalid (w = 0)
+// where the centre or one of its 4 neighbours is missing or outside the image. Gradient:
+// central differences of the intensity, per pixel; 0 on the border.
+#extension GL_GOOGLE_include_directive : require
+#include "maps.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
+layout(std430, set = 0, binding = 1) readonly buffer Intensity { float intensity[]; };
+layout(std430, set = 0, binding = 2) writeonly buffer Vertex { vec4 vertex[]; };
+layout(std430, set = 0, binding = 3) writeonly buffer Normal { vec4 normal[]; };
+layout(std430, set = 0, binding = 4) writeonly buffer Gradient { vec2 gradient[]; };
+
+vec3 back_project(int x, int y, float z) {
+    return vec3((float(x) - pc.intrinsics.z) / pc.intrinsics.x * z, (float(y) - pc.intrinsics.w) / pc.intrinsics.y * z, z);
+}
+
+void main() {
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    int w = int(pc.width);
+    int h = int(pc.height);
+    if (p.x >= w || p.y >= h) {
+        return;
+    }
+    int i = p.y * w + p.x;
+    float z = depth[i];
+    vertex[i] = z > 0.0 ? vec4(back_project(p.x, p.y, z), 1.0) : vec4(0.0);
+    bool inner = p.x > 0 && p.y > 0 && p.x < w - 1 && p.y < h - 1;
+    vec4 n = vec4(0.0);
+    vec2 g = vec2(0.0);
+    if (inner) {
+        g = 0.5 * vec2(intensity[i + 1] - intensity[i - 1], intensity[i + w] - intensity[i - w]);
+        float zl = depth[i - 1], zr = depth[i + 1], zu = depth[i - w], zd = depth[i + w];
+        if (z > 0.0 && zl > 0.0 && zr > 0.0 && zu > 0.0 && zd > 0.0) {
+            vec3 dx = back_project(p.x + 1, p.y, zr) - back_project(p.x - 1, p.y, zl);
+            vec3 dy = back_project(p.x, p.y + 1, zd) - back_project(p.x, p.y - 1, zu);
+            vec3 c = cross(dy, dx);
+            float len = length(c);
+            if (len > 0.0) {
+                c /= len;
+                // Towards the camera: the normal faces against the viewing ray.
+                if (dot(c, back_project(p.x, p.y, z)) > 0.0) {
+                    c = -c;
+                }
+                n = vec4(c, 1.0);
+            }
+        }
+    }
+    normal[i] = n;
+    gradient[i] = g;
+}

@@ -1,0 +1,113 @@
+//! Stage 5, `accumulate`: eq. 1, the temporal depth (and intensity) map. The accumulated map
+//! of the last frame is forward-warped into the current camera with a depth test
+//! (`glsl/accumulate_warp.comp`) and merged per pixel with the new filtered depth
+//! (`glsl/accumulate_merge.comp`). The map is the tracking's model. Its buffers are made once:
+//! memory stays constant over a run.
+
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+use glam::DMat4;
+
+use crate::config::AccumulateConfig;
+use crate::error::Result;
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::io::Intrinsics;
+use crate::spirv;
+
+/// Twin of `AccumulatePush` in `glsl/common/accumulate.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct AccumulatePush {
+    pub t_cm: [f32; 16],
+    pub intrinsics: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub delta: f32,
+    pub blend: f32,
+}
+
+/// An empty slot of the warp's depth test (no point landed there).
+pub const EMPTY: u32 = u32::MAX;
+
+/// The accumulate stage: its kernels and the accumulated map (two copies, read and written in
+/// turn).
+pub struct Accumulate {
+    warp_depth_pass: Kernel,
+    warp_index_pass: Kernel,
+    merge: Kernel,
+    cfg: AccumulateConfig,
+    width: u32,
+    height: u32,
+    depth: [Buffer<f32>; 2],
+    intensity: [Buffer<f32>; 2],
+    current: usize,
+    warp_depth: Buffer<u32>,
+    warp_index: Buffer<u32>,
+}
+
+impl Accumulate {
+    /// Creates the kernels and the map's buffers for `width` x `height` frames.
+    pub fn new(ctx: &Arc<Context>, cfg: &AccumulateConfig, width: u32, height: u32) -> Result<Self> {
+        let b = Binding::Buffer;
+        let push = std::mem::size_of::<AccumulatePush>();
+        let n = (width * height) as usize;
+        let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device);
+        Ok(Accumulate {
+            warp_depth_pass: Kernel::new(ctx, "accumulate_warp", spirv!("accumulate_warp"), &[b, b, b], push, &[(0, 0)])?,
+            warp_index_pass: Kernel::new(ctx, "accumulate_warp", spirv!("accumulate_warp"), &[b, b, b], push, &[(0, 1)])?,
+            merge: Kernel::new(ctx, "accumulate_merge", spirv!("accumulate_merge"), &[b, b, b, b, b, b, b], push, &[])?,
+            cfg: cfg.clone(),
+            width,
+            height,
+            depth: [buf("accumulate.depth.0")?, buf("accumulate.depth.1")?],
+            intensity: [buf("accumulate.intensity.0")?, buf("accumulate.intensity.1")?],
+            current: 0,
+            warp_depth: Buffer::new(ctx, "accumulate.warp_depth", n, Memory::Device)?,
+            warp_index: Buffer::new(ctx, "accumulate.warp_index", n, Memory::Device)?,
+        })
+    }
+
+    /// The accumulated depth (metres, 0 = missing) at the model camera.
+    pub fn depth(&self) -> &Buffer<f32> {
+        &self.depth[self.current]
+    }
+
+    /// The accumulated intensity (0..1) at the model camera.
+    pub fn intensity(&self) -> &Buffer<f32> {
+        &self.intensity[self.current]
+    }
+
+    /// Records eq. 1: warps the map by `t_cm` (model camera -> current camera) and merges the
+    /// new filtered `depth` and `intensity` into it. With `t_cm` `None`, the map starts anew
+    /// from the new frame (the first frame, or a re-initialisation).
+    pub fn record(&mut self, rec: &mut Recorder, depth: &Buffer<f32>, intensity: &Buffer<f32>, t_cm: Option<&DMat4>, k: &Intrinsics) {
+        let (w, h) = (self.width, self.height);
+        let push = AccumulatePush {
+            t_cm: t_cm.copied().unwrap_or(DMat4::IDENTITY).as_mat4().to_cols_array(),
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            width: w,
+            height: h,
+            delta: self.cfg.delta,
+            blend: self.cfg.blend,
+        };
+        let grid = [groups(w, 8), groups(h, 8), 1];
+        let (old, new) = (self.current, 1 - self.current);
+        rec.scope("accumulate", |rec| {
+            rec.fill(&self.warp_depth, EMPTY);
+            rec.fill(&self.warp_index, EMPTY);
+            if t_cm.is_some() {
+                let bind: [&dyn crate::gpu::Bindable; 3] = [&self.depth[old], &self.warp_depth, &self.warp_index];
+                rec.dispatch(&self.warp_depth_pass, &bind, &push, grid);
+                rec.dispatch(&self.warp_index_pass, &bind, &push, grid);
+            }
+            rec.dispatch(
+                &self.merge,
+                &[depth, intensity, &self.warp_depth, &self.warp_index, &self.intensity[old], &self.depth[new], &self.intensity[new]],
+                &push,
+                grid,
+            );
+        });
+        self.current = new;
+    }
+}

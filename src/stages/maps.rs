@@ -1,0 +1,146 @@
+//! Stage 3, `maps`: the intensity of the registered colour, a pyramid of depth and intensity
+//! (2x2 blocks), and per level the vertex and normal maps (camera frame, metres) and the
+//! intensity's gradient (`glsl/maps_*.comp`). Tracking uses two sets: the current frame's and
+//! the model's.
+
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::config::MapsConfig;
+use crate::error::Result;
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::io::Intrinsics;
+use crate::spirv;
+
+/// Twin of `MapsPush` in `glsl/common/maps.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct MapsPush {
+    pub intrinsics: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub src_width: u32,
+    pub src_height: u32,
+    pub range_cutoff: f32,
+}
+
+/// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
+/// half-integers map as (c + 0.5) / 2 - 0.5).
+pub fn level_intrinsics(k: &Intrinsics, level: u32) -> Intrinsics {
+    let s = 0.5f64.powi(level as i32);
+    Intrinsics { fx: k.fx * s, fy: k.fy * s, cx: (k.cx + 0.5) * s - 0.5, cy: (k.cy + 0.5) * s - 0.5 }
+}
+
+/// The size of pyramid level `level` of a `width` x `height` image (halved, rounded down).
+pub fn level_size(width: u32, height: u32, level: u32) -> (u32, u32) {
+    ((width >> level).max(1), (height >> level).max(1))
+}
+
+/// One level of a [`MapSet`]: every map is `width` x `height`, row-major.
+pub struct MapLevel {
+    pub width: u32,
+    pub height: u32,
+    /// Depth, metres, 0 = missing.
+    pub depth: Buffer<f32>,
+    /// Intensity 0..1 (never missing).
+    pub intensity: Buffer<f32>,
+    /// Camera-frame points in metres; w = 1 where valid, all 0 where the depth is missing.
+    pub vertex: Buffer<[f32; 4]>,
+    /// Unit normals towards the camera; w = 1 where valid, all 0 where invalid.
+    pub normal: Buffer<[f32; 4]>,
+    /// Intensity gradient (d/dx, d/dy) per pixel of the level; 0 on the border.
+    pub gradient: Buffer<[f32; 2]>,
+}
+
+/// The maps of one depth + intensity image at every pyramid level (level 0 = full size).
+pub struct MapSet {
+    pub levels: Vec<MapLevel>,
+}
+
+impl MapSet {
+    /// Device buffers for `levels` levels of a `width` x `height` image. `name` prefixes the
+    /// buffers' names.
+    pub fn new(ctx: &Arc<Context>, name: &str, width: u32, height: u32, levels: u32) -> Result<Self> {
+        let levels = (0..levels)
+            .map(|l| {
+                let (w, h) = level_size(width, height, l);
+                let n = (w * h) as usize;
+                Ok(MapLevel {
+                    width: w,
+                    height: h,
+                    depth: Buffer::new(ctx, &format!("{name}.{l}.depth"), n, Memory::Device)?,
+                    intensity: Buffer::new(ctx, &format!("{name}.{l}.intensity"), n, Memory::Device)?,
+                    vertex: Buffer::new(ctx, &format!("{name}.{l}.vertex"), n, Memory::Device)?,
+                    normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?,
+                    gradient: Buffer::new(ctx, &format!("{name}.{l}.gradient"), n, Memory::Device)?,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(MapSet { levels })
+    }
+}
+
+/// The maps stage's kernels.
+pub struct Maps {
+    intensity: Kernel,
+    pyramid: Kernel,
+    vertex: Kernel,
+    cfg: MapsConfig,
+}
+
+impl Maps {
+    /// Creates the stage's kernels.
+    pub fn new(ctx: &Arc<Context>, cfg: &MapsConfig) -> Result<Self> {
+        let push = std::mem::size_of::<MapsPush>();
+        let b = Binding::Buffer;
+        Ok(Maps {
+            intensity: Kernel::new(ctx, "maps_intensity", spirv!("maps_intensity"), &[b, b], push, &[])?,
+            pyramid: Kernel::new(ctx, "maps_pyramid", spirv!("maps_pyramid"), &[b, b, b, b], push, &[])?,
+            vertex: Kernel::new(ctx, "maps_vertex", spirv!("maps_vertex"), &[b, b, b, b, b], push, &[])?,
+            cfg: cfg.clone(),
+        })
+    }
+
+    /// Records the intensity of `colour` (sRGB RGBA8) into level 0 of `set`.
+    pub fn record_intensity(&self, rec: &mut Recorder, colour: &Buffer<u32>, set: &MapSet) {
+        let l0 = &set.levels[0];
+        let push = self.push(&Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 }, l0.width, l0.height, l0.width, l0.height);
+        rec.dispatch(&self.intensity, &[colour, &l0.intensity], &push, [groups(l0.width, 8), groups(l0.height, 8), 1]);
+    }
+
+    /// Records the pyramid and every level's vertex, normal and gradient maps of `set`, whose
+    /// level 0 depth and intensity are filled. `k` is the camera's full-size intrinsics.
+    pub fn record(&self, rec: &mut Recorder, set: &MapSet, k: &Intrinsics) {
+        for l in 1..set.levels.len() {
+            let (src, dst) = (&set.levels[l - 1], &set.levels[l]);
+            let push = self.push(&level_intrinsics(k, l as u32), dst.width, dst.height, src.width, src.height);
+            rec.dispatch(
+                &self.pyramid,
+                &[&src.depth, &src.intensity, &dst.depth, &dst.intensity],
+                &push,
+                [groups(dst.width, 8), groups(dst.height, 8), 1],
+            );
+        }
+        for (l, lv) in set.levels.iter().enumerate() {
+            let push = self.push(&level_intrinsics(k, l as u32), lv.width, lv.height, lv.width, lv.height);
+            rec.dispatch(
+                &self.vertex,
+                &[&lv.depth, &lv.intensity, &lv.vertex, &lv.normal, &lv.gradient],
+                &push,
+                [groups(lv.width, 8), groups(lv.height, 8), 1],
+            );
+        }
+    }
+
+    fn push(&self, k: &Intrinsics, width: u32, height: u32, src_width: u32, src_height: u32) -> MapsPush {
+        MapsPush {
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            width,
+            height,
+            src_width,
+            src_height,
+            range_cutoff: 3.0 * self.cfg.sigma_range,
+        }
+    }
+}

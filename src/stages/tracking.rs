@@ -1,0 +1,429 @@
+//! Stage 4, `tracking`: projective point-to-plane ICP plus a photometric term, of the current
+//! frame against the model (the accumulated depth and intensity at the model camera), coarse to
+//! fine. Each Gauss-Newton iteration is one submit: `glsl/tracking_associate.comp` forms the
+//! terms per workgroup, `glsl/tracking_reduce.comp` sums them (deterministically), and the host
+//! solves the 6x6 system in f64.
+
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+use glam::{DMat3, DMat4, DVec3};
+
+use crate::config::TrackingConfig;
+use crate::error::Result;
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Profiler, Recorder};
+use crate::io::Intrinsics;
+use crate::spirv;
+use crate::stages::maps::{level_intrinsics, MapLevel, MapSet};
+
+/// Twin of `TrackingPush` in `glsl/common/tracking.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct TrackingPush {
+    pub t_mc: [f32; 16],
+    pub intrinsics: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub dist_max: f32,
+    pub cos_angle: f32,
+    pub huber_k: f32,
+    pub photo_weight: f32,
+    pub photo_huber: f32,
+    pub depth_min: f32,
+    pub depth_max: f32,
+    pub rows: u32,
+}
+
+/// Floats in one reduced system (`TERMS` in `glsl/common/tracking.glsl`).
+pub const TERMS: usize = 36;
+/// Pixels each associate invocation sums (its specialization constant).
+pub const PIXELS_PER_THREAD: u32 = 8;
+/// Invocations per associate workgroup.
+const LOCAL: u32 = 64;
+
+impl TrackingPush {
+    /// The push constants for level `k`, `width` x `height`, at `t_mc` (current -> model camera).
+    pub fn new(cfg: &TrackingConfig, t_mc: &DMat4, k: &Intrinsics, width: u32, height: u32) -> Self {
+        TrackingPush {
+            t_mc: t_mc.as_mat4().to_cols_array(),
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            width,
+            height,
+            dist_max: cfg.max_distance,
+            cos_angle: cfg.max_angle_deg.to_radians().cos(),
+            huber_k: cfg.huber_k,
+            photo_weight: cfg.photometric_weight,
+            photo_huber: cfg.photometric_huber,
+            depth_min: cfg.depth_min,
+            depth_max: cfg.depth_max,
+            rows: 0,
+        }
+    }
+}
+
+/// Workgroups of the associate kernel over `pixels` pixels.
+pub fn associate_groups(pixels: u32) -> u32 {
+    pixels.div_ceil(PIXELS_PER_THREAD * LOCAL)
+}
+
+/// One reduced Gauss-Newton system with its statistics (the layout of `tracking.glsl`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct System {
+    /// J^T W J, rotation (radians) first, then translation (metres).
+    pub h: [[f64; 6]; 6],
+    /// J^T W r.
+    pub b: [f64; 6],
+    /// Sum of the weighted squared point-to-plane residuals, m^2.
+    pub residual_depth: f64,
+    /// Sum of the weighted squared photometric residuals (times the weight).
+    pub residual_photo: f64,
+    pub inliers: f64,
+    pub rejected_distance: f64,
+    pub rejected_angle: f64,
+    pub rejected_invalid: f64,
+    /// Current pixels with depth in range.
+    pub source: f64,
+    /// Sum of the inliers' depths in the model camera, m.
+    pub depth_sum: f64,
+    pub photo_pairs: f64,
+}
+
+impl System {
+    /// Unpacks the reduced terms.
+    pub fn from_terms(t: &[f64]) -> System {
+        let mut s = System::default();
+        let mut k = 0;
+        for a in 0..6 {
+            for b in a..6 {
+                s.h[a][b] = t[k];
+                s.h[b][a] = t[k];
+                k += 1;
+            }
+        }
+        s.b.copy_from_slice(&t[21..27]);
+        s.residual_depth = t[27];
+        s.residual_photo = t[28];
+        s.inliers = t[29];
+        s.rejected_distance = t[30];
+        s.rejected_angle = t[31];
+        s.rejected_invalid = t[32];
+        s.source = t[33];
+        s.depth_sum = t[34];
+        s.photo_pairs = t[35];
+        s
+    }
+
+    /// The share of usable current pixels that found a pair (0 when none is usable).
+    pub fn inlier_share(&self) -> f64 {
+        if self.source > 0.0 {
+            self.inliers / self.source
+        } else {
+            0.0
+        }
+    }
+
+    /// RMS of the point-to-plane residual over the inliers, in metres (0 without inliers).
+    pub fn rms_residual(&self) -> f64 {
+        if self.inliers > 0.0 {
+            (self.residual_depth.max(0.0) / self.inliers).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// The condition number of H with the translation scaled by the inliers' mean depth
+    /// (DESIGN.md stage 4); `f64::INFINITY` for a singular or empty system.
+    pub fn condition(&self) -> f64 {
+        if self.inliers < 1.0 {
+            return f64::INFINITY;
+        }
+        let d = self.depth_sum / self.inliers;
+        let mut m = self.h;
+        for (a, row) in m.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                let sa = if a >= 3 { d } else { 1.0 };
+                let sb = if b >= 3 { d } else { 1.0 };
+                *v *= sa * sb;
+            }
+        }
+        let e = symmetric_eigenvalues(m);
+        let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        if !(lo > 0.0) || !hi.is_finite() {
+            f64::INFINITY
+        } else {
+            hi / lo
+        }
+    }
+
+    /// Solves H x = -b by Cholesky (LL^T) in f64; `None` when H is not positive definite.
+    pub fn solve(&self) -> Option<[f64; 6]> {
+        let mut l = [[0.0f64; 6]; 6];
+        for i in 0..6 {
+            for j in 0..=i {
+                let mut s = self.h[i][j];
+                for k in 0..j {
+                    s -= l[i][k] * l[j][k];
+                }
+                if i == j {
+                    if !(s > 1e-12 * self.h[i][i].abs().max(1e-300)) {
+                        return None;
+                    }
+                    l[i][i] = s.sqrt();
+                } else {
+                    l[i][j] = s / l[j][j];
+                }
+            }
+        }
+        let mut y = [0.0f64; 6];
+        for i in 0..6 {
+            let mut s = -self.b[i];
+            for k in 0..i {
+                s -= l[i][k] * y[k];
+            }
+            y[i] = s / l[i][i];
+        }
+        let mut x = [0.0f64; 6];
+        for i in (0..6).rev() {
+            let mut s = y[i];
+            for k in i + 1..6 {
+                s -= l[k][i] * x[k];
+            }
+            x[i] = s / l[i][i];
+        }
+        x.iter().all(|v| v.is_finite()).then_some(x)
+    }
+}
+
+/// Eigenvalues of a symmetric 6x6 matrix by cyclic Jacobi rotations.
+fn symmetric_eigenvalues(mut a: [[f64; 6]; 6]) -> [f64; 6] {
+    for _sweep in 0..50 {
+        let off: f64 = (0..6).flat_map(|i| (0..6).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
+        let diag: f64 = (0..6).map(|i| a[i][i] * a[i][i]).sum();
+        if off <= 1e-30 * diag || !off.is_finite() {
+            break;
+        }
+        for p in 0..6 {
+            for q in p + 1..6 {
+                if a[p][q] == 0.0 {
+                    continue;
+                }
+                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..6 {
+                    let (akp, akq) = (a[k][p], a[k][q]);
+                    a[k][p] = c * akp - s * akq;
+                    a[k][q] = s * akp + c * akq;
+                }
+                for k in 0..6 {
+                    let (apk, aqk) = (a[p][k], a[q][k]);
+                    a[p][k] = c * apk - s * aqk;
+                    a[q][k] = s * apk + c * aqk;
+                }
+            }
+        }
+    }
+    std::array::from_fn(|i| a[i][i])
+}
+
+/// The rigid motion of the update x = (rotation vector, translation): p -> R(w) p + t.
+pub fn update_matrix(x: &[f64; 6]) -> DMat4 {
+    let w = DVec3::new(x[0], x[1], x[2]);
+    let angle = w.length();
+    let r = if angle > 0.0 { DMat3::from_axis_angle(w / angle, angle) } else { DMat3::IDENTITY };
+    DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), DVec3::new(x[3], x[4], x[5]).extend(1.0))
+}
+
+/// Whether a frame was tracked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrackingState {
+    /// Tracked (or the first frame, which defines the world).
+    Ok,
+    /// Not tracked: the pose is held.
+    Lost,
+}
+
+impl TrackingState {
+    /// `ok` or `lost` (frames.csv).
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackingState::Ok => "ok",
+            TrackingState::Lost => "lost",
+        }
+    }
+}
+
+/// The tracking of one frame.
+#[derive(Clone, Copy, Debug)]
+pub struct TrackingResult {
+    /// The camera-to-world pose `T_wc` of the frame (held when lost).
+    pub pose: DMat4,
+    pub state: TrackingState,
+    /// Tracking health, `None` for a frame that started the model (nothing to track against).
+    pub health: Option<TrackingHealth>,
+    /// Whether the model starts anew from this frame.
+    pub reinitialised: bool,
+}
+
+/// The health figures of a tracked frame, from the last system of the finest level.
+#[derive(Clone, Copy, Debug)]
+pub struct TrackingHealth {
+    /// Inliers / current pixels with depth in range.
+    pub inlier_share: f64,
+    /// RMS point-to-plane residual of the inliers, metres.
+    pub residual: f64,
+    /// Condition number of the 6x6 system (translation scaled by the mean depth); infinite
+    /// when singular.
+    pub condition: f64,
+    pub rejected_distance: u64,
+    pub rejected_angle: u64,
+    pub rejected_invalid: u64,
+    /// Gauss-Newton iterations run, over all levels.
+    pub iterations: u32,
+}
+
+/// The tracking stage: kernels, the reduction buffers, and the pose state between frames.
+pub struct Tracking {
+    ctx: Arc<Context>,
+    associate: Kernel,
+    reduce: Kernel,
+    partials: Buffer<f32>,
+    system: Buffer<f32>,
+    system_read: Buffer<f32>,
+    cfg: TrackingConfig,
+    /// Pose of the last frame.
+    pose: DMat4,
+    /// Pose of the last frame before it (for constant velocity), when tracked.
+    velocity: DMat4,
+    /// Pose of the camera at which the model lives.
+    model_pose: DMat4,
+    has_model: bool,
+    lost_run: u32,
+}
+
+impl Tracking {
+    /// Creates the kernels and buffers for `width` x `height` frames.
+    pub fn new(ctx: &Arc<Context>, cfg: &TrackingConfig, width: u32, height: u32) -> Result<Self> {
+        let b = Binding::Buffer;
+        let push = std::mem::size_of::<TrackingPush>();
+        let rows = associate_groups(width * height) as usize;
+        Ok(Tracking {
+            ctx: ctx.clone(),
+            associate: Kernel::new(ctx, "tracking_associate", spirv!("tracking_associate"), &[b; 8], push, &[(0, PIXELS_PER_THREAD)])?,
+            reduce: Kernel::new(ctx, "tracking_reduce", spirv!("tracking_reduce"), &[b, b], push, &[])?,
+            partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
+            system: Buffer::new(ctx, "tracking.system", TERMS, Memory::Device)?,
+            system_read: Buffer::new(ctx, "tracking.system.read", TERMS, Memory::Readback)?,
+            cfg: cfg.clone(),
+            pose: DMat4::IDENTITY,
+            velocity: DMat4::IDENTITY,
+            model_pose: DMat4::IDENTITY,
+            has_model: false,
+            lost_run: 0,
+        })
+    }
+
+    /// Records one associate + reduce of `frame` against `model` at `t_mc` into the system
+    /// buffer, and its copy to the host.
+    pub fn record_system(&self, rec: &mut Recorder, frame: &MapLevel, model: &MapLevel, t_mc: &DMat4, k: &Intrinsics) {
+        let mut push = TrackingPush::new(&self.cfg, t_mc, k, frame.width, frame.height);
+        let groups = associate_groups(frame.width * frame.height);
+        push.rows = groups;
+        rec.dispatch(
+            &self.associate,
+            &[&frame.vertex, &frame.normal, &frame.intensity, &model.vertex, &model.normal, &model.intensity, &model.gradient, &self.partials],
+            &push,
+            [groups, 1, 1],
+        );
+        rec.dispatch(&self.reduce, &[&self.partials, &self.system], &push, [1, 1, 1]);
+        rec.copy(&self.system, &self.system_read);
+    }
+
+    /// The system of the last completed [`Tracking::record_system`] submit.
+    pub fn read_system(&self) -> Result<System> {
+        let t: Vec<f64> = self.system_read.read()?.iter().map(|&v| v as f64).collect();
+        Ok(System::from_terms(&t))
+    }
+
+    /// Whether a model exists to track against.
+    pub fn has_model(&self) -> bool {
+        self.has_model
+    }
+
+    /// The camera pose at which the model lives (`T_wc`).
+    pub fn model_pose(&self) -> DMat4 {
+        self.model_pose
+    }
+
+    /// Tracks the frame whose maps are `frame` against `model` (the accumulated map's maps),
+    /// one submit per iteration under the `tracking` scope, and advances the pose state. The
+    /// caller then merges the frame into the model when the result is ok or reinitialised.
+    pub fn track(&mut self, profiler: &mut Profiler, frame: &MapSet, model: &MapSet, k: &Intrinsics) -> Result<TrackingResult> {
+        if !self.has_model {
+            self.has_model = true;
+            self.model_pose = self.pose;
+            self.velocity = DMat4::IDENTITY;
+            return Ok(TrackingResult { pose: self.pose, state: TrackingState::Ok, health: None, reinitialised: true });
+        }
+        // Constant velocity: the predicted pose repeats the last motion.
+        let predicted = self.pose * self.velocity;
+        let mut t_mc = self.model_pose.inverse() * predicted;
+        let mut last = None;
+        let mut iterations = 0;
+        let levels = frame.levels.len().min(model.levels.len()).min(self.cfg.iterations.len());
+        for level in (0..levels).rev() {
+            let kl = level_intrinsics(k, level as u32);
+            for _ in 0..self.cfg.iterations[level] {
+                let t_push = t_mc;
+                self.ctx.submit(Some(profiler), |rec| {
+                    rec.scope("tracking", |rec| self.record_system(rec, &frame.levels[level], &model.levels[level], &t_push, &kl));
+                    Ok(())
+                })?;
+                iterations += 1;
+                let s = self.read_system()?;
+                last = Some(s);
+                if s.inliers < 6.0 || !(s.condition() <= self.cfg.max_condition) {
+                    break;
+                }
+                let Some(x) = s.solve() else { break };
+                t_mc = update_matrix(&x) * t_mc;
+                let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if norm < self.cfg.min_update {
+                    break;
+                }
+            }
+        }
+        let s = last.unwrap_or_default();
+        let condition = s.condition();
+        let health = TrackingHealth {
+            inlier_share: s.inlier_share(),
+            residual: s.rms_residual(),
+            condition,
+            rejected_distance: s.rejected_distance as u64,
+            rejected_angle: s.rejected_angle as u64,
+            rejected_invalid: s.rejected_invalid as u64,
+            iterations,
+        };
+        let pose = self.model_pose * t_mc;
+        let ok = health.inlier_share >= self.cfg.min_inlier_share && condition <= self.cfg.max_condition && pose.is_finite();
+        if ok {
+            self.velocity = self.pose.inverse() * pose;
+            self.pose = pose;
+            self.model_pose = pose;
+            self.lost_run = 0;
+            return Ok(TrackingResult { pose, state: TrackingState::Ok, health: Some(health), reinitialised: false });
+        }
+        // Lost: hold the pose and forget the velocity; after `reinit_after` lost frames in a
+        // row the model starts anew from this frame, at the held pose.
+        self.velocity = DMat4::IDENTITY;
+        self.lost_run += 1;
+        let reinitialised = self.lost_run >= self.cfg.reinit_after;
+        if reinitialised {
+            self.lost_run = 0;
+            self.model_pose = self.pose;
+        }
+        Ok(TrackingResult { pose: self.pose, state: TrackingState::Lost, health: Some(health), reinitialised })
+    }
+}
