@@ -1,3 +1,6 @@
 //! Plain-Rust references of every kernel, with the same names as `stages/`, used by tests.
 
+pub mod accumulate;
 pub mod bilateral;
+pub mod maps;
+pub mod tracking;

@@ -1,0 +1,67 @@
+//! Reference of `glsl/accumulate_warp.comp` and `glsl/accumulate_merge.comp`: eq. 1, in f32.
+
+use glam::{Mat4, Vec3, Vec4Swizzles};
+
+use crate::config::AccumulateConfig;
+use crate::io::Intrinsics;
+
+/// Warps the accumulated `model_depth` / `model_intensity` (at the model camera) by `t_cm`
+/// (model camera -> current camera) with a depth test (nearest wins; on equal depth the lowest
+/// source index), then merges the new `depth` / `intensity` per eq. 1. Returns the new map.
+#[allow(clippy::too_many_arguments)]
+pub fn accumulate(
+    model_depth: &[f32],
+    model_intensity: &[f32],
+    depth: &[f32],
+    intensity: &[f32],
+    t_cm: Option<&Mat4>,
+    width: usize,
+    height: usize,
+    k: &Intrinsics,
+    cfg: &AccumulateConfig,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = width * height;
+    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+    // (depth bits, source index) of the winner per pixel.
+    let mut warp: Vec<Option<(u32, usize)>> = vec![None; n];
+    if let Some(t) = t_cm {
+        for y in 0..height {
+            for x in 0..width {
+                let i = y * width + x;
+                let z = model_depth[i];
+                if z <= 0.0 {
+                    continue;
+                }
+                let v = Vec3::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z);
+                let c = (*t * v.extend(1.0)).xyz();
+                if c.z <= 0.0 {
+                    continue;
+                }
+                let qx = (fx * c.x / c.z + cx + 0.5).floor();
+                let qy = (fy * c.y / c.z + cy + 0.5).floor();
+                if qx < 0.0 || qy < 0.0 || qx >= width as f32 || qy >= height as f32 {
+                    continue;
+                }
+                let j = qy as usize * width + qx as usize;
+                let key = (c.z.to_bits(), i);
+                if warp[j].is_none_or(|w| key < w) {
+                    warp[j] = Some(key);
+                }
+            }
+        }
+    }
+    let mut out_d = vec![0.0f32; n];
+    let mut out_c = vec![0.0f32; n];
+    for i in 0..n {
+        let (d, c) = (depth[i], intensity[i]);
+        let prev = warp[i].map(|(bits, src)| (f32::from_bits(bits), model_intensity[src]));
+        let (od, oc) = match prev {
+            Some((dp, cp)) if d <= 0.0 => (dp, cp),
+            Some((dp, cp)) if (d - dp).abs() <= cfg.delta => (cfg.blend * d + (1.0 - cfg.blend) * dp, cfg.blend * c + (1.0 - cfg.blend) * cp),
+            _ => (d, c),
+        };
+        out_d[i] = od;
+        out_c[i] = oc;
+    }
+    (out_d, out_c)
+}

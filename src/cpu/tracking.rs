@@ -1,0 +1,114 @@
+//! Reference of `glsl/tracking_associate.comp` + `glsl/tracking_reduce.comp`: the same
+//! association, residuals and weights, summed in f64 in pixel order. Returns the `TERMS` floats
+//! of `stages::tracking::System::from_terms`.
+
+use glam::{Mat3, Mat4, Vec2, Vec3, Vec4Swizzles};
+
+use crate::config::TrackingConfig;
+use crate::io::Intrinsics;
+use crate::stages::tracking::TERMS;
+
+/// One level's maps as `cpu::maps` makes them.
+pub struct LevelMaps<'a> {
+    pub width: usize,
+    pub height: usize,
+    pub vertex: &'a [[f32; 4]],
+    pub normal: &'a [[f32; 4]],
+    pub intensity: &'a [f32],
+    pub gradient: &'a [[f32; 2]],
+}
+
+fn huber(r: f32, k: f32) -> f32 {
+    if r.abs() <= k {
+        1.0
+    } else {
+        k / r.abs()
+    }
+}
+
+fn add_row(acc: &mut [f64; TERMS], j: [f32; 6], r: f32, w: f32) {
+    let mut k = 0;
+    for a in 0..6 {
+        for b in a..6 {
+            acc[k] += (w * j[a] * j[b]) as f64;
+            k += 1;
+        }
+    }
+    for a in 0..6 {
+        acc[21 + a] += (w * j[a] * r) as f64;
+    }
+}
+
+/// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the
+/// level's intrinsics `k`.
+pub fn system(frame: &LevelMaps, model: &LevelMaps, t_mc: &Mat4, k: &Intrinsics, cfg: &TrackingConfig) -> [f64; TERMS] {
+    let mut acc = [0.0f64; TERMS];
+    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+    let (w, h) = (model.width as i64, model.height as i64);
+    let cos_angle = cfg.max_angle_deg.to_radians().cos();
+    let rot = Mat3::from_mat4(*t_mc);
+    for i in 0..frame.width * frame.height {
+        let vc = frame.vertex[i];
+        if vc[3] == 0.0 || vc[2] < cfg.depth_min || vc[2] > cfg.depth_max {
+            continue;
+        }
+        acc[33] += 1.0;
+        let nc = frame.normal[i];
+        let p = (*t_mc * Vec3::new(vc[0], vc[1], vc[2]).extend(1.0)).xyz();
+        if nc[3] == 0.0 || p.z <= 0.0 {
+            acc[32] += 1.0;
+            continue;
+        }
+        let uv = Vec2::new(fx * p.x / p.z + cx, fy * p.y / p.z + cy);
+        let (qx, qy) = ((uv.x + 0.5).floor() as i64, (uv.y + 0.5).floor() as i64);
+        if qx < 0 || qy < 0 || qx >= w || qy >= h {
+            acc[32] += 1.0;
+            continue;
+        }
+        let j = (qy * w + qx) as usize;
+        let (vm, nm) = (model.vertex[j], model.normal[j]);
+        if vm[3] == 0.0 || nm[3] == 0.0 || vm[2] < cfg.depth_min || vm[2] > cfg.depth_max {
+            acc[32] += 1.0;
+            continue;
+        }
+        let q = Vec3::new(vm[0], vm[1], vm[2]);
+        let nmv = Vec3::new(nm[0], nm[1], nm[2]);
+        let d = p - q;
+        if d.dot(d) > cfg.max_distance * cfg.max_distance {
+            acc[30] += 1.0;
+            continue;
+        }
+        let n = rot * Vec3::new(nc[0], nc[1], nc[2]);
+        if n.dot(nmv) < cos_angle {
+            acc[31] += 1.0;
+            continue;
+        }
+        acc[29] += 1.0;
+        acc[34] += p.z as f64;
+        let r = nmv.dot(d);
+        let wd = huber(r, cfg.huber_k);
+        let pn = p.cross(nmv);
+        add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wd);
+        acc[27] += (wd * r * r) as f64;
+        if cfg.photometric_weight > 0.0 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= (w - 1) as f32 && uv.y <= (h - 1) as f32 {
+            let ax = (uv.x.floor() as i64).min(w - 2);
+            let ay = (uv.y.floor() as i64).min(h - 2);
+            let f = uv - Vec2::new(ax as f32, ay as f32);
+            let j00 = (ay * w + ax) as usize;
+            let wu = model.width;
+            let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+            let im = lerp(lerp(model.intensity[j00], model.intensity[j00 + 1], f.x), lerp(model.intensity[j00 + wu], model.intensity[j00 + wu + 1], f.x), f.y);
+            let g = |c: usize| lerp(lerp(model.gradient[j00][c], model.gradient[j00 + 1][c], f.x), lerp(model.gradient[j00 + wu][c], model.gradient[j00 + wu + 1][c], f.x), f.y);
+            let (gx, gy) = (g(0), g(1));
+            let rp = im - frame.intensity[i];
+            let iz = 1.0 / p.z;
+            let gv = Vec3::new(gx * fx * iz, gy * fy * iz, -(gx * fx * p.x + gy * fy * p.y) * iz * iz);
+            let pg = p.cross(gv);
+            let wp = cfg.photometric_weight * huber(rp, cfg.photometric_huber);
+            add_row(&mut acc, [pg.x, pg.y, pg.z, gv.x, gv.y, gv.z], rp, wp);
+            acc[28] += (wp * rp * rp) as f64;
+            acc[35] += 1.0;
+        }
+    }
+    acc
+}

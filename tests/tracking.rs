@@ -1,0 +1,535 @@
+//! maps, tracking and accumulate: each kernel against its CPU reference, the recovery of a known
+//! rigid motion, degenerate input, and the ATE on the recorded sequences and the synthetic room.
+
+mod common;
+
+use std::sync::Arc;
+
+use arlight::config::{AccumulateConfig, Config, MapsConfig, TrackingConfig};
+use arlight::cpu;
+use arlight::frame::Engine;
+use arlight::gpu::{Buffer, Context, Memory};
+use arlight::io::{Frame, Intrinsics};
+use arlight::stages::accumulate::Accumulate;
+use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
+use arlight::stages::tracking::{System, Tracking, TrackingState, TERMS};
+use glam::{DMat3, DMat4, DVec3};
+
+// ---------------------------------------------------------------------------------------------
+// A ray-cast test scene: a room corner (floor, back wall, left wall), a sphere and a box, with
+// a texture that is a function of the world point (so the photometric term has gradients).
+
+#[derive(Clone, Copy)]
+enum Scene {
+    /// The textured corner with a sphere and a box.
+    Corner,
+    /// One untextured fronto-parallel plane at z = 2 m (world).
+    Plane,
+    /// Nothing within range: every depth missing.
+    Empty,
+}
+
+fn texture(p: DVec3) -> [u8; 3] {
+    let s = (p.x * 9.0).sin() * (p.y * 7.0).sin() + 0.5 * (p.z * 11.0 + p.x * 5.0).sin();
+    let v = (128.0 + 90.0 * s.clamp(-1.4, 1.4) / 1.4) as u8;
+    [v, (v as f32 * 0.8) as u8, 255 - v]
+}
+
+fn intersect(scene: Scene, o: DVec3, d: DVec3) -> Option<(f64, DVec3)> {
+    let mut best: Option<(f64, DVec3)> = None;
+    let mut take = |t: f64| {
+        if t > 1e-6 && best.is_none_or(|b| t < b.0) {
+            best = Some((t, o + d * t));
+        }
+    };
+    match scene {
+        Scene::Empty => {}
+        Scene::Plane => take((2.0 - o.z) / d.z),
+        Scene::Corner => {
+            take((1.0 - o.y) / d.y); // floor, y down
+            take((3.5 - o.z) / d.z); // back wall
+            take((-1.6 - o.x) / d.x); // left wall
+            take((2.0 - o.x) / d.x); // right wall
+            // A sphere of radius 0.35 at (0.4, 0.3, 2.2).
+            let c = DVec3::new(0.4, 0.3, 2.2);
+            let oc = o - c;
+            let b = oc.dot(d);
+            let disc = b * b - (oc.dot(oc) - 0.35 * 0.35) * d.dot(d);
+            if disc > 0.0 {
+                take((-b - disc.sqrt()) / d.dot(d));
+            }
+            // An axis-aligned box [-0.9, -0.3] x [0.4, 1.0] x [1.8, 2.5] (slab test).
+            let (lo, hi) = (DVec3::new(-0.9, 0.4, 1.8), DVec3::new(-0.3, 1.0, 2.5));
+            let inv = d.recip();
+            let (t1, t2) = ((lo - o) * inv, (hi - o) * inv);
+            let (tn, tf) = (t1.min(t2).max_element(), t1.max(t2).min_element());
+            if tn <= tf && tn > 0.0 {
+                take(tn);
+            }
+        }
+    }
+    best
+}
+
+/// Renders `scene` at camera pose `t_wc` (exact depth, no noise).
+fn render(scene: Scene, t_wc: &DMat4, w: u32, h: u32, k: &Intrinsics, index: usize) -> Frame {
+    let r = DMat3::from_mat4(*t_wc);
+    let o = t_wc.w_axis.truncate();
+    let mut depth = vec![0.0f32; (w * h) as usize];
+    let mut colour = vec![0u8; 3 * (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let dc = DVec3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+            let i = (y * w + x) as usize;
+            let c = match intersect(scene, o, r * dc) {
+                Some((t, p)) => {
+                    depth[i] = t as f32; // the ray has unit z in the camera: t is the depth
+                    if matches!(scene, Scene::Plane) {
+                        [128, 128, 128]
+                    } else {
+                        texture(p)
+                    }
+                }
+                None => [40, 40, 40],
+            };
+            colour[3 * i..3 * i + 3].copy_from_slice(&c);
+        }
+    }
+    Frame { index, timestamp: index as f64 / 30.0, width: w, height: h, depth, colour, intrinsics: *k, ground_truth: Some(*t_wc) }
+}
+
+fn intrinsics(w: u32) -> Intrinsics {
+    let s = w as f64 / 640.0;
+    Intrinsics { fx: 525.0 * s, fy: 525.0 * s, cx: w as f64 / 2.0 - 0.5, cy: (w as f64 * 0.75) / 2.0 - 0.5 }
+}
+
+fn pose(angles_deg: [f64; 3], t: [f64; 3]) -> DMat4 {
+    let [a, b, c] = angles_deg.map(f64::to_radians);
+    let r = DMat3::from_rotation_x(a) * DMat3::from_rotation_y(b) * DMat3::from_rotation_z(c);
+    DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), DVec3::from(t).extend(1.0))
+}
+
+fn upload<T: bytemuck::Pod>(ctx: &Arc<Context>, data: &[T]) -> (Buffer<T>, Buffer<T>) {
+    let up = Buffer::from_slice(ctx, "test.upload", data).unwrap();
+    let dev = Buffer::new(ctx, "test.device", data.len(), Memory::Device).unwrap();
+    (up, dev)
+}
+
+fn read_back<T: bytemuck::Pod>(ctx: &Arc<Context>, src: &Buffer<T>) -> Vec<T> {
+    let rb = Buffer::<T>::new(ctx, "test.read", src.len(), Memory::Readback).unwrap();
+    ctx.submit(None, |rec| {
+        rec.copy(src, &rb);
+        Ok(())
+    })
+    .unwrap();
+    rb.read().unwrap().to_vec()
+}
+
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Kernels against their CPU references.
+
+/// CPU maps of every level: (depth, intensity, vertex, normal, gradient, width, height).
+type CpuLevel = (Vec<f32>, Vec<f32>, Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>, usize, usize);
+
+fn cpu_maps(depth: &[f32], intensity: &[f32], w: usize, h: usize, k: &Intrinsics, cfg: &MapsConfig) -> Vec<CpuLevel> {
+    let mut out = Vec::new();
+    let (mut d, mut c, mut lw, mut lh) = (depth.to_vec(), intensity.to_vec(), w, h);
+    for l in 0..cfg.levels {
+        if l > 0 {
+            (d, c, lw, lh) = cpu::maps::pyramid_down(&d, &c, lw, lh, 3.0 * cfg.sigma_range);
+        }
+        let (v, n, g) = cpu::maps::vertex_normal_gradient(&d, &c, lw, lh, &level_intrinsics(k, l));
+        out.push((d.clone(), c.clone(), v, n, g, lw, lh));
+    }
+    out
+}
+
+/// Depth with holes, noise and steps, for the kernel tests.
+fn rough_frame(w: u32, h: u32, t_wc: &DMat4) -> Frame {
+    let mut f = render(Scene::Corner, t_wc, w, h, &intrinsics(w), 0);
+    let mut s = 99u32;
+    for d in f.depth.iter_mut() {
+        s ^= s << 13;
+        s ^= s >> 17;
+        s ^= s << 5;
+        if s % 17 == 0 {
+            *d = 0.0;
+        } else if *d > 0.0 {
+            *d += 0.002 * ((s >> 8) as f32 / (1 << 24) as f32 - 0.5);
+        }
+    }
+    f
+}
+
+#[test]
+fn maps_match_cpu_reference() {
+    let ctx = common::context();
+    let cfg = MapsConfig::default();
+    // 322 x 242: levels of 161 x 121 and 80 x 60 (odd sizes on the way).
+    let (w, h) = (322u32, 242u32);
+    let f = rough_frame(w, h, &DMat4::IDENTITY);
+    let k = f.intrinsics;
+    let maps = Maps::new(&ctx, &cfg).unwrap();
+    let set = MapSet::new(&ctx, "test", w, h, cfg.levels).unwrap();
+    let packed: Vec<u32> = f.colour.chunks_exact(3).map(|c| c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000).collect();
+    let (cu, cd) = upload(&ctx, &packed);
+    let du = Buffer::from_slice(&ctx, "depth.upload", &f.depth).unwrap();
+    ctx.submit(None, |rec| {
+        rec.copy(&cu, &cd);
+        rec.copy(&du, &set.levels[0].depth);
+        maps.record_intensity(rec, &cd, &set);
+        maps.record(rec, &set, &k);
+        Ok(())
+    })
+    .unwrap();
+    let intensity = cpu::maps::intensity(&f.colour);
+    let cpu = cpu_maps(&f.depth, &intensity, w as usize, h as usize, &k, &cfg);
+    for (l, (lv, c)) in set.levels.iter().zip(&cpu).enumerate() {
+        assert_eq!((lv.width as usize, lv.height as usize), (c.5, c.6), "level {l} size");
+        let d = read_back(&ctx, &lv.depth);
+        let i = read_back(&ctx, &lv.intensity);
+        let v: Vec<f32> = read_back(&ctx, &lv.vertex).concat();
+        let n: Vec<f32> = read_back(&ctx, &lv.normal).concat();
+        let g: Vec<f32> = read_back(&ctx, &lv.gradient).concat();
+        let (ed, ei) = (max_abs_diff(&d, &c.0), max_abs_diff(&i, &c.1));
+        let (ev, en, eg) = (max_abs_diff(&v, &c.2.concat()), max_abs_diff(&n, &c.3.concat()), max_abs_diff(&g, &c.4.concat()));
+        println!("level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, vertex {ev:e} m, normal {en:e}, gradient {eg:e}");
+        // Float rounding only (fused multiply-adds, division order): 2 um for depth and points,
+        // 1e-5 for intensity and gradient, 1e-3 for unit normals (a cross product of
+        // differences of nearby points amplifies the rounding).
+        assert!(ed < 2e-6 && ev < 2e-6, "level {l}: depth {ed}, vertex {ev}");
+        assert!(ei < 1e-5 && eg < 1e-5, "level {l}: intensity {ei}, gradient {eg}");
+        assert!(en < 1e-3, "level {l}: normal {en}");
+        // Validity is a yes/no decision on the same depths: it must agree exactly.
+        let nv_gpu = n.chunks(4).filter(|x| x[3] == 1.0).count();
+        let nv_cpu = c.3.iter().filter(|x| x[3] == 1.0).count();
+        assert_eq!(nv_gpu, nv_cpu, "level {l}: valid normals");
+        assert!(nv_cpu > c.5 * c.6 / 4, "level {l}: the test should have valid normals");
+    }
+    common::assert_no_validation_messages(&ctx);
+}
+
+/// Uploads CPU maps of one level into a one-level GPU set.
+fn upload_level(ctx: &Arc<Context>, c: &CpuLevel) -> MapSet {
+    let set = MapSet::new(ctx, "test", c.5 as u32, c.6 as u32, 1).unwrap();
+    let l = &set.levels[0];
+    let (a, b, v, n, g) = (
+        Buffer::from_slice(ctx, "u", &c.0).unwrap(),
+        Buffer::from_slice(ctx, "u", &c.1).unwrap(),
+        Buffer::from_slice(ctx, "u", &c.2).unwrap(),
+        Buffer::from_slice(ctx, "u", &c.3).unwrap(),
+        Buffer::from_slice(ctx, "u", &c.4).unwrap(),
+    );
+    ctx.submit(None, |rec| {
+        rec.copy(&a, &l.depth);
+        rec.copy(&b, &l.intensity);
+        rec.copy(&v, &l.vertex);
+        rec.copy(&n, &l.normal);
+        rec.copy(&g, &l.gradient);
+        Ok(())
+    })
+    .unwrap();
+    set
+}
+
+#[test]
+fn tracking_system_matches_cpu_reference() {
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let model_pose = DMat4::IDENTITY;
+    let frame_pose = pose([1.0, -1.5, 0.5], [0.02, -0.01, 0.03]);
+    let mut maps_cfg = MapsConfig::default();
+    maps_cfg.levels = 1;
+    let mk = |t: &DMat4| {
+        let f = rough_frame(w, h, t);
+        let c = cpu_maps(&f.depth, &cpu::maps::intensity(&f.colour), w as usize, h as usize, &k, &maps_cfg);
+        c.into_iter().next().unwrap()
+    };
+    let (fm, mm) = (mk(&frame_pose), mk(&model_pose));
+    let (fg, mg) = (upload_level(&ctx, &fm), upload_level(&ctx, &mm));
+    // An estimate off the truth, so that the residuals and b are not near zero.
+    let t_mc = pose([0.3, 0.2, -0.2], [0.005, 0.0, -0.004]) * model_pose.inverse() * frame_pose;
+    for weight in [0.0f32, 0.1] {
+        let cfg = TrackingConfig { photometric_weight: weight, ..TrackingConfig::default() };
+        let tracking = Tracking::new(&ctx, &cfg, w, h).unwrap();
+        let run = || {
+            ctx.submit(None, |rec| {
+                tracking.record_system(rec, &fg.levels[0], &mg.levels[0], &t_mc, &k);
+                Ok(())
+            })
+            .unwrap();
+            let raw: Vec<u32> = tracking_raw(&tracking);
+            (tracking.read_system().unwrap(), raw)
+        };
+        let (gpu, bits_a) = run();
+        let (_, bits_b) = run();
+        assert_eq!(bits_a, bits_b, "the reduction must give the same bits for the same input");
+        let cpu_terms = cpu::tracking::system(&level(&fm), &level(&mm), &t_mc.as_mat4(), &k, &cfg);
+        let cpu = System::from_terms(&cpu_terms);
+        println!("weight {weight}: gpu {gpu:?}\ncpu {cpu:?}");
+        // Counts: a pixel whose projection lands within rounding of a pixel boundary may pair
+        // differently; allow 0.1 % of the source pixels.
+        let slack = 1e-3 * cpu.source + 2.0;
+        assert_eq!(gpu.source, cpu.source);
+        for (name, g, c) in [
+            ("inliers", gpu.inliers, cpu.inliers),
+            ("distance", gpu.rejected_distance, cpu.rejected_distance),
+            ("angle", gpu.rejected_angle, cpu.rejected_angle),
+            ("invalid", gpu.rejected_invalid, cpu.rejected_invalid),
+            ("photo pairs", gpu.photo_pairs, cpu.photo_pairs),
+        ] {
+            assert!((g - c).abs() <= slack, "{name}: gpu {g}, cpu {c}");
+        }
+        assert!(cpu.inliers > 0.5 * cpu.source, "the test pose should pair most pixels");
+        // Sums: f32 partial sums against f64, plus those few pixels: 0.5 % of the largest term.
+        let hmax = cpu.h.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        let bmax = cpu.b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for a in 0..6 {
+            for b in 0..6 {
+                assert!((gpu.h[a][b] - cpu.h[a][b]).abs() <= 5e-3 * hmax, "H[{a}][{b}]: gpu {} cpu {}", gpu.h[a][b], cpu.h[a][b]);
+            }
+            assert!((gpu.b[a] - cpu.b[a]).abs() <= 5e-3 * bmax, "b[{a}]: gpu {} cpu {}", gpu.b[a], cpu.b[a]);
+        }
+        assert!((gpu.residual_depth - cpu.residual_depth).abs() <= 5e-3 * cpu.residual_depth.abs() + 1e-9);
+        assert!((gpu.residual_photo - cpu.residual_photo).abs() <= 5e-3 * cpu.residual_photo.abs() + 1e-9);
+        assert!((gpu.depth_sum - cpu.depth_sum).abs() <= 5e-3 * cpu.depth_sum);
+    }
+    common::assert_no_validation_messages(&ctx);
+}
+
+fn level(c: &CpuLevel) -> cpu::tracking::LevelMaps<'_> {
+    cpu::tracking::LevelMaps { width: c.5, height: c.6, vertex: &c.2, normal: &c.3, intensity: &c.1, gradient: &c.4 }
+}
+
+fn tracking_raw(t: &Tracking) -> Vec<u32> {
+    let s = t.read_system().unwrap();
+    // The f64 unpacking is exact, so comparing the unpacked floats' bits compares the buffer's.
+    let mut v: Vec<u32> = s.h.iter().flatten().chain(&s.b).map(|x| (*x as f32).to_bits()).collect();
+    v.extend([s.residual_depth, s.residual_photo, s.inliers, s.depth_sum].map(|x| (x as f32).to_bits()));
+    assert_eq!(TERMS, 36);
+    v
+}
+
+#[test]
+fn accumulate_matches_cpu_reference() {
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let cfg = AccumulateConfig::default();
+    let model = rough_frame(w, h, &DMat4::IDENTITY);
+    let frame_pose = pose([0.5, 2.0, -0.5], [0.05, 0.01, -0.04]);
+    let mut new = rough_frame(w, h, &frame_pose);
+    // A moved object (more than delta away) in one corner of the new frame.
+    for y in 0..40 {
+        for x in 0..60 {
+            let i = (y * w + x) as usize;
+            if new.depth[i] > 0.0 {
+                new.depth[i] -= 0.3;
+            }
+        }
+    }
+    let (mi, ni) = (cpu::maps::intensity(&model.colour), cpu::maps::intensity(&new.colour));
+    let mut acc = Accumulate::new(&ctx, &cfg, w, h).unwrap();
+    let bufs: Vec<Buffer<f32>> = [&model.depth, &mi, &new.depth, &ni]
+        .iter()
+        .map(|d| {
+            let (up, dev) = upload(&ctx, d);
+            ctx.submit(None, |rec| {
+                rec.copy(&up, &dev);
+                Ok(())
+            })
+            .unwrap();
+            dev
+        })
+        .collect();
+    let t_cm = frame_pose.inverse();
+    ctx.submit(None, |rec| {
+        acc.record(rec, &bufs[0], &bufs[1], None, &k);
+        acc.record(rec, &bufs[2], &bufs[3], Some(&t_cm), &k);
+        Ok(())
+    })
+    .unwrap();
+    let (gd, gi) = (read_back(&ctx, acc.depth()), read_back(&ctx, acc.intensity()));
+    let (cd, ci) = cpu::accumulate::accumulate(&model.depth, &mi, &new.depth, &ni, Some(&t_cm.as_mat4()), w as usize, h as usize, &k, &cfg);
+    // A warped point within rounding of a pixel boundary may land in the neighbour: allow
+    // 0.1 % of the pixels to differ; the rest agree to float rounding (1 um).
+    let n = (w * h) as usize;
+    let differ = (0..n).filter(|&i| (gd[i] - cd[i]).abs() > 1e-6 || (gi[i] - ci[i]).abs() > 1e-5).count();
+    println!("accumulate: {differ} of {n} pixels differ");
+    assert!(differ <= n / 1000, "{differ} pixels differ");
+    assert!(gd.iter().chain(&gi).all(|v| v.is_finite()));
+    // The three cases of eq. 1 all occur.
+    let kept = (0..n).filter(|&i| new.depth[i] == 0.0 && cd[i] > 0.0).count();
+    let taken = (0..n).filter(|&i| new.depth[i] > 0.0 && cd[i] == new.depth[i]).count();
+    let blended = (0..n).filter(|&i| new.depth[i] > 0.0 && cd[i] != new.depth[i]).count();
+    assert!(kept > 100 && taken > 100 && blended > n / 4, "kept {kept}, taken {taken}, blended {blended}");
+    // Same input, same bits.
+    let mut acc2 = Accumulate::new(&ctx, &cfg, w, h).unwrap();
+    ctx.submit(None, |rec| {
+        acc2.record(rec, &bufs[0], &bufs[1], None, &k);
+        acc2.record(rec, &bufs[2], &bufs[3], Some(&t_cm), &k);
+        Ok(())
+    })
+    .unwrap();
+    assert!(read_back(&ctx, acc2.depth()) == gd && read_back(&ctx, acc2.intensity()) == gi);
+    common::assert_no_validation_messages(&ctx);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The tracker end to end.
+
+fn rotation_deg(m: &DMat4) -> f64 {
+    let r = DMat3::from_mat4(*m);
+    (((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0)).acos().to_degrees()
+}
+
+#[test]
+fn recovers_a_known_rigid_motion() {
+    let ctx = common::context();
+    let (w, h) = (640u32, 480u32);
+    let k = intrinsics(w);
+    let a = pose([2.0, -3.0, 1.0], [0.1, -0.05, 0.0]);
+    let motion = pose([0.8, -1.2, 0.6], [0.02, -0.015, 0.025]);
+    let b = a * motion;
+    for weight in [0.0f32, Config::default().tracking.photometric_weight] {
+        let mut config = Config::default();
+        config.tracking.photometric_weight = weight;
+        let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+        let f0 = render(Scene::Corner, &a, w, h, &k, 0);
+        let f1 = render(Scene::Corner, &b, w, h, &k, 1);
+        let o0 = engine.process(&f0, false).unwrap();
+        let o1 = engine.process(&f1, false).unwrap();
+        assert_eq!(o0.pose(), DMat4::IDENTITY, "the first frame defines the world");
+        assert_eq!(o1.tracking.state, TrackingState::Ok);
+        // The estimate is T_w1 with the world at camera 0: it should equal the motion.
+        let err = motion.inverse() * o1.pose();
+        let (dt, dr) = (err.w_axis.truncate().length(), rotation_deg(&err));
+        println!("photometric weight {weight}: error {:.3} mm, {dr:.4} deg; health {:?}", dt * 1e3, o1.tracking.health);
+        assert!(dt < 1e-3 && dr < 0.1, "weight {weight}: {dt} m, {dr} deg");
+    }
+    common::assert_no_validation_messages(&ctx);
+}
+
+fn assert_finite(o: &arlight::frame::FrameOutput) {
+    assert!(o.pose().is_finite(), "pose {:?}", o.pose());
+    if let Some(hl) = &o.tracking.health {
+        assert!(hl.inlier_share.is_finite() && hl.residual.is_finite() && !hl.condition.is_nan(), "{hl:?}");
+    }
+}
+
+#[test]
+fn degenerate_input_is_lost_without_nan() {
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let config = Config::default();
+    // One untextured plane: rotation about and translation along it are unconstrained.
+    let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+    for i in 0..3 {
+        let f = render(Scene::Plane, &pose([0.0, 0.0, 0.0], [0.005 * i as f64, 0.0, 0.0]), w, h, &k, i);
+        let o = engine.process(&f, false).unwrap();
+        assert_finite(&o);
+        if i > 0 {
+            assert_eq!(o.tracking.state, TrackingState::Lost, "plane frame {i}: {:?}", o.tracking.health);
+            assert_eq!(o.pose(), DMat4::IDENTITY, "a lost frame holds the pose");
+        }
+    }
+    // A frame with no valid depth, after a good one.
+    let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+    engine.process(&render(Scene::Corner, &DMat4::IDENTITY, w, h, &k, 0), false).unwrap();
+    let o = engine.process(&render(Scene::Empty, &DMat4::IDENTITY, w, h, &k, 1), false).unwrap();
+    assert_finite(&o);
+    assert_eq!(o.tracking.state, TrackingState::Lost);
+    assert_eq!(o.tracking.health.unwrap().inlier_share, 0.0);
+    // ... and tracking goes on against the model when depth comes back.
+    let back = pose([0.2, 0.3, 0.0], [0.005, 0.0, 0.0]);
+    let o = engine.process(&render(Scene::Corner, &back, w, h, &k, 2), false).unwrap();
+    assert_eq!(o.tracking.state, TrackingState::Ok);
+    assert!((o.pose().w_axis.truncate() - back.w_axis.truncate()).length() < 2e-3);
+    common::assert_no_validation_messages(&ctx);
+}
+
+#[test]
+fn a_sudden_jump_is_lost_then_tracking_resumes() {
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let config = Config::default();
+    let reinit = config.tracking.reinit_after as usize;
+    let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+    // 4 frames of slow motion, then 1 m forward (every depth 1 m nearer: far outside the
+    // 0.10 m gate), where the camera then moves slowly on.
+    let path = |i: usize| {
+        let jump = if i >= 4 { 1.0 } else { 0.0 };
+        pose([0.0, 0.2 * i as f64, 0.0], [0.004 * i as f64, 0.0, jump + 0.003 * i as f64])
+    };
+    let mut states = Vec::new();
+    for i in 0..4 + reinit + 4 {
+        let o = engine.process(&render(Scene::Corner, &path(i), w, h, &k, i), false).unwrap();
+        assert_finite(&o);
+        states.push(o.tracking.state);
+        if i >= 4 + reinit {
+            // After re-initialisation the world continues from the held pose: the motion since
+            // the re-initialising frame is tracked.
+            let rel_est = o.pose();
+            assert_eq!(o.tracking.state, TrackingState::Ok, "frame {i} after re-initialisation: {:?}", o.tracking.health);
+            assert!(rel_est.is_finite());
+        }
+    }
+    println!("states: {states:?}");
+    assert!(states[1..4].iter().all(|s| *s == TrackingState::Ok));
+    assert!(states[4..4 + reinit].iter().all(|s| *s == TrackingState::Lost), "lost from the jump until the re-initialisation");
+    common::assert_no_validation_messages(&ctx);
+}
+
+// ---------------------------------------------------------------------------------------------
+// ATE on the recorded sequences and the synthetic room (the arlight binary, validation on).
+
+fn ate_of_run(input: &str, groundtruth: Option<&std::path::Path>, extra: &[&str]) -> f64 {
+    let out = common::temp_dir("ate");
+    let out_s = out.to_str().unwrap().to_string();
+    let mut args = vec!["run", "--headless", "--input", input, "--out", &out_s, "--set", "output.depth_png=false"];
+    args.extend_from_slice(extra);
+    let (code, stdout, stderr) = common::arlight(&args);
+    assert_eq!(code, 0, "arlight run failed:\n{stdout}\n{stderr}");
+    let gt = groundtruth.map(|p| p.to_path_buf()).unwrap_or_else(|| out.join("groundtruth.txt"));
+    let report = arlight::eval::evaluate_files(&out.join("trajectory.txt"), &gt, None).unwrap();
+    let frames = std::fs::read_to_string(out.join("frames.csv")).unwrap();
+    let lost = frames.lines().filter(|l| l.contains(",lost,")).count();
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["frames"]["lost"].as_u64(), Some(lost as u64));
+    assert!(json["tracking"]["rejected"]["distance"].is_u64());
+    println!("{input}: ATE RMSE {:.4} m over {} matched frames, {lost} lost", report.ate.rmse, report.matched);
+    report.ate.rmse
+}
+
+#[test]
+fn tum_fr1_xyz_trajectory_ate() {
+    let dir = common::data_dir().join("tum_fr1_xyz_37");
+    let ate = ate_of_run(&format!("tum:{}", dir.display()), Some(&dir.join("groundtruth.txt")), &[]);
+    assert!(ate <= ATE_FR1, "fr1/xyz ATE {ate} m");
+}
+
+#[test]
+fn tum_fr3_teddy_trajectory_ate() {
+    let dir = common::data_dir().join("tum_fr3_teddy_48");
+    let ate = ate_of_run(&format!("tum:{}", dir.display()), Some(&dir.join("groundtruth.txt")), &[]);
+    assert!(ate <= ATE_FR3, "fr3/teddy ATE {ate} m");
+}
+
+#[test]
+fn synthetic_room_trajectory_ate() {
+    let ate = ate_of_run("synthetic", None, &[]);
+    assert!(ate <= ATE_SYNTHETIC, "synthetic room ATE {ate} m");
+}
+
+// The bounds the tests hold the tracker to, in metres.
+const ATE_FR1: f64 = 0.004;
+const ATE_FR3: f64 = 0.010;
+const ATE_SYNTHETIC: f64 = 0.01;
+
