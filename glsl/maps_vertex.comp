@@ -1,8 +1,10 @@
 #version 460
 // Stage 3, `maps`: the vertex and normal maps of one level (camera frame, metres) and the
 // intensity's image gradient. Vertex: the back-projected depth. Normal: the cross product of
-// the central differences of the neighbours' vertices, towards the camera; invalid (w = 0)
-// where the centre or one of its 4 neighbours is missing or outside the image. Gradient:
+// the central differences of the vertices normal_step pixels away on either side, towards the
+// camera; invalid (w = 0) where the centre or one of those 4 neighbours is missing or outside
+// the image. A step of 2 rather than 1 (ours) halves the normal's noise on Kinect-like depth:
+// with 1, the synthetic room's white depth noise (Nguyen et al.) rejects most pairs by angle. Gradient:
 // central differences of the intensity, per pixel; 0 on the border.
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
@@ -34,10 +36,13 @@ void main() {
     vec2 g = vec2(0.0);
     if (inner) {
         g = 0.5 * vec2(intensity[i + 1] - intensity[i - 1], intensity[i + w] - intensity[i - w]);
-        float zl = depth[i - 1], zr = depth[i + 1], zu = depth[i - w], zd = depth[i + w];
+    }
+    int s = pc.normal_step;
+    if (p.x >= s && p.y >= s && p.x < w - s && p.y < h - s) {
+        float zl = depth[i - s], zr = depth[i + s], zu = depth[i - s * w], zd = depth[i + s * w];
         if (z > 0.0 && zl > 0.0 && zr > 0.0 && zu > 0.0 && zd > 0.0) {
-            vec3 dx = back_project(p.x + 1, p.y, zr) - back_project(p.x - 1, p.y, zl);
-            vec3 dy = back_project(p.x, p.y + 1, zd) - back_project(p.x, p.y - 1, zu);
+            vec3 dx = back_project(p.x + s, p.y, zr) - back_project(p.x - s, p.y, zl);
+            vec3 dy = back_project(p.x, p.y + s, zd) - back_project(p.x, p.y - s, zu);
             vec3 c = cross(dy, dx);
             float len = length(c);
             if (len > 0.0) {

@@ -70,11 +70,13 @@ pub struct MapsConfig {
     /// Range sigma of the pyramid's 2x2 mean, in metres: depths more than 3 sigma from the
     /// block's top-left depth are left out.
     pub sigma_range: f32,
+    /// Half-span of the normals' central differences, in pixels of each level.
+    pub normal_step: u32,
 }
 
 impl Default for MapsConfig {
     fn default() -> Self {
-        MapsConfig { levels: 3, sigma_range: 0.03 }
+        MapsConfig { levels: 3, sigma_range: 0.03, normal_step: 2 }
     }
 }
 
@@ -117,7 +119,7 @@ impl Default for TrackingConfig {
             max_distance: 0.10,
             max_angle_deg: 20.0,
             huber_k: 0.02,
-            photometric_weight: 0.0,
+            photometric_weight: 0.05,
             photometric_huber: 0.1,
             depth_min: 0.3,
             depth_max: 4.0,
@@ -239,8 +241,8 @@ impl Config {
         if !(self.bilateral.sigma_space > 0.0) || !(self.bilateral.sigma_range > 0.0) {
             return bad("bilateral.sigma_space / sigma_range", "positive sigmas");
         }
-        if !(1..=6).contains(&self.maps.levels) || !(self.maps.sigma_range > 0.0) {
-            return bad("maps.levels / sigma_range", "1 to 6 levels and a positive sigma in metres");
+        if !(1..=6).contains(&self.maps.levels) || !(self.maps.sigma_range > 0.0) || !(1..=8).contains(&self.maps.normal_step) {
+            return bad("maps.levels / sigma_range / normal_step", "1 to 6 levels, a positive sigma in metres, a step of 1 to 8 pixels");
         }
         let t = &self.tracking;
         if t.iterations.len() != self.maps.levels as usize {

@@ -19,7 +19,10 @@ fn profiler_is_consistent() {
         let frame = source.next_frame().unwrap().unwrap();
         let t = engine.process(&frame, true).unwrap().timings;
         let names: Vec<&str> = t.scopes.iter().map(|s| s.name).collect();
-        assert_eq!(names, ["source", "bilateral"]);
+        // One submit for source, bilateral and maps, one per tracking iteration, one for
+        // accumulate: the profiler keeps every scope of the frame.
+        assert_eq!(names[..3], ["source", "bilateral", "maps"]);
+        assert!(names.iter().all(|n| ["source", "bilateral", "maps", "tracking", "accumulate"].contains(n)), "{names:?}");
         let mut sum = 0.0;
         for s in &t.scopes {
             assert!(s.ms() >= 0.0 && s.start_ns >= 0.0, "{}: {} ms", s.name, s.ms());

@@ -7,4 +7,5 @@ layout(push_constant, std430) uniform MapsPush {
     uint src_width;     // pixels of the level read (maps_pyramid: the finer level)
     uint src_height;    // pixels of the level read
     float range_cutoff; // 3 sigma_range, m: maps_pyramid averages depths this close to the top-left one
+    int normal_step;    // pixels: maps_vertex's central differences span +-normal_step
 } pc;

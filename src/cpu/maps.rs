@@ -41,8 +41,9 @@ pub fn pyramid_down(depth: &[f32], intensity: &[f32], width: usize, height: usiz
 }
 
 /// Vertex, normal and gradient maps of one level (see `glsl/maps_vertex.comp`): vertices and
-/// normals as `[x, y, z, valid]`, gradients as `[d/dx, d/dy]`.
-pub fn vertex_normal_gradient(depth: &[f32], intensity: &[f32], width: usize, height: usize, k: &Intrinsics) -> (Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>) {
+/// normals as `[x, y, z, valid]` (central differences over +-`step` pixels), gradients as
+/// `[d/dx, d/dy]`.
+pub fn vertex_normal_gradient(depth: &[f32], intensity: &[f32], width: usize, height: usize, k: &Intrinsics, step: usize) -> (Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>) {
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     let bp = |x: usize, y: usize, z: f32| glam::Vec3::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z);
     let n = width * height;
@@ -61,10 +62,14 @@ pub fn vertex_normal_gradient(depth: &[f32], intensity: &[f32], width: usize, he
                 continue;
             }
             gradient[i] = [0.5 * (intensity[i + 1] - intensity[i - 1]), 0.5 * (intensity[i + width] - intensity[i - width])];
-            let (zl, zr, zu, zd) = (depth[i - 1], depth[i + 1], depth[i - width], depth[i + width]);
+            let s = step;
+            if x < s || y < s || x + s >= width || y + s >= height {
+                continue;
+            }
+            let (zl, zr, zu, zd) = (depth[i - s], depth[i + s], depth[i - s * width], depth[i + s * width]);
             if z > 0.0 && zl > 0.0 && zr > 0.0 && zu > 0.0 && zd > 0.0 {
-                let dx = bp(x + 1, y, zr) - bp(x - 1, y, zl);
-                let dy = bp(x, y + 1, zd) - bp(x, y - 1, zu);
+                let dx = bp(x + s, y, zr) - bp(x - s, y, zl);
+                let dy = bp(x, y + s, zd) - bp(x, y - s, zu);
                 let c = dy.cross(dx);
                 let len = c.length();
                 if len > 0.0 {

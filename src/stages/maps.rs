@@ -23,6 +23,7 @@ pub struct MapsPush {
     pub src_width: u32,
     pub src_height: u32,
     pub range_cutoff: f32,
+    pub normal_step: i32,
 }
 
 /// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
@@ -141,6 +142,7 @@ impl Maps {
             src_width,
             src_height,
             range_cutoff: 3.0 * self.cfg.sigma_range,
+            normal_step: self.cfg.normal_step as i32,
         }
     }
 }
