@@ -1,4 +1,7 @@
 //! The per-frame schedule: runs the stages in DESIGN.md's order on the one queue.
+//!
+//! Submits per frame: one for source, bilateral and maps; one per Gauss-Newton iteration of
+//! tracking; one for accumulate. The profiler adds up each stage's scopes across them.
 
 use std::sync::Arc;
 
@@ -8,10 +11,13 @@ use crate::config::{Config, VirtualObject};
 use crate::error::Result;
 use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler};
 use crate::io::Frame;
+use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
 use crate::stages::envbox::Envbox;
 use crate::stages::lights::{Lights, ObjectLights};
+use crate::stages::maps::{MapSet, Maps};
 use crate::stages::source::Source;
+use crate::stages::tracking::{Tracking, TrackingResult, TrackingState};
 
 /// Most profiler scopes in one frame.
 const MAX_SCOPES: u32 = 256;
@@ -24,12 +30,21 @@ pub struct Readback {
 }
 
 /// Everything a frame produced.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct FrameOutput {
     pub timings: FrameTimings,
     pub readback: Readback,
+    /// The frame's pose and tracking health (state `Given` for a pose from `--poses`).
+    pub tracking: TrackingResult,
     /// Per object: its lights after this frame, and its box's coverage.
     pub lights: Vec<ObjectLights>,
+}
+
+impl FrameOutput {
+    /// The camera-to-world pose `T_wc` of the frame.
+    pub fn pose(&self) -> DMat4 {
+        self.tracking.pose
+    }
 }
 
 /// The engine: every stage's kernels and persistent state for one image size.
@@ -40,7 +55,13 @@ pub struct Engine {
     height: u32,
     source: Source,
     bilateral: Bilateral,
-    filtered: Buffer<f32>,
+    maps: Maps,
+    tracking: Tracking,
+    accumulate: Accumulate,
+    /// The current frame's maps; level 0's depth is the bilateral output.
+    frame_maps: MapSet,
+    /// The model's maps (the accumulated map at the model camera).
+    model_maps: MapSet,
     raw_read: Buffer<f32>,
     filtered_read: Buffer<f32>,
     config: Config,
@@ -52,6 +73,7 @@ impl Engine {
     /// Creates every stage for `width` x `height` frames.
     pub fn new(ctx: &Arc<Context>, config: &Config, width: u32, height: u32) -> Result<Self> {
         let n = (width * height) as usize;
+        let levels = config.maps.levels;
         Ok(Engine {
             ctx: ctx.clone(),
             profiler: Profiler::new(ctx, MAX_SCOPES)?,
@@ -59,7 +81,11 @@ impl Engine {
             height,
             source: Source::new(ctx, width, height)?,
             bilateral: Bilateral::new(ctx, &config.bilateral)?,
-            filtered: Buffer::new(ctx, "bilateral.filtered", n, Memory::Device)?,
+            maps: Maps::new(ctx, &config.maps)?,
+            tracking: Tracking::new(ctx, &config.tracking, width, height)?,
+            accumulate: Accumulate::new(ctx, &config.accumulate, width, height)?,
+            frame_maps: MapSet::new(ctx, "maps.frame", width, height, levels)?,
+            model_maps: MapSet::new(ctx, "maps.model", width, height, levels)?,
             raw_read: Buffer::new(ctx, "readback.raw_depth", n, Memory::Readback)?,
             filtered_read: Buffer::new(ctx, "readback.filtered_depth", n, Memory::Readback)?,
             config: config.clone(),
@@ -87,19 +113,32 @@ impl Engine {
         &self.ctx
     }
 
-    /// Runs every stage on `frame`, seen from `t_wc` (camera to world); reads back the depth
-    /// maps when `read_depth`.
-    pub fn process(&mut self, frame: &Frame, t_wc: &DMat4, read_depth: bool) -> Result<FrameOutput> {
+    /// Runs every stage on `frame`. With `given` (a `--poses` pose, camera to world), the pose
+    /// replaces tracking; otherwise the frame is tracked against the accumulated model. Reads
+    /// back the depth maps when `read_depth`.
+    pub fn process(&mut self, frame: &Frame, given: Option<&DMat4>, read_depth: bool) -> Result<FrameOutput> {
         self.source.stage(frame)?;
         self.profiler.begin_frame();
         let (w, h) = (self.width, self.height);
-        let Engine { ctx, profiler, source, bilateral, filtered, raw_read, filtered_read, boxes, .. } = self;
+        let k = frame.intrinsics;
+        let track = given.is_none();
+        let has_model = track && self.tracking.has_model();
+        let Engine { ctx, profiler, source, bilateral, maps, frame_maps, model_maps, accumulate, raw_read, filtered_read, .. } =
+            self;
         ctx.submit(Some(profiler), |rec| {
             source.record(rec);
+            let filtered = &frame_maps.levels[0].depth;
             bilateral.record(rec, &source.depth, filtered, w, h);
-            if let Some((envbox, lights)) = boxes.as_ref() {
-                envbox.record(rec, filtered, &source.colour, t_wc, &frame.intrinsics, (w, h));
-                lights.record(rec, envbox);
+            if track {
+                rec.scope("maps", |rec| {
+                    maps.record_intensity(rec, &source.colour, frame_maps);
+                    maps.record(rec, frame_maps, &k);
+                    if has_model {
+                        rec.copy(accumulate.depth(), &model_maps.levels[0].depth);
+                        rec.copy(accumulate.intensity(), &model_maps.levels[0].intensity);
+                        maps.record(rec, model_maps, &k);
+                    }
+                });
             }
             if read_depth {
                 rec.copy(&source.depth, raw_read);
@@ -107,6 +146,33 @@ impl Engine {
             }
             Ok(())
         })?;
+        let model_pose = self.tracking.model_pose();
+        let result = match given {
+            Some(pose) => TrackingResult { pose: *pose, state: TrackingState::Given, health: None, reinitialised: false },
+            None => self.tracking.track(&mut self.profiler, &self.frame_maps, &self.model_maps, &k)?,
+        };
+        // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
+        // boxes take every frame whose pose is trusted, never a lost one.
+        let merge = match (track, result.state, result.reinitialised) {
+            (true, _, true) => Some(None),
+            (true, TrackingState::Ok, false) => Some(Some(result.pose.inverse() * model_pose)),
+            _ => None,
+        };
+        let update_boxes = result.state != TrackingState::Lost;
+        let Engine { ctx, profiler, accumulate, frame_maps, source, boxes, .. } = self;
+        if merge.is_some() || (update_boxes && boxes.is_some()) {
+            let l0 = &frame_maps.levels[0];
+            ctx.submit(Some(profiler), |rec| {
+                if let Some(t_cm) = merge {
+                    accumulate.record(rec, &l0.depth, &l0.intensity, t_cm.as_ref(), &k);
+                }
+                if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
+                    envbox.record(rec, &l0.depth, &source.colour, &result.pose, &k, (w, h));
+                    lights.record(rec, envbox);
+                }
+                Ok(())
+            })?;
+        }
         let timings = self.profiler.end_frame()?;
         let depth = if read_depth {
             Some((self.raw_read.read()?.to_vec(), self.filtered_read.read()?.to_vec()))
@@ -114,9 +180,10 @@ impl Engine {
             None
         };
         let lights = match self.boxes.as_mut() {
-            Some((envbox, lights)) => lights.update(frame.index, envbox)?,
+            Some((envbox, lights)) if update_boxes => lights.update(frame.index, envbox)?,
+            Some((_, lights)) => lights.last().to_vec(),
             None => Vec::new(),
         };
-        Ok(FrameOutput { timings, readback: Readback { depth }, lights })
+        Ok(FrameOutput { timings, readback: Readback { depth }, tracking: result, lights })
     }
 }

@@ -11,6 +11,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::gpu::{DeviceInfo, FrameTimings};
 use crate::stages::lights::Coverage;
+use crate::stages::tracking::TrackingResult;
 use crate::io::PairingStats;
 
 /// Median of `v` (NaN-free); 0 for an empty slice.
@@ -62,12 +63,26 @@ struct StageSummary {
     median_ms: f64,
 }
 
+/// Pairs rejected by tracking, summed over the run (the last iteration of each frame).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Rejected {
+    pub distance: u64,
+    pub angle: u64,
+    pub invalid: u64,
+}
+
+#[derive(Serialize)]
+struct TrackingSummary {
+    rejected: Rejected,
+}
+
 #[derive(Serialize)]
 struct Report<'a> {
     input: &'a str,
     device: &'a DeviceInfo,
     frames: &'a FrameCounts,
     stages: BTreeMap<&'static str, StageSummary>,
+    tracking: TrackingSummary,
     lights: usize,
     coverage: &'a BTreeMap<String, &'a Coverage>,
 }
@@ -87,6 +102,7 @@ pub struct RunRecorder {
     per_stage: BTreeMap<&'static str, Vec<f64>>,
     trace: Vec<TraceEvent>,
     start: std::time::Instant,
+    rejected: Rejected,
 }
 
 impl RunRecorder {
@@ -96,8 +112,7 @@ impl RunRecorder {
         let file =
             File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
         let mut timings_csv = BufWriter::new(file);
-        writeln!(timings_csv, "frame,stage,gpu_ms")
-            .map_err(|e| Error::file(&path, e.to_string()))?;
+        writeln!(timings_csv, "frame,stage,gpu_ms").map_err(|e| Error::file(&path, e.to_string()))?;
         let path = out.join("frames.csv");
         let file = File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
         let mut frames_csv = BufWriter::new(file);
@@ -110,6 +125,7 @@ impl RunRecorder {
             per_stage: BTreeMap::new(),
             trace: Vec::new(),
             start: std::time::Instant::now(),
+            rejected: Rejected::default(),
         })
     }
 
@@ -151,11 +167,21 @@ impl RunRecorder {
         Ok(())
     }
 
-    /// One row of frames.csv (flushed): `state` is ok, lost or given; the tracking columns stay
-    /// empty for poses that were not tracked; `coverage` is the mean over objects.
-    pub fn frame_row(&mut self, index: usize, timestamp: f64, state: &str, coverage: f64) -> Result<()> {
+    /// One row of frames.csv (flushed): the state (ok, lost or given), the tracking health
+    /// (empty where the frame was not tracked against a model), and the coverage (the mean over
+    /// objects). Also adds the frame's rejections to the run's totals.
+    pub fn frame_row(&mut self, index: usize, timestamp: f64, t: &TrackingResult, coverage: f64) -> Result<()> {
+        let health = match &t.health {
+            Some(h) => {
+                self.rejected.distance += h.rejected_distance;
+                self.rejected.angle += h.rejected_angle;
+                self.rejected.invalid += h.rejected_invalid;
+                format!("{:.6},{:.6e},{:.6e}", h.inlier_share, h.residual, h.condition)
+            }
+            None => ",,".to_string(),
+        };
         let path = self.out.join("frames.csv");
-        writeln!(self.frames_csv, "{index},{timestamp:.6},{state},,,,{coverage:.6}")
+        writeln!(self.frames_csv, "{index},{timestamp:.6},{},{health},{coverage:.6}", t.state.name())
             .and_then(|()| self.frames_csv.flush())
             .map_err(|e| Error::file(&path, e.to_string()))
     }
@@ -186,7 +212,7 @@ impl RunRecorder {
                 )
             })
             .collect();
-        let report = Report { input, device, frames, stages, lights, coverage };
+        let report = Report { input, device, frames, stages, tracking: TrackingSummary { rejected: self.rejected }, lights, coverage };
         write_json(&self.out.join("report.json"), &report)?;
         let events: Vec<serde_json::Value> = [(1, "GPU stages"), (2, "host")]
             .iter()

@@ -13,6 +13,7 @@ use crate::config::{Config, Material, ObjectKind, VirtualObject};
 use crate::io::trajectory::Trajectory;
 use crate::io::Frame;
 use crate::stages::lights::{Coverage, Light, ObjectLights};
+use crate::stages::tracking::TrackingState;
 use crate::error::{Error, Result};
 use crate::frame::Engine;
 use crate::gpu::{Context, ContextOptions, DeviceInfo};
@@ -128,59 +129,50 @@ const MAX_POSE_GAP: f64 = 0.1;
 /// How far from a `--poses` sample a frame may lie beyond the file's ends, seconds.
 const MAX_POSE_DT: f64 = 0.005;
 
-/// Where each frame's camera pose comes from.
-enum Poses {
-    /// `--poses FILE`: its world is the file's frame.
-    Given { path: PathBuf, trajectory: Trajectory, skip_uncovered: bool },
-    /// The source's ground truth, re-expressed in the first camera's frame (the run's world),
-    /// or the identity where the source has none.
-    Source { origin: Option<DMat4>, warned: bool },
+/// `--poses FILE`: camera poses that replace tracking; the world is the file's frame.
+struct GivenPoses {
+    path: PathBuf,
+    trajectory: Trajectory,
+    skip_uncovered: bool,
 }
 
-impl Poses {
-    fn new(file: Option<&Path>, config: &Config) -> Result<Poses> {
-        Ok(match file {
-            Some(path) => Poses::Given {
+impl GivenPoses {
+    fn open(file: Option<&Path>, config: &Config) -> Result<Option<GivenPoses>> {
+        file.map(|path| {
+            Ok(GivenPoses {
                 path: path.to_path_buf(),
                 trajectory: Trajectory::read(path)?,
                 skip_uncovered: config.poses.skip_uncovered,
-            },
-            None => Poses::Source { origin: None, warned: false },
+            })
         })
+        .transpose()
     }
 
-    /// The pose of `frame` and its `frames.csv` state, or `None` to skip the frame.
-    fn pose(&mut self, frame: &Frame) -> Result<Option<(DMat4, &'static str)>> {
-        match self {
-            Poses::Given { path, trajectory, skip_uncovered } => {
-                let t = frame.timestamp;
-                let pose = trajectory
-                    .at(t, MAX_POSE_GAP)
-                    .or_else(|| trajectory.nearest(t, MAX_POSE_DT).map(|(i, _)| trajectory.poses[i]));
-                match pose {
-                    Some(p) => Ok(Some((p, "given"))),
-                    None if *skip_uncovered => Ok(None),
-                    None => Err(Error::file(
-                        path.as_path(),
-                        format!(
-                            "does not cover frame {} (timestamp {t:.6}); --set poses.skip_uncovered=true skips such frames",
-                            frame.index
-                        ),
-                    )),
-                }
-            }
-            Poses::Source { origin, warned } => {
-                if let Some(gt) = frame.ground_truth {
-                    let o = *origin.get_or_insert(gt);
-                    return Ok(Some((o.inverse() * gt, "given")));
-                }
-                if !*warned {
-                    log::warn!("frame {}: no tracking and no ground truth: the camera is held at the first pose", frame.index);
-                    *warned = true;
-                }
-                Ok(Some((DMat4::IDENTITY, "given")))
-            }
+    /// The pose of `frame`, or `None` to skip a frame the file does not cover (with
+    /// `poses.skip_uncovered`; otherwise that is an error naming the frame).
+    fn pose(&self, frame: &Frame) -> Result<Option<DMat4>> {
+        let t = frame.timestamp;
+        let tr = &self.trajectory;
+        let pose = tr.at(t, MAX_POSE_GAP).or_else(|| tr.nearest(t, MAX_POSE_DT).map(|(i, _)| tr.poses[i]));
+        match pose {
+            Some(p) => Ok(Some(p)),
+            None if self.skip_uncovered => Ok(None),
+            None => Err(Error::file(
+                self.path.as_path(),
+                format!(
+                    "does not cover frame {} (timestamp {t:.6}); --set poses.skip_uncovered=true skips such frames",
+                    frame.index
+                ),
+            )),
         }
+    }
+}
+
+/// A frame's pose: given (`Some(Some)`), to be tracked (`Some(None)`), or skipped (`None`).
+fn frame_pose(given: &Option<GivenPoses>, frame: &Frame) -> Result<Option<Option<DMat4>>> {
+    match given {
+        Some(g) => Ok(g.pose(frame)?.map(Some)),
+        None => Ok(Some(None)),
     }
 }
 
@@ -234,7 +226,7 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
     let out = &options.out;
     create_dir(out)?;
     let config = &options.config;
-    let mut poses = Poses::new(options.poses.as_deref(), config)?;
+    let given = GivenPoses::open(options.poses.as_deref(), config)?;
     let ctx = Context::new(&ContextOptions::from_env())?;
     let mut source = open_source(&ctx, &options.input, config, options.intrinsics)?;
     if options.input == Input::Synthetic {
@@ -247,6 +239,7 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
         create_dir(&depth_dir)?;
     }
     let mut recorder = RunRecorder::new(out)?;
+    let mut trajectory = crate::io::trajectory::TrajectoryWriter::create(out.join("trajectory.txt"))?;
     let mut counts = FrameCounts::from_pairing(source.pairing());
     let total = match (source.len(), options.frames) {
         (Some(n), Some(m)) => Some(n.min(m)),
@@ -272,19 +265,24 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
             let t0 = recorder.now_us();
             let Some(frame) = source.next_frame()? else { return Ok(()) };
             recorder.host_span("read frame", t0);
-            let Some((t_wc, state)) = poses.pose(&frame)? else {
+            let Some(pose) = frame_pose(&given, &frame)? else {
                 counts.skipped += 1;
                 bar.inc(1);
                 continue;
             };
-            place_objects(&mut engine, &mut objects, &options.input, &frame, &t_wc)?;
+            // A tracked run's world is the first camera's frame.
+            place_objects(&mut engine, &mut objects, &options.input, &frame, &pose.unwrap_or(DMat4::IDENTITY))?;
             let t1 = recorder.now_us();
-            let output = engine.process(&frame, &t_wc, config.output.depth_png)?;
+            let output = engine.process(&frame, pose.as_ref(), config.output.depth_png)?;
             recorder.host_span("record + submit + wait", t1);
             recorder.frame(frame.index, &output.timings, t1)?;
             let mean_coverage =
                 output.lights.iter().map(|l| l.coverage.overall).sum::<f64>() / output.lights.len().max(1) as f64;
-            recorder.frame_row(frame.index, frame.timestamp, state, mean_coverage)?;
+            recorder.frame_row(frame.index, frame.timestamp, &output.tracking, mean_coverage)?;
+            trajectory.write(frame.timestamp, &output.pose())?;
+            if output.tracking.state == TrackingState::Lost {
+                counts.lost += 1;
+            }
             if let Some((raw, filtered)) = &output.readback.depth {
                 let t2 = recorder.now_us();
                 let path = depth_dir.join(format!("{:06}.png", frame.index));
@@ -399,16 +397,14 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     let mut engine = Engine::new(&ctx, &options.config, width, height)?;
     let mut per_stage: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let mut frame_ms = Vec::new();
-    let mut poses = Poses::new(None, &options.config)?;
     let mut objects = options.config.objects.clone();
     let mut processed = 0;
     while processed < options.frames {
         let Some(frame) = source.next_frame()? else {
             break;
         };
-        let Some((t_wc, _)) = poses.pose(&frame)? else { continue };
-        place_objects(&mut engine, &mut objects, &options.input, &frame, &t_wc)?;
-        let output = engine.process(&frame, &t_wc, false)?;
+        place_objects(&mut engine, &mut objects, &options.input, &frame, &DMat4::IDENTITY)?;
+        let output = engine.process(&frame, None, false)?;
         if processed >= options.warmup {
             let stages = output.timings.per_stage();
             frame_ms.push(stages.iter().map(|(_, ms)| ms).sum());

@@ -15,11 +15,24 @@ fn profiler_is_consistent() {
     let config = Config::default();
     let mut source = SyntheticSource::new(&ctx, &config.synthetic, None).unwrap();
     let mut engine = Engine::new(&ctx, &config, 640, 480).unwrap();
+    let (centre, radius) = arlight::io::synthetic::Scene::room().default_object;
+    let object = arlight::config::VirtualObject {
+        kind: arlight::config::ObjectKind::Sphere,
+        centre,
+        radius,
+        material: arlight::config::Material::Phong,
+    };
+    engine.set_objects(&[object]).unwrap();
     for _ in 0..4 {
         let frame = source.next_frame().unwrap().unwrap();
-        let t = engine.process(&frame, &frame.ground_truth.unwrap(), true).unwrap().timings;
+        let t = engine.process(&frame, None, true).unwrap().timings;
         let names: Vec<&str> = t.scopes.iter().map(|s| s.name).collect();
-        assert_eq!(names, ["source", "bilateral"]);
+        // One submit for source, bilateral and maps, one per tracking iteration, one for
+        // accumulate, envbox and lights: the profiler keeps every scope of the frame.
+        assert_eq!(names[..3], ["source", "bilateral", "maps"]);
+        assert!(names.ends_with(&["accumulate", "envbox", "lights"]), "{names:?}");
+        let stages = ["source", "bilateral", "maps", "tracking", "accumulate", "envbox", "lights"];
+        assert!(names.iter().all(|n| stages.contains(n)), "{names:?}");
         let mut sum = 0.0;
         for s in &t.scopes {
             assert!(

@@ -1,5 +1,8 @@
 //! Plain-Rust references of every kernel, with the same names as `stages/`, used by tests.
 
+pub mod accumulate;
 pub mod bilateral;
 pub mod envbox;
 pub mod lights;
+pub mod maps;
+pub mod tracking;

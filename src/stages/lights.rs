@@ -93,6 +93,7 @@ pub struct Lights {
     face_size: u32,
     kept: Vec<Vec<Light>>,
     next_id: u32,
+    last: Vec<ObjectLights>,
 }
 
 impl Lights {
@@ -140,6 +141,7 @@ impl Lights {
             face_size,
             kept: vec![Vec::new(); envbox.boxes.len()],
             next_id: 0,
+            last: Vec::new(),
         })
     }
 
@@ -179,7 +181,13 @@ impl Lights {
             self.kept[k] = lights.clone();
             out.push(ObjectLights { lights, coverage: coverage(cells, self.face_size, self.cfg.cell) });
         }
+        self.last = out.clone();
         Ok(out)
+    }
+
+    /// The result of the last `update` (for a frame that does not update the boxes).
+    pub fn last(&self) -> &[ObjectLights] {
+        &self.last
     }
 }
 
