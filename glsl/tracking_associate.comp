@@ -37,19 +37,27 @@ layout(std430, set = 0, binding = 7) writeonly buffer Partials { float partials[
 
 shared float sub_sums[64 * TERMS];
 
-float acc[TERMS];
+// The invocation's sums, as named matrices and vectors rather than an array: lavapipe keeps
+// them in registers (an array indexed in a loop went to scratch memory, 10x slower). For
+// J = [jr, jt] (rotation, translation): H = [[rr, rt], [rt^T, tt]], b = [br, bt].
+mat3 rr = mat3(0.0);
+mat3 rt = mat3(0.0);
+mat3 tt = mat3(0.0);
+vec3 br = vec3(0.0);
+vec3 bt = vec3(0.0);
+// Residual sums and counts: T_RES_DEPTH .. T_PHOTO_PAIRS in order.
+float res_depth = 0.0, res_photo = 0.0, inliers = 0.0, rej_dist = 0.0, rej_angle = 0.0;
+float rej_invalid = 0.0, source = 0.0, depth_sum = 0.0, photo_pairs = 0.0;
 
-void add_row(float J[6], float r, float w) {
-    uint k = 0;
-    for (int a = 0; a < 6; ++a) {
-        for (int b = a; b < 6; ++b) {
-            acc[k] += w * J[a] * J[b];
-            ++k;
-        }
-    }
-    for (int a = 0; a < 6; ++a) {
-        acc[21 + a] += w * J[a] * r;
-    }
+// Adds w J^T J and w J^T r (outerProduct(a, b)[col][row] = a[row] b[col]).
+void add_row(vec3 jr, vec3 jt, float r, float w) {
+    vec3 wr = w * jr;
+    vec3 wt = w * jt;
+    rr += outerProduct(wr, jr);
+    rt += outerProduct(wr, jt);
+    tt += outerProduct(wt, jt);
+    br += wr * r;
+    bt += wt * r;
 }
 
 float huber(float r, float k) {
@@ -62,11 +70,11 @@ void pixel(uint i) {
     if (vc.w == 0.0 || vc.z < pc.depth_min || vc.z > pc.depth_max) {
         return;
     }
-    acc[T_SOURCE] += 1.0;
+    source += 1.0;
     vec4 nc = frame_normal[i];
     vec3 p = (pc.t_mc * vec4(vc.xyz, 1.0)).xyz;
     if (nc.w == 0.0 || p.z <= 0.0) {
-        acc[T_REJ_INVALID] += 1.0;
+        rej_invalid += 1.0;
         return;
     }
     vec4 k = pc.intrinsics;
@@ -75,34 +83,33 @@ void pixel(uint i) {
     int h = int(pc.height);
     ivec2 q = ivec2(floor(uv + 0.5));
     if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h) {
-        acc[T_REJ_INVALID] += 1.0;
+        rej_invalid += 1.0;
         return;
     }
     uint j = uint(q.y * w + q.x);
     vec4 vm = model_vertex[j];
     vec4 nm = model_normal[j];
     if (vm.w == 0.0 || nm.w == 0.0 || vm.z < pc.depth_min || vm.z > pc.depth_max) {
-        acc[T_REJ_INVALID] += 1.0;
+        rej_invalid += 1.0;
         return;
     }
     vec3 d = p - vm.xyz;
     if (dot(d, d) > pc.dist_max * pc.dist_max) {
-        acc[T_REJ_DIST] += 1.0;
+        rej_dist += 1.0;
         return;
     }
     vec3 n = mat3(pc.t_mc) * nc.xyz;
     if (dot(n, nm.xyz) < pc.cos_angle) {
-        acc[T_REJ_ANGLE] += 1.0;
+        rej_angle += 1.0;
         return;
     }
-    acc[T_INLIERS] += 1.0;
-    acc[T_DEPTH_SUM] += p.z;
+    inliers += 1.0;
+    depth_sum += p.z;
     float r = dot(nm.xyz, d);
     float wd = huber(r, pc.huber_k);
     vec3 pn = cross(p, nm.xyz);
-    float J[6] = float[6](pn.x, pn.y, pn.z, nm.x, nm.y, nm.z);
-    add_row(J, r, wd);
-    acc[T_RES_DEPTH] += wd * r * r;
+    add_row(pn, nm.xyz, r, wd);
+    res_depth += wd * r * r;
     if (pc.photo_weight > 0.0 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= float(w - 1) && uv.y <= float(h - 1)) {
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
@@ -117,18 +124,42 @@ void pixel(uint i) {
         float iz = 1.0 / p.z;
         vec3 g = vec3(gi.x * k.x * iz, gi.y * k.y * iz, -(gi.x * k.x * p.x + gi.y * k.y * p.y) * iz * iz);
         vec3 pg = cross(p, g);
-        float Jp[6] = float[6](pg.x, pg.y, pg.z, g.x, g.y, g.z);
+
         float wp = pc.photo_weight * huber(rp, pc.photo_huber);
-        add_row(Jp, rp, wp);
-        acc[T_RES_PHOTO] += wp * rp * rp;
-        acc[T_PHOTO_PAIRS] += 1.0;
+        add_row(pg, g, rp, wp);
+        res_photo += wp * rp * rp;
+        photo_pairs += 1.0;
+    }
+}
+
+// Term t of the system in the host's layout: the upper triangle of H row by row, b, then the
+// sums.
+float term(uint t) {
+    switch (t) {
+        case 0u: return rr[0][0]; case 1u: return rr[1][0]; case 2u: return rr[2][0];
+        case 3u: return rt[0][0]; case 4u: return rt[1][0]; case 5u: return rt[2][0];
+        case 6u: return rr[1][1]; case 7u: return rr[2][1];
+        case 8u: return rt[0][1]; case 9u: return rt[1][1]; case 10u: return rt[2][1];
+        case 11u: return rr[2][2];
+        case 12u: return rt[0][2]; case 13u: return rt[1][2]; case 14u: return rt[2][2];
+        case 15u: return tt[0][0]; case 16u: return tt[1][0]; case 17u: return tt[2][0];
+        case 18u: return tt[1][1]; case 19u: return tt[2][1];
+        case 20u: return tt[2][2];
+        case 21u: return br.x; case 22u: return br.y; case 23u: return br.z;
+        case 24u: return bt.x; case 25u: return bt.y; case 26u: return bt.z;
+        case T_RES_DEPTH: return res_depth;
+        case T_RES_PHOTO: return res_photo;
+        case T_INLIERS: return inliers;
+        case T_REJ_DIST: return rej_dist;
+        case T_REJ_ANGLE: return rej_angle;
+        case T_REJ_INVALID: return rej_invalid;
+        case T_SOURCE: return source;
+        case T_DEPTH_SUM: return depth_sum;
+        default: return photo_pairs;
     }
 }
 
 void main() {
-    for (uint t = 0; t < TERMS; ++t) {
-        acc[t] = 0.0;
-    }
     uint n = pc.width * pc.height;
     uint first = gl_GlobalInvocationID.x * PIXELS_PER_THREAD;
     for (uint k = 0; k < PIXELS_PER_THREAD; ++k) {
@@ -137,7 +168,7 @@ void main() {
         }
     }
     for (uint t = 0; t < TERMS; ++t) {
-        float s = subgroupAdd(acc[t]);
+        float s = subgroupAdd(term(t));
         if (subgroupElect()) {
             sub_sums[gl_SubgroupID * TERMS + t] = s;
         }
