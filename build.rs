@@ -36,7 +36,13 @@ fn compile_shaders(out: &Path) {
         let spv = out.join(format!("{name}.spv"));
         let dep = out.join(format!("{name}.d"));
         let result = Command::new("glslangValidator")
-            .args(["-V", "--target-env", "vulkan1.2", "--quiet", "-Iglsl/common"])
+            .args([
+                "-V",
+                "--target-env",
+                "vulkan1.2",
+                "--quiet",
+                "-Iglsl/common",
+            ])
             .arg("--depfile")
             .arg(&dep)
             .arg("-o")
@@ -110,5 +116,7 @@ fn openni_bindings(out: &Path) {
                  --no-default-features"
             )
         });
-    bindings.write_to_file(out.join("openni_bindings.rs")).expect("write openni_bindings.rs");
+    bindings
+        .write_to_file(out.join("openni_bindings.rs"))
+        .expect("write openni_bindings.rs");
 }

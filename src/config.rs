@@ -88,7 +88,11 @@ pub struct EnvboxConfig {
 
 impl Default for EnvboxConfig {
     fn default() -> Self {
-        EnvboxConfig { face_size: 640, alpha: 0.01, beta: 0.05 }
+        EnvboxConfig {
+            face_size: 640,
+            alpha: 0.01,
+            beta: 0.05,
+        }
     }
 }
 
@@ -174,7 +178,9 @@ impl VirtualObject {
     /// Parses `KIND@X,Y,Z[:RADIUS][:MATERIAL]`.
     pub fn parse(text: &str) -> std::result::Result<VirtualObject, String> {
         let expected = "expected KIND@X,Y,Z[:RADIUS][:MATERIAL] with KIND sphere or cube, MATERIAL phong, mirror or glass";
-        let (kind, rest) = text.split_once('@').ok_or(format!("'{text}': {expected}"))?;
+        let (kind, rest) = text
+            .split_once('@')
+            .ok_or(format!("'{text}': {expected}"))?;
         let kind = match kind {
             "sphere" => ObjectKind::Sphere,
             "cube" => ObjectKind::Cube,
@@ -191,7 +197,12 @@ impl VirtualObject {
         if xyz.len() != 3 {
             return Err(format!("'{text}': {expected}"));
         }
-        let mut object = VirtualObject { kind, centre: [xyz[0], xyz[1], xyz[2]], radius: default_radius(), material: Material::Phong };
+        let mut object = VirtualObject {
+            kind,
+            centre: [xyz[0], xyz[1], xyz[2]],
+            radius: default_radius(),
+            material: Material::Phong,
+        };
         for part in parts {
             match part {
                 "phong" => object.material = Material::Phong,
@@ -202,7 +213,9 @@ impl VirtualObject {
                         .parse::<f64>()
                         .ok()
                         .filter(|r| r.is_finite() && *r > 0.0)
-                        .ok_or(format!("'{text}': '{r}' is neither a positive radius nor a material; {expected}"))?
+                        .ok_or(format!(
+                        "'{text}': '{r}' is neither a positive radius nor a material; {expected}"
+                    ))?
                 }
             }
         }
@@ -234,7 +247,11 @@ pub struct MapsConfig {
 
 impl Default for MapsConfig {
     fn default() -> Self {
-        MapsConfig { levels: 3, sigma_range: 0.03, normal_step: 2 }
+        MapsConfig {
+            levels: 3,
+            sigma_range: 0.03,
+            normal_step: 2,
+        }
     }
 }
 
@@ -301,7 +318,10 @@ pub struct AccumulateConfig {
 
 impl Default for AccumulateConfig {
     fn default() -> Self {
-        AccumulateConfig { delta: 0.05, blend: 0.2 }
+        AccumulateConfig {
+            delta: 0.05,
+            blend: 0.2,
+        }
     }
 }
 
@@ -418,30 +438,64 @@ impl Config {
         if self.bilateral.radius > 8 {
             return bad("bilateral.radius", "a radius of 0 to 8 pixels");
         }
-        if !positive(self.bilateral.sigma_space as f64) || !positive(self.bilateral.sigma_range as f64) {
+        if !positive(self.bilateral.sigma_space as f64)
+            || !positive(self.bilateral.sigma_range as f64)
+        {
             return bad("bilateral.sigma_space / sigma_range", "positive sigmas");
         }
-        if !(1..=6).contains(&self.maps.levels) || !(self.maps.sigma_range > 0.0) || !(1..=8).contains(&self.maps.normal_step) {
-            return bad("maps.levels / sigma_range / normal_step", "1 to 6 levels, a positive sigma in metres, a step of 1 to 8 pixels");
+        if !(1..=6).contains(&self.maps.levels)
+            || !positive(self.maps.sigma_range as f64)
+            || !(1..=8).contains(&self.maps.normal_step)
+        {
+            return bad(
+                "maps.levels / sigma_range / normal_step",
+                "1 to 6 levels, a positive sigma in metres, a step of 1 to 8 pixels",
+            );
         }
         let t = &self.tracking;
         if t.iterations.len() != self.maps.levels as usize {
-            return bad("tracking.iterations", "one iteration count per maps level, finest first");
+            return bad(
+                "tracking.iterations",
+                "one iteration count per maps level, finest first",
+            );
         }
-        if !(t.max_distance > 0.0) || !(t.max_angle_deg > 0.0 && t.max_angle_deg <= 180.0) || !(t.huber_k > 0.0) {
-            return bad("tracking.max_distance / max_angle_deg / huber_k", "positive metres and 0..180 degrees");
+        let angle_ok = positive(t.max_angle_deg as f64) && t.max_angle_deg <= 180.0;
+        if !positive(t.max_distance as f64) || !angle_ok || !positive(t.huber_k as f64) {
+            return bad(
+                "tracking.max_distance / max_angle_deg / huber_k",
+                "positive metres and 0..180 degrees",
+            );
         }
-        if !(t.photometric_weight >= 0.0 && t.photometric_weight.is_finite()) || !(t.photometric_huber > 0.0) {
-            return bad("tracking.photometric_weight / photometric_huber", "a weight >= 0 and a positive threshold");
+        if !nonnegative(t.photometric_weight as f64) || !positive(t.photometric_huber as f64) {
+            return bad(
+                "tracking.photometric_weight / photometric_huber",
+                "a weight >= 0 and a positive threshold",
+            );
         }
-        if !(t.depth_min >= 0.0 && t.depth_max > t.depth_min) {
-            return bad("tracking.depth_min / depth_max", "0 <= depth_min < depth_max metres");
+        if !(nonnegative(t.depth_min as f64)
+            && t.depth_max > t.depth_min
+            && t.depth_max.is_finite())
+        {
+            return bad(
+                "tracking.depth_min / depth_max",
+                "0 <= depth_min < depth_max metres",
+            );
         }
-        if !(t.min_update >= 0.0) || !(0.0..=1.0).contains(&t.min_inlier_share) || !(t.max_condition > 1.0) {
-            return bad("tracking.min_update / min_inlier_share / max_condition", "an update >= 0, a share in 0..1, a condition > 1");
+        if !nonnegative(t.min_update)
+            || !(0.0..=1.0).contains(&t.min_inlier_share)
+            || !(positive(t.max_condition - 1.0))
+        {
+            return bad(
+                "tracking.min_update / min_inlier_share / max_condition",
+                "an update >= 0, a share in 0..1, a condition > 1",
+            );
         }
-        if !(self.accumulate.delta > 0.0) || !(0.0..=1.0).contains(&self.accumulate.blend) {
-            return bad("accumulate.delta / blend", "a positive distance in metres and a blend in 0..1");
+        if !positive(self.accumulate.delta as f64) || !(0.0..=1.0).contains(&self.accumulate.blend)
+        {
+            return bad(
+                "accumulate.delta / blend",
+                "a positive distance in metres and a blend in 0..1",
+            );
         }
         let s = &self.synthetic;
         if s.frames == 0 || s.width < 16 || s.height < 16 || s.width > 4096 || s.height > 4096 {
@@ -454,21 +508,34 @@ impl Config {
         if e.face_size < 10 || e.face_size > 1024 {
             return bad("envbox.face_size", "10..1024 texels");
         }
-        if !nonnegative(e.alpha as f64) || !(e.beta > e.alpha) || !e.beta.is_finite() {
+        if !nonnegative(e.alpha as f64) || e.beta <= e.alpha || !e.beta.is_finite() {
             return bad("envbox.alpha / beta", "0 <= alpha < beta, in metres");
         }
         let l = &self.lights;
         if l.cell == 0 || e.face_size % l.cell != 0 {
-            return bad("lights.cell", &format!("a cell side that divides envbox.face_size = {}", e.face_size));
+            return bad(
+                "lights.cell",
+                &format!(
+                    "a cell side that divides envbox.face_size = {}",
+                    e.face_size
+                ),
+            );
         }
-        if !(0.0..=1.0).contains(&l.min_value) || !(0.0..=1.0).contains(&l.max_saturation) || !(0.0..=1.0).contains(&l.phi) {
+        if !(0.0..=1.0).contains(&l.min_value)
+            || !(0.0..=1.0).contains(&l.max_saturation)
+            || !(0.0..=1.0).contains(&l.phi)
+        {
             return bad("lights.min_value / max_saturation / phi", "values in 0..1");
         }
         if !nonnegative(l.min_distance as f64) || l.max_lights == 0 {
-            return bad("lights.min_distance / max_lights", "a distance >= 0 m and at least 1 light");
+            return bad(
+                "lights.min_distance / max_lights",
+                "a distance >= 0 m and at least 1 light",
+            );
         }
         for o in &self.objects {
-            if !(o.radius > 0.0 && o.radius.is_finite()) || o.centre.iter().any(|c| !c.is_finite()) {
+            if !(o.radius > 0.0 && o.radius.is_finite()) || o.centre.iter().any(|c| !c.is_finite())
+            {
                 return bad("object", "a finite centre and a positive radius");
             }
         }

@@ -64,8 +64,11 @@ impl Stats {
         let mut sorted = errors.to_vec();
         sorted.sort_by(f64::total_cmp);
         let m = sorted.len();
-        let median =
-            if m % 2 == 1 { sorted[m / 2] } else { 0.5 * (sorted[m / 2 - 1] + sorted[m / 2]) };
+        let median = if m % 2 == 1 {
+            sorted[m / 2]
+        } else {
+            0.5 * (sorted[m / 2 - 1] + sorted[m / 2])
+        };
         Stats {
             rmse: (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
             mean: errors.iter().sum::<f64>() / n,
@@ -184,10 +187,19 @@ pub fn align(est_positions: &[DVec3], gt_positions: &[DVec3]) -> DMat4 {
             best = k;
         }
     }
-    let v = [vectors[0][best], vectors[1][best], vectors[2][best], vectors[3][best]];
+    let v = [
+        vectors[0][best],
+        vectors[1][best],
+        vectors[2][best],
+        vectors[3][best],
+    ];
     // Horn's quaternion is (q0, qx, qy, qz), scalar first.
     let q = DQuat::from_xyzw(v[1], v[2], v[3], v[0]);
-    let q = if q.length() > 0.0 { q.normalize() } else { DQuat::IDENTITY };
+    let q = if q.length() > 0.0 {
+        q.normalize()
+    } else {
+        DQuat::IDENTITY
+    };
     let r = DMat3::from_quat(q);
     let t = mb - r * ma;
     rigid(r, t)
@@ -250,8 +262,11 @@ pub fn rotation_angle(m: &DMat4) -> f64 {
     let r = DMat3::from_mat4(*m);
     let cos = 0.5 * (r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0);
     // The axis vector (R32 - R23, R13 - R31, R21 - R12) / 2 has length sin(angle).
-    let axis =
-        DVec3::new(r.y_axis.z - r.z_axis.y, r.z_axis.x - r.x_axis.z, r.x_axis.y - r.y_axis.x) * 0.5;
+    let axis = DVec3::new(
+        r.y_axis.z - r.z_axis.y,
+        r.z_axis.x - r.x_axis.z,
+        r.x_axis.y - r.y_axis.x,
+    ) * 0.5;
     axis.length().atan2(cos)
 }
 
@@ -288,7 +303,9 @@ fn check_sorted(traj: &Trajectory, which: &str) -> Result<()> {
         )));
     }
     if traj.stamps.iter().any(|t| !t.is_finite()) || traj.poses.iter().any(|p| !p.is_finite()) {
-        return Err(Error::input(format!("the {which} trajectory holds a non-finite value")));
+        return Err(Error::input(format!(
+            "the {which} trajectory holds a non-finite value"
+        )));
     }
     if traj.stamps.windows(2).any(|w| w[0] >= w[1]) {
         return Err(Error::input(format!(
@@ -320,11 +337,20 @@ fn run_evaluation(est: &Trajectory, gt: &Trajectory) -> Result<Evaluation> {
         )));
     }
     // ATE.
-    let pe: Vec<DVec3> = matches.iter().map(|&(i, _)| est.poses[i].w_axis.truncate()).collect();
-    let pg: Vec<DVec3> = matches.iter().map(|&(_, j)| gt.poses[j].w_axis.truncate()).collect();
+    let pe: Vec<DVec3> = matches
+        .iter()
+        .map(|&(i, _)| est.poses[i].w_axis.truncate())
+        .collect();
+    let pg: Vec<DVec3> = matches
+        .iter()
+        .map(|&(_, j)| gt.poses[j].w_axis.truncate())
+        .collect();
     let alignment = align(&pe, &pg);
-    let errors: Vec<f64> =
-        pe.iter().zip(&pg).map(|(a, b)| (alignment.transform_point3(*a) - *b).length()).collect();
+    let errors: Vec<f64> = pe
+        .iter()
+        .zip(&pg)
+        .map(|(a, b)| (alignment.transform_point3(*a) - *b).length())
+        .collect();
     let ate = Stats::of(&errors);
 
     // RPE.
@@ -366,7 +392,12 @@ fn run_evaluation(est: &Trajectory, gt: &Trajectory) -> Result<Evaluation> {
     }
     let rpe = if pairs == 0 {
         log::warn!("no frame pair spans {interval:.3} s: RPE is reported as 0");
-        Rpe { trans_rmse: 0.0, rot_rmse_deg: 0.0, interval_s: interval, pairs: 0 }
+        Rpe {
+            trans_rmse: 0.0,
+            rot_rmse_deg: 0.0,
+            interval_s: interval,
+            pairs: 0,
+        }
     } else {
         Rpe {
             trans_rmse: (sum_t2 / pairs as f64).sqrt(),
@@ -376,7 +407,12 @@ fn run_evaluation(est: &Trajectory, gt: &Trajectory) -> Result<Evaluation> {
         }
     };
     Ok(Evaluation {
-        report: EvalReport { frames: est.len(), matched: matches.len(), ate, rpe_1s: rpe },
+        report: EvalReport {
+            frames: est.len(),
+            matched: matches.len(),
+            ate,
+            rpe_1s: rpe,
+        },
         matches,
         alignment,
         errors,
@@ -400,9 +436,11 @@ pub fn evaluate_files(
     let est = Trajectory::read(est_path)?;
     let gt = Trajectory::read(gt_path)?;
     let evaluation = run_evaluation(&est, &gt).map_err(|e| match e {
-        Error::Input(msg) => {
-            Error::input(format!("{} against {}: {msg}", est_path.display(), gt_path.display()))
-        }
+        Error::Input(msg) => Error::input(format!(
+            "{} against {}: {msg}",
+            est_path.display(),
+            gt_path.display()
+        )),
         other => other,
     })?;
     if let Some(path) = plot_path {
@@ -466,7 +504,10 @@ struct Canvas {
 
 impl Canvas {
     fn new(w: u32, h: u32) -> Canvas {
-        Canvas { img: RgbImage::from_pixel(w, h, Rgb(WHITE)), cover: vec![0.0; (w * h) as usize] }
+        Canvas {
+            img: RgbImage::from_pixel(w, h, Rgb(WHITE)),
+            cover: vec![0.0; (w * h) as usize],
+        }
     }
 
     fn blend(&mut self, x: i64, y: i64, colour: [u8; 3], alpha: f32) {
@@ -673,7 +714,12 @@ fn trajectory_panel(
     let (vv0, vv1) = (cv - 0.5 * r.h() / scale, cv + 0.5 * r.h() / scale);
     let gt_px: Vec<(f64, f64)> = gt.iter().map(map).collect();
     let est_px: Vec<(f64, f64)> = est.iter().map(map).collect();
-    let inner = Rect { x0: r.x0 + 1, y0: r.y0 + 1, x1: r.x1 - 1, y1: r.y1 - 1 };
+    let inner = Rect {
+        x0: r.x0 + 1,
+        y0: r.y0 + 1,
+        x1: r.x1 - 1,
+        y1: r.y1 - 1,
+    };
     canvas.polyline(&gt_px, 1.5, GT_COLOUR, inner);
     canvas.polyline(&est_px, 1.0, EST_COLOUR, inner);
     // Start markers.
@@ -688,7 +734,13 @@ fn trajectory_panel(
     canvas.text(r.x0, r.y1 + 6, &lo, 2, BLACK);
     canvas.text(r.x1 - text_width(&hi, 2), r.y1 + 6, &hi, 2, BLACK);
     let label = format!("{} (M)", axes.0);
-    canvas.text((r.x0 + r.x1) / 2 - text_width(&label, 2) / 2, r.y1 + 6, &label, 2, BLACK);
+    canvas.text(
+        (r.x0 + r.x1) / 2 - text_width(&label, 2) / 2,
+        r.y1 + 6,
+        &label,
+        2,
+        BLACK,
+    );
     let top = format!("{}={vv1:.3}", axes.1);
     let bottom = format!("{}={vv0:.3}", axes.1);
     canvas.text(r.x0 + 6, r.y0 + 6, &top, 1, GREY);
@@ -701,9 +753,15 @@ fn draw(est: &Trajectory, gt: &Trajectory, evaluation: &Evaluation, path: &Path)
     let t_align = evaluation.alignment;
 
     // The aligned estimate (every pose) and the ground truth over the estimate's time span.
-    let est_pos: Vec<DVec3> =
-        est.poses.iter().map(|p| t_align.transform_point3(p.w_axis.truncate())).collect();
-    let (t0, t1) = (est.stamps[0] - MAX_MATCH_DT, est.stamps[est.len() - 1] + MAX_MATCH_DT);
+    let est_pos: Vec<DVec3> = est
+        .poses
+        .iter()
+        .map(|p| t_align.transform_point3(p.w_axis.truncate()))
+        .collect();
+    let (t0, t1) = (
+        est.stamps[0] - MAX_MATCH_DT,
+        est.stamps[est.len() - 1] + MAX_MATCH_DT,
+    );
     let gt_pos: Vec<DVec3> = gt
         .stamps
         .iter()
@@ -724,13 +782,39 @@ fn draw(est: &Trajectory, gt: &Trajectory, evaluation: &Evaluation, path: &Path)
     );
     canvas.text(20, 12, &title, 2, BLACK);
     let lx = PLOT_WIDTH as i64 - 330;
-    canvas.fill(Rect { x0: lx, y0: 12, x1: lx + 28, y1: 26 }, GT_COLOUR);
+    canvas.fill(
+        Rect {
+            x0: lx,
+            y0: 12,
+            x1: lx + 28,
+            y1: 26,
+        },
+        GT_COLOUR,
+    );
     canvas.text(lx + 34, 12, "GT", 2, BLACK);
-    canvas.fill(Rect { x0: lx + 80, y0: 12, x1: lx + 108, y1: 26 }, EST_COLOUR);
+    canvas.fill(
+        Rect {
+            x0: lx + 80,
+            y0: 12,
+            x1: lx + 108,
+            y1: 26,
+        },
+        EST_COLOUR,
+    );
     canvas.text(lx + 114, 12, "EST (ALIGNED)", 2, BLACK);
 
-    let top = Rect { x0: 40, y0: 70, x1: 580, y1: 490 };
-    let side = Rect { x0: 640, y0: 70, x1: 1180, y1: 490 };
+    let top = Rect {
+        x0: 40,
+        y0: 70,
+        x1: 580,
+        y1: 490,
+    };
+    let side = Rect {
+        x0: 640,
+        y0: 70,
+        x1: 1180,
+        y1: 490,
+    };
     let xz = |p: &DVec3| (p.x, p.z);
     let xy = |p: &DVec3| (p.x, p.y);
     trajectory_panel(
@@ -751,13 +835,25 @@ fn draw(est: &Trajectory, gt: &Trajectory, evaluation: &Evaluation, path: &Path)
     );
 
     // ATE over time.
-    let r = Rect { x0: 40, y0: 560, x1: 1180, y1: 760 };
+    let r = Rect {
+        x0: 40,
+        y0: 560,
+        x1: 1180,
+        y1: 760,
+    };
     canvas.frame(r, BLACK);
     canvas.text(r.x0, r.y0 - 22, "ATE (M) OVER TIME (S)", 2, BLACK);
-    let times: Vec<f64> = evaluation.matches.iter().map(|&(i, _)| est.stamps[i]).collect();
+    let times: Vec<f64> = evaluation
+        .matches
+        .iter()
+        .map(|&(i, _)| est.stamps[i])
+        .collect();
     let (ts, te) = (times[0], times[times.len() - 1]);
     let dt = (te - ts).max(1e-6);
-    let emax = report.ate.max.max(evaluation.errors.iter().cloned().fold(0.0, f64::max));
+    let emax = report
+        .ate
+        .max
+        .max(evaluation.errors.iter().cloned().fold(0.0, f64::max));
     let emax = if emax > 0.0 { emax * 1.1 } else { 1e-3 };
     let margin = 8.0;
     let map = |t: f64, e: f64| {
@@ -766,16 +862,29 @@ fn draw(est: &Trajectory, gt: &Trajectory, evaluation: &Evaluation, path: &Path)
             r.y1 as f64 - margin - e / emax * (r.h() - 2.0 * margin),
         )
     };
-    let inner = Rect { x0: r.x0 + 1, y0: r.y0 + 1, x1: r.x1 - 1, y1: r.y1 - 1 };
+    let inner = Rect {
+        x0: r.x0 + 1,
+        y0: r.y0 + 1,
+        x1: r.x1 - 1,
+        y1: r.y1 - 1,
+    };
     // RMSE as a dashed grey line.
     let (_, yr) = map(ts, report.ate.rmse);
     let mut x = r.x0 as f64 + margin;
     while x < r.x1 as f64 - margin {
-        canvas.polyline(&[(x, yr), ((x + 8.0).min(r.x1 as f64 - margin), yr)], 0.5, GREY, inner);
+        canvas.polyline(
+            &[(x, yr), ((x + 8.0).min(r.x1 as f64 - margin), yr)],
+            0.5,
+            GREY,
+            inner,
+        );
         x += 14.0;
     }
-    let curve: Vec<(f64, f64)> =
-        times.iter().zip(&evaluation.errors).map(|(&t, &e)| map(t, e)).collect();
+    let curve: Vec<(f64, f64)> = times
+        .iter()
+        .zip(&evaluation.errors)
+        .map(|(&t, &e)| map(t, e))
+        .collect();
     canvas.polyline(&curve, 1.0, ATE_COLOUR, inner);
     canvas.text(r.x0 + 6, r.y0 + 6, &format!("{emax:.4}"), 1, GREY);
     canvas.text(r.x0 + 6, r.y1 - 14, "0", 1, GREY);

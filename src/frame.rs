@@ -116,15 +116,31 @@ impl Engine {
     /// Runs every stage on `frame`. With `given` (a `--poses` pose, camera to world), the pose
     /// replaces tracking; otherwise the frame is tracked against the accumulated model. Reads
     /// back the depth maps when `read_depth`.
-    pub fn process(&mut self, frame: &Frame, given: Option<&DMat4>, read_depth: bool) -> Result<FrameOutput> {
+    pub fn process(
+        &mut self,
+        frame: &Frame,
+        given: Option<&DMat4>,
+        read_depth: bool,
+    ) -> Result<FrameOutput> {
         self.source.stage(frame)?;
         self.profiler.begin_frame();
         let (w, h) = (self.width, self.height);
         let k = frame.intrinsics;
         let track = given.is_none();
         let has_model = track && self.tracking.has_model();
-        let Engine { ctx, profiler, source, bilateral, maps, frame_maps, model_maps, accumulate, raw_read, filtered_read, .. } =
-            self;
+        let Engine {
+            ctx,
+            profiler,
+            source,
+            bilateral,
+            maps,
+            frame_maps,
+            model_maps,
+            accumulate,
+            raw_read,
+            filtered_read,
+            ..
+        } = self;
         ctx.submit(Some(profiler), |rec| {
             source.record(rec);
             let filtered = &frame_maps.levels[0].depth;
@@ -148,8 +164,16 @@ impl Engine {
         })?;
         let model_pose = self.tracking.model_pose();
         let result = match given {
-            Some(pose) => TrackingResult { pose: *pose, state: TrackingState::Given, health: None, reinitialised: false },
-            None => self.tracking.track(&mut self.profiler, &self.frame_maps, &self.model_maps, &k)?,
+            Some(pose) => TrackingResult {
+                pose: *pose,
+                state: TrackingState::Given,
+                health: None,
+                reinitialised: false,
+            },
+            None => {
+                self.tracking
+                    .track(&mut self.profiler, &self.frame_maps, &self.model_maps, &k)?
+            }
         };
         // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
         // boxes take every frame whose pose is trusted, never a lost one.
@@ -159,7 +183,15 @@ impl Engine {
             _ => None,
         };
         let update_boxes = result.state != TrackingState::Lost;
-        let Engine { ctx, profiler, accumulate, frame_maps, source, boxes, .. } = self;
+        let Engine {
+            ctx,
+            profiler,
+            accumulate,
+            frame_maps,
+            source,
+            boxes,
+            ..
+        } = self;
         if merge.is_some() || (update_boxes && boxes.is_some()) {
             let l0 = &frame_maps.levels[0];
             ctx.submit(Some(profiler), |rec| {
@@ -175,7 +207,10 @@ impl Engine {
         }
         let timings = self.profiler.end_frame()?;
         let depth = if read_depth {
-            Some((self.raw_read.read()?.to_vec(), self.filtered_read.read()?.to_vec()))
+            Some((
+                self.raw_read.read()?.to_vec(),
+                self.filtered_read.read()?.to_vec(),
+            ))
         } else {
             None
         };
@@ -184,6 +219,11 @@ impl Engine {
             Some((_, lights)) => lights.last().to_vec(),
             None => Vec::new(),
         };
-        Ok(FrameOutput { timings, readback: Readback { depth }, tracking: result, lights })
+        Ok(FrameOutput {
+            timings,
+            readback: Readback { depth },
+            tracking: result,
+            lights,
+        })
     }
 }

@@ -131,11 +131,16 @@ fn load_config(common: &Common) -> Result<Config> {
 #[cfg(feature = "openni")]
 fn openni_devices() {
     match arlight::openni::list_devices() {
-        Ok(list) if list.is_empty() => println!("OpenNI2 sensors: none (check lsusb and the device's permissions)"),
+        Ok(list) if list.is_empty() => {
+            println!("OpenNI2 sensors: none (check lsusb and the device's permissions)")
+        }
         Ok(list) => {
             println!("OpenNI2 sensors:");
             for d in list {
-                println!("  {} ({}, USB {:04x}:{:04x}) uri {}", d.name, d.vendor, d.usb_vendor_id, d.usb_product_id, d.uri);
+                println!(
+                    "  {} ({}, USB {:04x}:{:04x}) uri {}",
+                    d.name, d.vendor, d.usb_vendor_id, d.usb_product_id, d.uri
+                );
             }
         }
         Err(e) => println!("OpenNI2 sensors: {e}"),
@@ -147,13 +152,24 @@ fn openni_devices() {
     println!("OpenNI2 sensors: not built in (built with --no-default-features)");
 }
 
-fn record(input: &Input, out: &std::path::Path, frames: Option<usize>, intrinsics: Option<Intrinsics>) -> Result<()> {
+fn record(
+    input: &Input,
+    out: &std::path::Path,
+    frames: Option<usize>,
+    intrinsics: Option<Intrinsics>,
+) -> Result<()> {
     if !matches!(input, Input::Oni(_) | Input::OpenNi(_)) {
-        return Err(Error::input("arlight record --input: expected openni, openni:URI or oni:FILE"));
+        return Err(Error::input(
+            "arlight record --input: expected openni, openni:URI or oni:FILE",
+        ));
     }
     let mut source = arlight::run::open_openni(input, intrinsics)?;
     let n = arlight::io::record::record(source.as_mut(), out, frames)?;
-    println!("arlight: recorded {n} frames -> {} (replay with --input tum:{})", out.display(), out.display());
+    println!(
+        "arlight: recorded {n} frames -> {} (replay with --input tum:{})",
+        out.display(),
+        out.display()
+    );
     Ok(())
 }
 
@@ -221,7 +237,12 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Devices => devices(),
-        Command::Record { input, out, frames, intrinsics } => record(&input, &out, frames, intrinsics),
+        Command::Record {
+            input,
+            out,
+            frames,
+            intrinsics,
+        } => record(&input, &out, frames, intrinsics),
         Command::Eval {
             trajectory,
             groundtruth,

@@ -10,9 +10,9 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::gpu::{DeviceInfo, FrameTimings};
+use crate::io::PairingStats;
 use crate::stages::lights::Coverage;
 use crate::stages::tracking::TrackingResult;
-use crate::io::PairingStats;
 
 /// Median of `v` (NaN-free); 0 for an empty slice.
 pub fn median(v: &[f64]) -> f64 {
@@ -112,12 +112,17 @@ impl RunRecorder {
         let file =
             File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
         let mut timings_csv = BufWriter::new(file);
-        writeln!(timings_csv, "frame,stage,gpu_ms").map_err(|e| Error::file(&path, e.to_string()))?;
-        let path = out.join("frames.csv");
-        let file = File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
-        let mut frames_csv = BufWriter::new(file);
-        writeln!(frames_csv, "frame,timestamp,state,inlier_share,residual,condition,coverage")
+        writeln!(timings_csv, "frame,stage,gpu_ms")
             .map_err(|e| Error::file(&path, e.to_string()))?;
+        let path = out.join("frames.csv");
+        let file =
+            File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
+        let mut frames_csv = BufWriter::new(file);
+        writeln!(
+            frames_csv,
+            "frame,timestamp,state,inlier_share,residual,condition,coverage"
+        )
+        .map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(RunRecorder {
             out: out.to_path_buf(),
             timings_csv,
@@ -170,20 +175,33 @@ impl RunRecorder {
     /// One row of frames.csv (flushed): the state (ok, lost or given), the tracking health
     /// (empty where the frame was not tracked against a model), and the coverage (the mean over
     /// objects). Also adds the frame's rejections to the run's totals.
-    pub fn frame_row(&mut self, index: usize, timestamp: f64, t: &TrackingResult, coverage: f64) -> Result<()> {
+    pub fn frame_row(
+        &mut self,
+        index: usize,
+        timestamp: f64,
+        t: &TrackingResult,
+        coverage: f64,
+    ) -> Result<()> {
         let health = match &t.health {
             Some(h) => {
                 self.rejected.distance += h.rejected_distance;
                 self.rejected.angle += h.rejected_angle;
                 self.rejected.invalid += h.rejected_invalid;
-                format!("{:.6},{:.6e},{:.6e}", h.inlier_share, h.residual, h.condition)
+                format!(
+                    "{:.6},{:.6e},{:.6e}",
+                    h.inlier_share, h.residual, h.condition
+                )
             }
             None => ",,".to_string(),
         };
         let path = self.out.join("frames.csv");
-        writeln!(self.frames_csv, "{index},{timestamp:.6},{},{health},{coverage:.6}", t.state.name())
-            .and_then(|()| self.frames_csv.flush())
-            .map_err(|e| Error::file(&path, e.to_string()))
+        writeln!(
+            self.frames_csv,
+            "{index},{timestamp:.6},{},{health},{coverage:.6}",
+            t.state.name()
+        )
+        .and_then(|()| self.frames_csv.flush())
+        .map_err(|e| Error::file(&path, e.to_string()))
     }
 
     /// Per-stage GPU ms of every frame so far.
@@ -212,7 +230,17 @@ impl RunRecorder {
                 )
             })
             .collect();
-        let report = Report { input, device, frames, stages, tracking: TrackingSummary { rejected: self.rejected }, lights, coverage };
+        let report = Report {
+            input,
+            device,
+            frames,
+            stages,
+            tracking: TrackingSummary {
+                rejected: self.rejected,
+            },
+            lights,
+            coverage,
+        };
         write_json(&self.out.join("report.json"), &report)?;
         let events: Vec<serde_json::Value> = [(1, "GPU stages"), (2, "host")]
             .iter()

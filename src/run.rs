@@ -10,17 +10,17 @@ use serde::Serialize;
 use glam::{DMat4, DVec3};
 
 use crate::config::{Config, Material, ObjectKind, VirtualObject};
-use crate::io::trajectory::Trajectory;
-use crate::io::Frame;
-use crate::stages::lights::{Coverage, Light, ObjectLights};
-use crate::stages::tracking::TrackingState;
 use crate::error::{Error, Result};
 use crate::frame::Engine;
 use crate::gpu::{Context, ContextOptions, DeviceInfo};
 use crate::io::synthetic::SyntheticSource;
+use crate::io::trajectory::Trajectory;
 use crate::io::tum::TumSource;
+use crate::io::Frame;
 use crate::io::{FrameSource, Intrinsics};
 use crate::report::{percentile, write_json, FrameCounts, RunRecorder};
+use crate::stages::lights::{Coverage, Light, ObjectLights};
+use crate::stages::tracking::TrackingState;
 
 /// Where frames come from (`--input`).
 #[derive(Clone, Debug, PartialEq)]
@@ -57,15 +57,22 @@ impl std::str::FromStr for Input {
 pub fn open_openni(input: &Input, intrinsics: Option<Intrinsics>) -> Result<Box<dyn FrameSource>> {
     match input {
         #[cfg(feature = "openni")]
-        Input::Oni(file) => Ok(Box::new(crate::io::oni::OniSource::open_file(file, intrinsics)?)),
+        Input::Oni(file) => Ok(Box::new(crate::io::oni::OniSource::open_file(
+            file, intrinsics,
+        )?)),
         #[cfg(feature = "openni")]
-        Input::OpenNi(uri) => Ok(Box::new(crate::io::oni::OniSource::open_live(uri.as_deref(), intrinsics)?)),
+        Input::OpenNi(uri) => Ok(Box::new(crate::io::oni::OniSource::open_live(
+            uri.as_deref(),
+            intrinsics,
+        )?)),
         #[cfg(not(feature = "openni"))]
         Input::Oni(_) | Input::OpenNi(_) => {
             let _ = intrinsics;
             Err(Error::input("--input oni:/openni: this build has no OpenNI2 support (it was built with --no-default-features)"))
         }
-        _ => Err(Error::input("expected an OpenNI2 input: openni, openni:URI or oni:FILE")),
+        _ => Err(Error::input(
+            "expected an OpenNI2 input: openni, openni:URI or oni:FILE",
+        )),
     }
 }
 
@@ -77,7 +84,11 @@ pub fn open_source(
     intrinsics: Option<Intrinsics>,
 ) -> Result<Box<dyn FrameSource>> {
     match input {
-        Input::Synthetic => Ok(Box::new(SyntheticSource::new(ctx, &config.synthetic, intrinsics)?)),
+        Input::Synthetic => Ok(Box::new(SyntheticSource::new(
+            ctx,
+            &config.synthetic,
+            intrinsics,
+        )?)),
         Input::Tum(dir) => Ok(Box::new(TumSource::open(dir, &config.source, intrinsics)?)),
         Input::Oni(_) | Input::OpenNi(_) => open_openni(input, intrinsics),
     }
@@ -109,7 +120,8 @@ pub struct RunSummary {
 }
 
 fn create_dir(path: &Path) -> Result<()> {
-    std::fs::create_dir_all(path).map_err(|e| Error::file(path, format!("cannot create output folder: {e}")))
+    std::fs::create_dir_all(path)
+        .map_err(|e| Error::file(path, format!("cannot create output folder: {e}")))
 }
 
 /// Writes the synthetic room's ground truth (TUM) and `scene.json` into `out`.
@@ -119,9 +131,15 @@ fn write_synthetic_truth(config: &Config, out: &Path) -> Result<()> {
         .map(|(t, pose)| crate::io::trajectory::format_line(*t, pose) + "\n")
         .collect();
     let path = out.join("groundtruth.txt");
-    std::fs::write(&path, format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"))
-        .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
-    write_json(&out.join("scene.json"), &crate::io::synthetic::Scene::room())
+    std::fs::write(
+        &path,
+        format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"),
+    )
+    .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
+    write_json(
+        &out.join("scene.json"),
+        &crate::io::synthetic::Scene::room(),
+    )
 }
 
 /// Largest gap between two samples of a `--poses` file to interpolate across, seconds.
@@ -153,7 +171,9 @@ impl GivenPoses {
     fn pose(&self, frame: &Frame) -> Result<Option<DMat4>> {
         let t = frame.timestamp;
         let tr = &self.trajectory;
-        let pose = tr.at(t, MAX_POSE_GAP).or_else(|| tr.nearest(t, MAX_POSE_DT).map(|(i, _)| tr.poses[i]));
+        let pose = tr
+            .at(t, MAX_POSE_GAP)
+            .or_else(|| tr.nearest(t, MAX_POSE_DT).map(|(i, _)| tr.poses[i]));
         match pose {
             Some(p) => Ok(Some(p)),
             None if self.skip_uncovered => Ok(None),
@@ -182,7 +202,12 @@ fn frame_pose(given: &Option<GivenPoses>, frame: &Frame) -> Result<Option<Option
 pub fn default_object(input: &Input, frame: &Frame, t_wc: &DMat4) -> VirtualObject {
     if *input == Input::Synthetic {
         let (centre, radius) = crate::io::synthetic::Scene::room().default_object;
-        return VirtualObject { kind: ObjectKind::Sphere, centre, radius, material: Material::Phong };
+        return VirtualObject {
+            kind: ObjectKind::Sphere,
+            centre,
+            radius,
+            material: Material::Phong,
+        };
     }
     let (w, h) = (frame.width as i64, frame.height as i64);
     let mut depths: Vec<f32> = Vec::new();
@@ -203,11 +228,22 @@ pub fn default_object(input: &Input, frame: &Frame, t_wc: &DMat4) -> VirtualObje
         (depths[depths.len() / 2] as f64 - 0.1).clamp(0.0, 1.0)
     };
     let centre = t_wc.transform_point3(DVec3::new(0.0, 0.0, distance));
-    VirtualObject { kind: ObjectKind::Sphere, centre: centre.to_array(), radius: 0.05, material: Material::Phong }
+    VirtualObject {
+        kind: ObjectKind::Sphere,
+        centre: centre.to_array(),
+        radius: 0.05,
+        material: Material::Phong,
+    }
 }
 
 /// Before the first processed frame: places the objects (the default one when none is given).
-fn place_objects(engine: &mut Engine, objects: &mut Vec<VirtualObject>, input: &Input, frame: &Frame, t_wc: &DMat4) -> Result<()> {
+fn place_objects(
+    engine: &mut Engine,
+    objects: &mut Vec<VirtualObject>,
+    input: &Input,
+    frame: &Frame,
+    t_wc: &DMat4,
+) -> Result<()> {
     if engine.envbox().is_some() {
         return Ok(());
     }
@@ -239,7 +275,8 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
         create_dir(&depth_dir)?;
     }
     let mut recorder = RunRecorder::new(out)?;
-    let mut trajectory = crate::io::trajectory::TrajectoryWriter::create(out.join("trajectory.txt"))?;
+    let mut trajectory =
+        crate::io::trajectory::TrajectoryWriter::create(out.join("trajectory.txt"))?;
     let mut counts = FrameCounts::from_pairing(source.pairing());
     let total = match (source.len(), options.frames) {
         (Some(n), Some(m)) => Some(n.min(m)),
@@ -259,11 +296,16 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
     let mut last = LastFrame::default();
     let result = (|| -> Result<()> {
         loop {
-            if options.frames.is_some_and(|m| counts.processed + counts.skipped >= m) {
+            if options
+                .frames
+                .is_some_and(|m| counts.processed + counts.skipped >= m)
+            {
                 return Ok(());
             }
             let t0 = recorder.now_us();
-            let Some(frame) = source.next_frame()? else { return Ok(()) };
+            let Some(frame) = source.next_frame()? else {
+                return Ok(());
+            };
             recorder.host_span("read frame", t0);
             let Some(pose) = frame_pose(&given, &frame)? else {
                 counts.skipped += 1;
@@ -271,14 +313,29 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
                 continue;
             };
             // A tracked run's world is the first camera's frame.
-            place_objects(&mut engine, &mut objects, &options.input, &frame, &pose.unwrap_or(DMat4::IDENTITY))?;
+            place_objects(
+                &mut engine,
+                &mut objects,
+                &options.input,
+                &frame,
+                &pose.unwrap_or(DMat4::IDENTITY),
+            )?;
             let t1 = recorder.now_us();
             let output = engine.process(&frame, pose.as_ref(), config.output.depth_png)?;
             recorder.host_span("record + submit + wait", t1);
             recorder.frame(frame.index, &output.timings, t1)?;
-            let mean_coverage =
-                output.lights.iter().map(|l| l.coverage.overall).sum::<f64>() / output.lights.len().max(1) as f64;
-            recorder.frame_row(frame.index, frame.timestamp, &output.tracking, mean_coverage)?;
+            let mean_coverage = output
+                .lights
+                .iter()
+                .map(|l| l.coverage.overall)
+                .sum::<f64>()
+                / output.lights.len().max(1) as f64;
+            recorder.frame_row(
+                frame.index,
+                frame.timestamp,
+                &output.tracking,
+                mean_coverage,
+            )?;
             trajectory.write(frame.timestamp, &output.pose())?;
             if output.tracking.state == TrackingState::Lost {
                 counts.lost += 1;
@@ -286,7 +343,13 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
             if let Some((raw, filtered)) = &output.readback.depth {
                 let t2 = recorder.now_us();
                 let path = depth_dir.join(format!("{:06}.png", frame.index));
-                crate::io::png::write_depth_side_by_side(&path, &[raw, filtered], width, height, config.output.depth_png_max)?;
+                crate::io::png::write_depth_side_by_side(
+                    &path,
+                    &[raw, filtered],
+                    width,
+                    height,
+                    config.output.depth_png_max,
+                )?;
                 recorder.host_span("write depth png", t2);
             }
             if live && frame.index % 30 == 0 {
@@ -303,7 +366,10 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
                     }
                 }
             }
-            last = LastFrame { index: frame.index, lights: output.lights };
+            last = LastFrame {
+                index: frame.index,
+                lights: output.lights,
+            };
             counts.processed += 1;
             bar.inc(1);
         }
@@ -312,7 +378,11 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
     // Whatever happened, write what the processed frames produced.
     let names: Vec<String> = objects.iter().enumerate().map(|(i, o)| o.name(i)).collect();
     let lights: Vec<&Light> = last.lights.iter().flat_map(|l| &l.lights).collect();
-    let coverage: BTreeMap<String, &Coverage> = names.iter().cloned().zip(last.lights.iter().map(|l| &l.coverage)).collect();
+    let coverage: BTreeMap<String, &Coverage> = names
+        .iter()
+        .cloned()
+        .zip(last.lights.iter().map(|l| &l.coverage))
+        .collect();
     let written = recorder.finish(&source.describe(), &ctx.info, &counts, lights.len(), &coverage).and_then(|()| {
         if counts.processed == 0 {
             return Ok(());
@@ -344,9 +414,18 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
     result?;
     written?;
     if !messages.is_empty() {
-        return Err(Error::Internal(format!("{} validation messages, the first: {}", messages.len(), messages[0])));
+        return Err(Error::Internal(format!(
+            "{} validation messages, the first: {}",
+            messages.len(),
+            messages[0]
+        )));
     }
-    Ok(RunSummary { out: out.clone(), frames: counts, device: ctx.info.clone(), lights: lights.len() })
+    Ok(RunSummary {
+        out: out.clone(),
+        frames: counts,
+        device: ctx.info.clone(),
+        lights: lights.len(),
+    })
 }
 
 /// The last processed frame's index and lights.
@@ -403,7 +482,13 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
         let Some(frame) = source.next_frame()? else {
             break;
         };
-        place_objects(&mut engine, &mut objects, &options.input, &frame, &DMat4::IDENTITY)?;
+        place_objects(
+            &mut engine,
+            &mut objects,
+            &options.input,
+            &frame,
+            &DMat4::IDENTITY,
+        )?;
         let output = engine.process(&frame, None, false)?;
         if processed >= options.warmup {
             let stages = output.timings.per_stage();

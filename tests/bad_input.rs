@@ -47,8 +47,16 @@ fn expect_bad(args: &[&str], needle: &str) {
     // One error line (log warnings before it, such as a default intrinsics notice, are not
     // errors and may precede it).
     let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("arlight:")).collect();
-    assert_eq!(lines.len(), 1, "{args:?}: expected one error line, got: {err}");
-    assert!(err.lines().all(|l| l.starts_with("arlight:") || l.contains(" WARN ")), "{args:?}: {err}");
+    assert_eq!(
+        lines.len(),
+        1,
+        "{args:?}: expected one error line, got: {err}"
+    );
+    assert!(
+        err.lines()
+            .all(|l| l.starts_with("arlight:") || l.contains(" WARN ")),
+        "{args:?}: {err}"
+    );
     assert!(
         lines[0].contains(needle),
         "{args:?}: '{}' does not name '{needle}'",
@@ -157,8 +165,17 @@ fn unpaired_frames_are_counted_not_fatal() {
 #[test]
 fn absent_sensor_and_missing_recording() {
     expect_bad(&["--input", "openni"], "no OpenNI2 device found");
-    expect_bad(&["--input", "oni:/nonexistent/room.oni"], "/nonexistent/room.oni");
-    let (code, _, err) = common::arlight(&["record", "--input", "openni", "--out", "/tmp/arlight-never-written"]);
+    expect_bad(
+        &["--input", "oni:/nonexistent/room.oni"],
+        "/nonexistent/room.oni",
+    );
+    let (code, _, err) = common::arlight(&[
+        "record",
+        "--input",
+        "openni",
+        "--out",
+        "/tmp/arlight-never-written",
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("no OpenNI2 device found"), "{err}");
     assert!(!std::path::Path::new("/tmp/arlight-never-written/depth.txt").exists());

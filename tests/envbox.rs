@@ -4,7 +4,9 @@
 
 mod common;
 
-use arlight::config::{EnvboxConfig, LightsConfig, Material, ObjectKind, SyntheticConfig, VirtualObject};
+use arlight::config::{
+    EnvboxConfig, LightsConfig, Material, ObjectKind, SyntheticConfig, VirtualObject,
+};
 use arlight::cpu::envbox::BoxState;
 use arlight::io::synthetic::SyntheticSource;
 use arlight::io::FrameSource;
@@ -17,7 +19,12 @@ const N: u32 = 40;
 
 fn small_object() -> VirtualObject {
     let (centre, radius) = arlight::io::synthetic::Scene::room().default_object;
-    VirtualObject { kind: ObjectKind::Sphere, centre, radius, material: Material::Phong }
+    VirtualObject {
+        kind: ObjectKind::Sphere,
+        centre,
+        radius,
+        material: Material::Phong,
+    }
 }
 
 struct Small {
@@ -30,8 +37,16 @@ struct Small {
 /// box on the GPU and in the CPU reference, then the light cells on the GPU.
 fn run_small() -> Small {
     let ctx = common::context();
-    let cfg = EnvboxConfig { face_size: N, ..Default::default() };
-    let syn = SyntheticConfig { frames: 8, width: 96, height: 72, ..Default::default() };
+    let cfg = EnvboxConfig {
+        face_size: N,
+        ..Default::default()
+    };
+    let syn = SyntheticConfig {
+        frames: 8,
+        width: 96,
+        height: 72,
+        ..Default::default()
+    };
     let mut frames = SyntheticSource::new(&ctx, &syn, None).unwrap();
     let object = small_object();
     let envbox = Envbox::new(&ctx, &cfg, std::slice::from_ref(&object), 96 * 72).unwrap();
@@ -44,25 +59,55 @@ fn run_small() -> Small {
         source.stage(&f).unwrap();
         ctx.submit(None, |rec| {
             source.record(rec);
-            envbox.record(rec, &source.depth, &source.colour, &pose, &f.intrinsics, (96, 72));
+            envbox.record(
+                rec,
+                &source.depth,
+                &source.colour,
+                &pose,
+                &f.intrinsics,
+                (96, 72),
+            );
             lights.record(rec, &envbox);
             Ok(())
         })
         .unwrap();
-        arlight::cpu::envbox::update(&mut cpu, &f.depth, &f.colour, (96, 72), &f.intrinsics, &pose, centre, object.radius as f32, &cfg);
+        arlight::cpu::envbox::update(
+            &mut cpu,
+            &f.depth,
+            &f.colour,
+            (96, 72),
+            &f.intrinsics,
+            &pose,
+            centre,
+            object.radius as f32,
+            &cfg,
+        );
     }
     let got = envbox.read(0).unwrap();
     let gpu_cells = lights.cells(0).unwrap().to_vec();
     common::assert_no_validation_messages(&ctx);
-    Small { gpu: BoxState { texels: got.texels, counts: got.counts }, gpu_cells, cpu }
+    Small {
+        gpu: BoxState {
+            texels: got.texels,
+            counts: got.counts,
+        },
+        gpu_cells,
+        cpu,
+    }
 }
 
 #[test]
 fn gpu_box_matches_cpu_reference_and_is_deterministic() {
     let a = run_small();
     let observed = a.cpu.counts.iter().filter(|&&c| c > 0).count();
-    assert!(observed > 500, "the test must observe a good part of the box: {observed} texels");
-    assert_eq!(a.gpu.counts, a.cpu.counts, "observation counts, texel for texel");
+    assert!(
+        observed > 500,
+        "the test must observe a good part of the box: {observed} texels"
+    );
+    assert_eq!(
+        a.gpu.counts, a.cpu.counts,
+        "observation counts, texel for texel"
+    );
     let (mut max_d, mut max_c) = (0.0f32, 0.0f32);
     for (g, c) in a.gpu.texels.iter().zip(&a.cpu.texels) {
         max_d = max_d.max((g[3] - c[3]).abs());
@@ -83,14 +128,20 @@ fn gpu_box_matches_cpu_reference_and_is_deterministic() {
 #[test]
 fn gpu_cells_match_cpu_reference() {
     let a = run_small();
-    let cpu = arlight::cpu::lights::cells(&a.gpu.texels, &a.gpu.counts, N, &LightsConfig::default());
+    let cpu =
+        arlight::cpu::lights::cells(&a.gpu.texels, &a.gpu.counts, N, &LightsConfig::default());
     assert_eq!(cpu.len(), a.gpu_cells.len());
     let mut candidates = 0;
     for (g, c) in a.gpu_cells.iter().zip(&cpu) {
         assert_eq!((g.observed, g.candidates), (c.observed, c.candidates));
         candidates += c.candidates;
         let close = |x: f32, y: f32| (x - y).abs() <= 1e-4 * (1.0 + y.abs());
-        assert!(close(g.distance, c.distance), "{} vs {}", g.distance, c.distance);
+        assert!(
+            close(g.distance, c.distance),
+            "{} vs {}",
+            g.distance,
+            c.distance
+        );
         for k in 0..3 {
             assert!(close(g.direction[k], c.direction[k]) && close(g.colour[k], c.colour[k]));
         }
@@ -131,10 +182,19 @@ fn synthetic_room_lights_are_its_emitters() {
     // 15 cm of its surface, every light is within 15 cm of an emitter, and neither distractor
     // (the white paper, rejected by distance only; the red box, by saturation only) yields one.
     let out = common::temp_dir("synthetic-lights");
-    let (code, _, err) = common::arlight(&["run", "--headless", "--out", out.to_str().unwrap(), "--set", "output.depth_png=false"]);
+    let (code, _, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "output.depth_png=false",
+    ]);
     assert_eq!(code, 0, "{err}");
-    let scene: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
-    let lights: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    let scene: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
+    let lights: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
     assert_eq!(lights["frame_of_reference"], "world");
     let lights: Vec<[f64; 3]> = lights["lights"]
         .as_array()
@@ -149,18 +209,28 @@ fn synthetic_room_lights_are_its_emitters() {
             .iter()
             .map(|b| {
                 let v = |k: &str| [0, 1, 2].map(|i| b[k][i].as_f64().unwrap());
-                (b["name"].as_str().unwrap().to_string(), v("centre"), v("half_extent"))
+                (
+                    b["name"].as_str().unwrap().to_string(),
+                    v("centre"),
+                    v("half_extent"),
+                )
             })
             .collect()
     };
     // Distance from p to a box's surface region (0 inside the box).
     let dist = |p: &[f64; 3], b: &(String, [f64; 3], [f64; 3])| -> f64 {
-        (0..3).map(|i| ((p[i] - b.1[i]).abs() - b.2[i]).max(0.0).powi(2)).sum::<f64>().sqrt()
+        (0..3)
+            .map(|i| ((p[i] - b.1[i]).abs() - b.2[i]).max(0.0).powi(2))
+            .sum::<f64>()
+            .sqrt()
     };
     let emitters = boxes("emitters");
     let mut errors = Vec::new();
     for l in &lights {
-        let e = emitters.iter().map(|e| dist(l, e)).fold(f64::INFINITY, f64::min);
+        let e = emitters
+            .iter()
+            .map(|e| dist(l, e))
+            .fold(f64::INFINITY, f64::min);
         assert!(e < 0.15, "light at {l:?} is {e} m from every emitter");
         errors.push(e);
     }
@@ -170,15 +240,29 @@ fn synthetic_room_lights_are_its_emitters() {
         println!("{}: {n} lights", e.0);
     }
     for d in boxes("distractors") {
-        assert!(lights.iter().all(|l| dist(l, &d) > 0.15), "distractor {} yields a light", d.0);
+        assert!(
+            lights.iter().all(|l| dist(l, &d) > 0.15),
+            "distractor {} yields a light",
+            d.0
+        );
     }
     errors.sort_by(f64::total_cmp);
-    println!("{} lights; median distance to the nearest emitter {:.4} m", lights.len(), errors[errors.len() / 2]);
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    println!(
+        "{} lights; median distance to the nearest emitter {:.4} m",
+        lights.len(),
+        errors[errors.len() / 2]
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["lights"].as_u64().unwrap() as usize, lights.len());
     let cov = report["coverage"]["sphere0"]["overall"].as_f64().unwrap();
     assert!(cov > 0.0 && cov <= 1.0);
-    for f in ["+x_colour.png", "-y_distance.png", "+z_coverage.png", "preview.png"] {
+    for f in [
+        "+x_colour.png",
+        "-y_distance.png",
+        "+z_coverage.png",
+        "preview.png",
+    ] {
         assert!(out.join("envbox/sphere0").join(f).is_file(), "{f}");
     }
 }
@@ -196,30 +280,70 @@ fn bad_poses_and_empty_boxes() {
         .collect();
     std::fs::write(&poses, gt).unwrap();
     let p = poses.to_str().unwrap();
-    let (code, _, err) = common::arlight(&["run", "--headless", "--frames", "5", "--out", o, "--poses", p]);
+    let (code, _, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--frames",
+        "5",
+        "--out",
+        o,
+        "--poses",
+        p,
+    ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("poses.txt") && err.contains("frame 3"), "{err}");
+    assert!(
+        err.contains("poses.txt") && err.contains("frame 3"),
+        "{err}"
+    );
     assert_eq!(err.lines().count(), 1, "{err}");
     // The frames processed before the error are reported.
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["frames"]["processed"], 3);
     let (code, _, err) = common::arlight(&[
-        "run", "--headless", "--frames", "5", "--out", o, "--poses", p, "--set", "poses.skip_uncovered=true",
+        "run",
+        "--headless",
+        "--frames",
+        "5",
+        "--out",
+        o,
+        "--poses",
+        p,
+        "--set",
+        "poses.skip_uncovered=true",
     ]);
     assert_eq!(code, 0, "{err}");
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!((report["frames"]["processed"].as_u64(), report["frames"]["skipped"].as_u64()), (Some(3), Some(2)));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        (
+            report["frames"]["processed"].as_u64(),
+            report["frames"]["skipped"].as_u64()
+        ),
+        (Some(3), Some(2))
+    );
     // An object whose box lies 40 m behind all the data: every point lies in its +z direction
     // (|x|, |y| <= 2.6 m against z >= 38.5 m), so only the +z face is observed.
-    let (code, _, err) = common::arlight(&["run", "--headless", "--frames", "3", "--out", o, "--object", "sphere@0,0,-40:0.1"]);
+    let (code, _, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--frames",
+        "3",
+        "--out",
+        o,
+        "--object",
+        "sphere@0,0,-40:0.1",
+    ]);
     assert_eq!(code, 0, "{err}");
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let faces = &report["coverage"]["sphere0"]["faces"];
     assert!(faces["+z"].as_f64().unwrap() > 0.0);
     for f in ["+x", "-x", "+y", "-y", "-z"] {
         assert_eq!(faces[f].as_f64(), Some(0.0), "face {f}");
     }
-    let (code, _, err) = common::arlight(&["run", "--headless", "--out", o, "--object", "torus@0,0,1"]);
+    let (code, _, err) =
+        common::arlight(&["run", "--headless", "--out", o, "--object", "torus@0,0,1"]);
     assert_eq!(code, 2);
     assert!(err.contains("torus"), "{err}");
 }
@@ -234,9 +358,17 @@ fn kinect_window_lights_are_on_the_window() {
     let file = common::data_dir().join("oni_kinect_window/kinect_window.oni");
     let out = common::temp_dir("oni-lights");
     let input = format!("oni:{}", file.display());
-    let (code, _, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", out.to_str().unwrap()]);
+    let (code, _, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--input",
+        &input,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 0, "{err}");
-    let lights: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    let lights: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
     let lights = lights["lights"].as_array().unwrap().clone();
     assert!(!lights.is_empty(), "the window yields lights");
     // The first colour frame, un-mirrored as the run sees it.
@@ -253,17 +385,30 @@ fn kinect_window_lights_are_on_the_window() {
         let min = *c.iter().min().unwrap() as f64 / 255.0;
         v >= 0.95 && (v - min) / v <= 0.25
     };
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let coverage = report["coverage"]["sphere0"]["overall"].as_f64().unwrap();
-    println!("{} lights, coverage {:.1} %", lights.len(), 100.0 * coverage);
+    println!(
+        "{} lights, coverage {:.1} %",
+        lights.len(),
+        100.0 * coverage
+    );
     for l in &lights {
         let p: Vec<f64> = (0..3).map(|i| l["position"][i].as_f64().unwrap()).collect();
         let range = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-        assert!((3.5..4.5).contains(&range), "light at {p:?} is {range} m from the camera");
+        assert!(
+            (3.5..4.5).contains(&range),
+            "light at {p:?} is {range} m from the camera"
+        );
         // The world is the first camera's frame: project the light into its image.
         let (u, v) = (k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy);
-        let near = (-6..=6).any(|dy| (-6..=6).any(|dx| over_exposed(u.round() as i64 + dx, v.round() as i64 + dy)));
+        let near = (-6..=6).any(|dy| {
+            (-6..=6).any(|dx| over_exposed(u.round() as i64 + dx, v.round() as i64 + dy))
+        });
         assert!(near, "light at {p:?} projects to ({u:.0}, {v:.0}), where the camera saw nothing over-exposed");
     }
-    assert!(coverage > 0.05 && coverage < 0.2, "a static camera observes a small part of the box: {coverage}");
+    assert!(
+        coverage > 0.05 && coverage < 0.2,
+        "a static camera observes a small part of the box: {coverage}"
+    );
 }

@@ -11,16 +11,24 @@ const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
 
 fn fr1_groundtruth() -> PathBuf {
     let p = Path::new(DATA).join("tum_fr1_xyz_37/groundtruth.txt");
-    assert!(p.is_file(), "test data missing: {} (see DESIGN.md, Test data)", p.display());
+    assert!(
+        p.is_file(),
+        "test data missing: {} (see DESIGN.md, Test data)",
+        p.display()
+    );
     p
 }
 
 /// A fresh temporary folder for one test.
 fn temp_dir(name: &str) -> PathBuf {
-    let nanos =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos();
-    let dir =
-        std::env::temp_dir().join(format!("arlight-eval-{name}-{}-{nanos}", std::process::id()));
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos();
+    let dir = std::env::temp_dir().join(format!(
+        "arlight-eval-{name}-{}-{nanos}",
+        std::process::id()
+    ));
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
@@ -48,7 +56,11 @@ fn synthetic(n: usize, hz: f64, t0: f64) -> Trajectory {
 }
 
 fn max_abs_diff(a: &DMat4, b: &DMat4) -> f64 {
-    a.to_cols_array().iter().zip(b.to_cols_array()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    a.to_cols_array()
+        .iter()
+        .zip(b.to_cols_array())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 fn assert_zero(r: &EvalReport, tol_m: f64, tol_deg: f64) {
@@ -56,7 +68,10 @@ fn assert_zero(r: &EvalReport, tol_m: f64, tol_deg: f64) {
         r.ate.rmse < tol_m && r.ate.mean < tol_m && r.ate.median < tol_m && r.ate.max < tol_m,
         "{r:?}"
     );
-    assert!(r.rpe_1s.trans_rmse < tol_m && r.rpe_1s.rot_rmse_deg < tol_deg, "{r:?}");
+    assert!(
+        r.rpe_1s.trans_rmse < tol_m && r.rpe_1s.rot_rmse_deg < tol_deg,
+        "{r:?}"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -67,7 +82,11 @@ fn alignment_recovers_a_known_rigid_transform() {
     let gt = synthetic(150, 30.0, 1000.0);
     for (axis, angle, shift) in [
         (DVec3::new(0.3, -0.8, 0.5), 2.6, DVec3::new(10.0, -5.0, 3.0)),
-        (DVec3::new(-1.0, 0.2, 0.1), std::f64::consts::PI - 1e-4, DVec3::new(-0.2, 0.0, 40.0)),
+        (
+            DVec3::new(-1.0, 0.2, 0.1),
+            std::f64::consts::PI - 1e-4,
+            DVec3::new(-0.2, 0.0, 40.0),
+        ),
         (DVec3::Z, 0.0, DVec3::new(0.5, 0.5, 0.5)),
     ] {
         // The estimate lives in another world frame: est = T * gt.
@@ -94,12 +113,24 @@ fn alignment_never_reflects() {
     // proper rotation and the ATE clearly non-zero.
     let gt = synthetic(100, 30.0, 0.0);
     let mirror = DMat4::from_scale(DVec3::new(-1.0, 1.0, 1.0));
-    let est_pos: Vec<DVec3> = gt.positions().iter().map(|p| mirror.transform_point3(*p)).collect();
+    let est_pos: Vec<DVec3> = gt
+        .positions()
+        .iter()
+        .map(|p| mirror.transform_point3(*p))
+        .collect();
     let a = eval::align(&est_pos, &gt.positions());
     let r = DMat3::from_mat4(a);
-    assert!((r.determinant() - 1.0).abs() < 1e-12, "det = {}", r.determinant());
+    assert!(
+        (r.determinant() - 1.0).abs() < 1e-12,
+        "det = {}",
+        r.determinant()
+    );
     let rtr = r.transpose() * r;
-    for (x, y) in rtr.to_cols_array().iter().zip(DMat3::IDENTITY.to_cols_array()) {
+    for (x, y) in rtr
+        .to_cols_array()
+        .iter()
+        .zip(DMat3::IDENTITY.to_cols_array())
+    {
         assert!((x - y).abs() < 1e-12);
     }
     let rms = (est_pos
@@ -130,7 +161,10 @@ fn single_frame_offset_gives_the_closed_form_ate() {
     let dn = d.length();
     let rel = |got: f64, want: f64| ((got - want) / want).abs();
     assert!(rel(r.ate.rmse, dn * (n - 1.0).sqrt() / n) < 1e-9, "{r:?}");
-    assert!(rel(r.ate.mean, 2.0 * dn * (n - 1.0) / (n * n)) < 1e-9, "{r:?}");
+    assert!(
+        rel(r.ate.mean, 2.0 * dn * (n - 1.0) / (n * n)) < 1e-9,
+        "{r:?}"
+    );
     assert!(rel(r.ate.median, dn / n) < 1e-9, "{r:?}");
     assert!(rel(r.ate.max, dn * (n - 1.0) / n) < 1e-9, "{r:?}");
 }
@@ -200,10 +234,18 @@ fn rpe_error_is_the_papers_ground_truth_relative_form() {
     // |t(E)| = 0 and the angle is 90 deg. (The other order, (P_0^-1 P_2) (Q_0^-1 Q_2)^-1, would
     // give |t| = sqrt(2).)
     let q = |x: f64| pose(DQuat::IDENTITY, DVec3::new(x, 0.0, 0.0));
-    let gt = Trajectory { stamps: vec![0.0, 0.5, 1.0], poses: vec![q(0.0), q(0.5), q(1.0)] };
-    let turned =
-        pose(DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2), DVec3::new(1.0, 0.0, 0.0));
-    let est = Trajectory { stamps: gt.stamps.clone(), poses: vec![q(0.0), q(0.5), turned] };
+    let gt = Trajectory {
+        stamps: vec![0.0, 0.5, 1.0],
+        poses: vec![q(0.0), q(0.5), q(1.0)],
+    };
+    let turned = pose(
+        DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2),
+        DVec3::new(1.0, 0.0, 0.0),
+    );
+    let est = Trajectory {
+        stamps: gt.stamps.clone(),
+        poses: vec![q(0.0), q(0.5), turned],
+    };
     let r = eval::evaluate(&est, &gt).unwrap();
     assert_eq!(r.rpe_1s.pairs, 1);
     assert_eq!(r.rpe_1s.interval_s, 1.0);
@@ -230,14 +272,20 @@ fn rpe_falls_back_to_the_longest_span_when_shorter_than_one_second() {
 
 #[test]
 fn association_is_one_to_one_within_20_ms() {
-    let gt = Trajectory { stamps: vec![0.0, 1.0, 2.0, 3.0], poses: vec![DMat4::IDENTITY; 4] };
+    let gt = Trajectory {
+        stamps: vec![0.0, 1.0, 2.0, 3.0],
+        poses: vec![DMat4::IDENTITY; 4],
+    };
     let est = Trajectory {
         stamps: vec![0.019, 1.021, 1.995, 2.004, 3.0199],
         poses: vec![DMat4::IDENTITY; 5],
     };
     // 0.019 matches gt 0; 1.021 is too far; gt 2 goes to the nearer 2.004, so 1.995 is left
     // without a partner; 3.0199 matches gt 3.
-    assert_eq!(eval::associate(&est, &gt, 0.02), vec![(0, 0), (3, 2), (4, 3)]);
+    assert_eq!(
+        eval::associate(&est, &gt, 0.02),
+        vec![(0, 0), (3, 2), (4, 3)]
+    );
 }
 
 #[test]
@@ -256,8 +304,13 @@ fn too_few_matches_is_a_bad_input_error_naming_the_files() {
             w.write(*t, p).unwrap();
         }
     }
-    let msg = eval::evaluate_files(&pe, &pg, None).unwrap_err().to_string();
-    assert!(msg.contains(&*pe.to_string_lossy()) && msg.contains(&*pg.to_string_lossy()), "{msg}");
+    let msg = eval::evaluate_files(&pe, &pg, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains(&*pe.to_string_lossy()) && msg.contains(&*pg.to_string_lossy()),
+        "{msg}"
+    );
     assert!(msg.contains("at least 3"), "{msg}");
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -289,7 +342,10 @@ fn interpolation_between_two_fr1_samples_matches_hand_values() {
     let (t0, t1) = (1305031098.6659, 1305031098.6758);
     // A quarter of the way: p0 + (p1 - p0) / 4 = (1.3558, 0.630525, 1.6375).
     let q = gt.at(t0 + 0.25 * (t1 - t0), 0.05).unwrap();
-    assert!((q.w_axis.truncate() - DVec3::new(1.3558, 0.630525, 1.6375)).length() < 1e-6, "{q:?}");
+    assert!(
+        (q.w_axis.truncate() - DVec3::new(1.3558, 0.630525, 1.6375)).length() < 1e-6,
+        "{q:?}"
+    );
     // Halfway the slerp of two unit quaternions is their normalised sum.
     let mid = gt.at(0.5 * (t0 + t1), 0.05).unwrap();
     assert!((mid.w_axis.truncate() - DVec3::new(1.3553, 0.63055, 1.6370)).length() < 1e-6);
@@ -354,7 +410,10 @@ fn report_json_has_the_design_keys() {
     };
     assert_eq!(keys(&v), ["ate", "frames", "matched", "rpe_1s"]);
     assert_eq!(keys(&v["ate"]), ["max", "mean", "median", "rmse"]);
-    assert_eq!(keys(&v["rpe_1s"]), ["interval_s", "rot_rmse_deg", "trans_rmse"]);
+    assert_eq!(
+        keys(&v["rpe_1s"]),
+        ["interval_s", "rot_rmse_deg", "trans_rmse"]
+    );
     assert_eq!(v["frames"], 60);
     assert_eq!(v["matched"], 60);
 }
@@ -373,13 +432,21 @@ fn read_text(name: &str, text: &str) -> (PathBuf, arlight::Result<Trajectory>) {
 #[test]
 fn malformed_files_name_the_file_and_line() {
     let cases = [
-        ("word", "# comment\n1 0 0 0 0 0 0 1\n\n2 0 0 zero 0 0 0 1\n", "line 4"),
+        (
+            "word",
+            "# comment\n1 0 0 0 0 0 0 1\n\n2 0 0 zero 0 0 0 1\n",
+            "line 4",
+        ),
         ("count", "1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n", "line 2"),
         ("nan", "1 0 0 0 0 0 0 1\n2 NaN 0 0 0 0 0 1\n", "line 2"),
         ("inf", "1 0 0 0 0 0 0 1\n2 0 inf 0 0 0 0 1\n", "line 2"),
         ("zeroq", "1 0 0 0 0 0 0 0\n", "line 1"),
         ("nonunit", "1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 2\n", "line 2"),
-        ("duplicate", "1 0 0 0 0 0 0 1\n3 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", "lines 1 and 3"),
+        (
+            "duplicate",
+            "1 0 0 0 0 0 0 1\n3 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n",
+            "lines 1 and 3",
+        ),
         ("empty", "# only a comment\n\n", "no pose"),
         ("blank", "", "no pose"),
     ];
@@ -394,7 +461,12 @@ fn malformed_files_name_the_file_and_line() {
         std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
     let missing = Trajectory::read("/nonexistent/arlight/traj.txt").unwrap_err();
-    assert!(missing.to_string().contains("/nonexistent/arlight/traj.txt"), "{missing}");
+    assert!(
+        missing
+            .to_string()
+            .contains("/nonexistent/arlight/traj.txt"),
+        "{missing}"
+    );
 }
 
 #[test]
@@ -405,7 +477,12 @@ fn reading_normalises_quaternions_and_sorts() {
     );
     let t = r.unwrap();
     assert_eq!(t.stamps, vec![1.0, 2.0]);
-    assert!(max_abs_diff(&t.poses[1], &DMat4::from_translation(DVec3::new(1.0, 2.0, 3.0))) < 1e-15);
+    assert!(
+        max_abs_diff(
+            &t.poses[1],
+            &DMat4::from_translation(DVec3::new(1.0, 2.0, 3.0))
+        ) < 1e-15
+    );
     let want = DMat4::from_rotation_y(std::f64::consts::FRAC_PI_2);
     assert!(max_abs_diff(&t.poses[0], &want) < 1e-12);
     std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
@@ -440,13 +517,21 @@ fn writer_flushes_every_line_and_round_trips() {
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(text.lines().filter(|l| !l.starts_with('#')).count(), k + 1);
     }
-    assert!(w.write(1.0, &DMat4::from_translation(DVec3::new(f64::NAN, 0.0, 0.0))).is_err());
+    assert!(w
+        .write(
+            1.0,
+            &DMat4::from_translation(DVec3::new(f64::NAN, 0.0, 0.0))
+        )
+        .is_err());
     drop(w);
     let back = Trajectory::read(&path).unwrap();
     assert_eq!(back.len(), traj.len());
     for k in 0..traj.len() {
         assert!((back.stamps[k] - traj.stamps[k]).abs() < 1e-6);
-        assert!(max_abs_diff(&back.poses[k], &traj.poses[k]) < 1e-8, "pose {k}");
+        assert!(
+            max_abs_diff(&back.poses[k], &traj.poses[k]) < 1e-8,
+            "pose {k}"
+        );
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -464,8 +549,11 @@ fn plot_writes_a_png_of_the_stated_size() {
     );
     let mut est = Trajectory::default();
     for k in (0..300).step_by(3) {
-        let wobble =
-            DVec3::new(0.01 * (k as f64 * 0.1).sin(), 0.0, 0.005 * (k as f64 * 0.05).cos());
+        let wobble = DVec3::new(
+            0.01 * (k as f64 * 0.1).sin(),
+            0.0,
+            0.005 * (k as f64 * 0.05).cos(),
+        );
         let mut p = world * gt.poses[k];
         p.w_axis += wobble.extend(0.0);
         est.stamps.push(gt.stamps[k]);
@@ -473,7 +561,10 @@ fn plot_writes_a_png_of_the_stated_size() {
     }
     let report = eval::evaluate(&est, &gt).unwrap();
     assert_eq!(report.matched, 100);
-    assert!(report.ate.rmse > 1e-4 && report.ate.rmse < 0.02, "{report:?}");
+    assert!(
+        report.ate.rmse > 1e-4 && report.ate.rmse < 0.02,
+        "{report:?}"
+    );
     let dir = temp_dir("plot");
     let path = dir.join("eval.png");
     eval::plot(&est, &gt, &report, &path).unwrap();
@@ -495,6 +586,9 @@ fn plot_writes_a_png_of_the_stated_size() {
     let r2 = eval::evaluate_files(&pe, &pg, Some(&plot2)).unwrap();
     assert_eq!(r2.matched, 100);
     assert!((r2.ate.rmse - report.ate.rmse).abs() < 1e-6);
-    assert_eq!(image::open(&plot2).unwrap().to_rgb8().dimensions(), (1200, 800));
+    assert_eq!(
+        image::open(&plot2).unwrap().to_rgb8().dimensions(),
+        (1200, 800)
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

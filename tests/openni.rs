@@ -314,14 +314,24 @@ fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
 
     // `--input tum:` on the result replays the same frames: the same count, the same depth to
     // the millimetre, and the recording's intrinsics from intrinsics.txt.
-    let mut tum = arlight::io::tum::TumSource::open(&out, &arlight::config::SourceConfig::default(), None).unwrap();
+    let mut tum =
+        arlight::io::tum::TumSource::open(&out, &arlight::config::SourceConfig::default(), None)
+            .unwrap();
     assert_eq!(tum.len(), Some(12));
     let k = tum.intrinsics();
     assert_eq!((k.fx, k.fy, k.cx, k.cy), (525.0, 525.0, 319.5, 239.5));
     let mut n = 0;
     while let Some(f) = tum.next_frame().unwrap() {
-        let worst = f.depth.iter().zip(&fresh[n].depth).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-        assert!(worst < 0.0005, "frame {n}: replayed depth differs by {worst} m");
+        let worst = f
+            .depth
+            .iter()
+            .zip(&fresh[n].depth)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 0.0005,
+            "frame {n}: replayed depth differs by {worst} m"
+        );
         assert_eq!(f.colour, fresh[n].colour, "frame {n}: replayed colour");
         n += 1;
     }

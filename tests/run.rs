@@ -30,8 +30,19 @@ fn profiler_is_consistent() {
         // One submit for source, bilateral and maps, one per tracking iteration, one for
         // accumulate, envbox and lights: the profiler keeps every scope of the frame.
         assert_eq!(names[..3], ["source", "bilateral", "maps"]);
-        assert!(names.ends_with(&["accumulate", "envbox", "lights"]), "{names:?}");
-        let stages = ["source", "bilateral", "maps", "tracking", "accumulate", "envbox", "lights"];
+        assert!(
+            names.ends_with(&["accumulate", "envbox", "lights"]),
+            "{names:?}"
+        );
+        let stages = [
+            "source",
+            "bilateral",
+            "maps",
+            "tracking",
+            "accumulate",
+            "envbox",
+            "lights",
+        ];
         assert!(names.iter().all(|n| stages.contains(n)), "{names:?}");
         let mut sum = 0.0;
         for s in &t.scopes {

@@ -50,7 +50,7 @@ fn intersect(scene: Scene, o: DVec3, d: DVec3) -> Option<(f64, DVec3)> {
             take((3.5 - o.z) / d.z); // back wall
             take((-1.6 - o.x) / d.x); // left wall
             take((2.0 - o.x) / d.x); // right wall
-            // A sphere of radius 0.35 at (0.4, 0.3, 2.2).
+                                     // A sphere of radius 0.35 at (0.4, 0.3, 2.2).
             let c = DVec3::new(0.4, 0.3, 2.2);
             let oc = o - c;
             let b = oc.dot(d);
@@ -95,18 +95,37 @@ fn render(scene: Scene, t_wc: &DMat4, w: u32, h: u32, k: &Intrinsics, index: usi
             colour[3 * i..3 * i + 3].copy_from_slice(&c);
         }
     }
-    Frame { index, timestamp: index as f64 / 30.0, width: w, height: h, depth, colour, intrinsics: *k, ground_truth: Some(*t_wc) }
+    Frame {
+        index,
+        timestamp: index as f64 / 30.0,
+        width: w,
+        height: h,
+        depth,
+        colour,
+        intrinsics: *k,
+        ground_truth: Some(*t_wc),
+    }
 }
 
 fn intrinsics(w: u32) -> Intrinsics {
     let s = w as f64 / 640.0;
-    Intrinsics { fx: 525.0 * s, fy: 525.0 * s, cx: w as f64 / 2.0 - 0.5, cy: (w as f64 * 0.75) / 2.0 - 0.5 }
+    Intrinsics {
+        fx: 525.0 * s,
+        fy: 525.0 * s,
+        cx: w as f64 / 2.0 - 0.5,
+        cy: (w as f64 * 0.75) / 2.0 - 0.5,
+    }
 }
 
 fn pose(angles_deg: [f64; 3], t: [f64; 3]) -> DMat4 {
     let [a, b, c] = angles_deg.map(f64::to_radians);
     let r = DMat3::from_rotation_x(a) * DMat3::from_rotation_y(b) * DMat3::from_rotation_z(c);
-    DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), DVec3::from(t).extend(1.0))
+    DMat4::from_cols(
+        r.x_axis.extend(0.0),
+        r.y_axis.extend(0.0),
+        r.z_axis.extend(0.0),
+        DVec3::from(t).extend(1.0),
+    )
 }
 
 fn upload<T: bytemuck::Pod>(ctx: &Arc<Context>, data: &[T]) -> (Buffer<T>, Buffer<T>) {
@@ -126,23 +145,48 @@ fn read_back<T: bytemuck::Pod>(ctx: &Arc<Context>, src: &Buffer<T>) -> Vec<T> {
 }
 
 fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 // ---------------------------------------------------------------------------------------------
 // Kernels against their CPU references.
 
 /// CPU maps of every level: (depth, intensity, vertex, normal, gradient, width, height).
-type CpuLevel = (Vec<f32>, Vec<f32>, Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>, usize, usize);
+type CpuLevel = (
+    Vec<f32>,
+    Vec<f32>,
+    Vec<[f32; 4]>,
+    Vec<[f32; 4]>,
+    Vec<[f32; 2]>,
+    usize,
+    usize,
+);
 
-fn cpu_maps(depth: &[f32], intensity: &[f32], w: usize, h: usize, k: &Intrinsics, cfg: &MapsConfig) -> Vec<CpuLevel> {
+fn cpu_maps(
+    depth: &[f32],
+    intensity: &[f32],
+    w: usize,
+    h: usize,
+    k: &Intrinsics,
+    cfg: &MapsConfig,
+) -> Vec<CpuLevel> {
     let mut out = Vec::new();
     let (mut d, mut c, mut lw, mut lh) = (depth.to_vec(), intensity.to_vec(), w, h);
     for l in 0..cfg.levels {
         if l > 0 {
             (d, c, lw, lh) = cpu::maps::pyramid_down(&d, &c, lw, lh, 3.0 * cfg.sigma_range);
         }
-        let (v, n, g) = cpu::maps::vertex_normal_gradient(&d, &c, lw, lh, &level_intrinsics(k, l), cfg.normal_step as usize);
+        let (v, n, g) = cpu::maps::vertex_normal_gradient(
+            &d,
+            &c,
+            lw,
+            lh,
+            &level_intrinsics(k, l),
+            cfg.normal_step as usize,
+        );
         out.push((d.clone(), c.clone(), v, n, g, lw, lh));
     }
     out
@@ -175,7 +219,11 @@ fn maps_match_cpu_reference() {
     let k = f.intrinsics;
     let maps = Maps::new(&ctx, &cfg).unwrap();
     let set = MapSet::new(&ctx, "test", w, h, cfg.levels).unwrap();
-    let packed: Vec<u32> = f.colour.chunks_exact(3).map(|c| c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000).collect();
+    let packed: Vec<u32> = f
+        .colour
+        .chunks_exact(3)
+        .map(|c| c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000)
+        .collect();
     let (cu, cd) = upload(&ctx, &packed);
     let du = Buffer::from_slice(&ctx, "depth.upload", &f.depth).unwrap();
     ctx.submit(None, |rec| {
@@ -189,26 +237,40 @@ fn maps_match_cpu_reference() {
     let intensity = cpu::maps::intensity(&f.colour);
     let cpu = cpu_maps(&f.depth, &intensity, w as usize, h as usize, &k, &cfg);
     for (l, (lv, c)) in set.levels.iter().zip(&cpu).enumerate() {
-        assert_eq!((lv.width as usize, lv.height as usize), (c.5, c.6), "level {l} size");
+        assert_eq!(
+            (lv.width as usize, lv.height as usize),
+            (c.5, c.6),
+            "level {l} size"
+        );
         let d = read_back(&ctx, &lv.depth);
         let i = read_back(&ctx, &lv.intensity);
         let v: Vec<f32> = read_back(&ctx, &lv.vertex).concat();
         let n: Vec<f32> = read_back(&ctx, &lv.normal).concat();
         let g: Vec<f32> = read_back(&ctx, &lv.gradient).concat();
         let (ed, ei) = (max_abs_diff(&d, &c.0), max_abs_diff(&i, &c.1));
-        let (ev, en, eg) = (max_abs_diff(&v, &c.2.concat()), max_abs_diff(&n, &c.3.concat()), max_abs_diff(&g, &c.4.concat()));
+        let (ev, en, eg) = (
+            max_abs_diff(&v, &c.2.concat()),
+            max_abs_diff(&n, &c.3.concat()),
+            max_abs_diff(&g, &c.4.concat()),
+        );
         println!("level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, vertex {ev:e} m, normal {en:e}, gradient {eg:e}");
         // Float rounding only (fused multiply-adds, division order): 2 um for depth and points,
         // 1e-5 for intensity and gradient, 1e-3 for unit normals (a cross product of
         // differences of nearby points amplifies the rounding).
         assert!(ed < 2e-6 && ev < 2e-6, "level {l}: depth {ed}, vertex {ev}");
-        assert!(ei < 1e-5 && eg < 1e-5, "level {l}: intensity {ei}, gradient {eg}");
+        assert!(
+            ei < 1e-5 && eg < 1e-5,
+            "level {l}: intensity {ei}, gradient {eg}"
+        );
         assert!(en < 1e-3, "level {l}: normal {en}");
         // Validity is a yes/no decision on the same depths: it must agree exactly.
         let nv_gpu = n.chunks(4).filter(|x| x[3] == 1.0).count();
         let nv_cpu = c.3.iter().filter(|x| x[3] == 1.0).count();
         assert_eq!(nv_gpu, nv_cpu, "level {l}: valid normals");
-        assert!(nv_cpu > c.5 * c.6 / 4, "level {l}: the test should have valid normals");
+        assert!(
+            nv_cpu > c.5 * c.6 / 4,
+            "level {l}: the test should have valid normals"
+        );
     }
     common::assert_no_validation_messages(&ctx);
 }
@@ -243,11 +305,20 @@ fn tracking_system_matches_cpu_reference() {
     let k = intrinsics(w);
     let model_pose = DMat4::IDENTITY;
     let frame_pose = pose([1.0, -1.5, 0.5], [0.02, -0.01, 0.03]);
-    let mut maps_cfg = MapsConfig::default();
-    maps_cfg.levels = 1;
+    let maps_cfg = MapsConfig {
+        levels: 1,
+        ..Default::default()
+    };
     let mk = |t: &DMat4| {
         let f = rough_frame(w, h, t);
-        let c = cpu_maps(&f.depth, &cpu::maps::intensity(&f.colour), w as usize, h as usize, &k, &maps_cfg);
+        let c = cpu_maps(
+            &f.depth,
+            &cpu::maps::intensity(&f.colour),
+            w as usize,
+            h as usize,
+            &k,
+            &maps_cfg,
+        );
         c.into_iter().next().unwrap()
     };
     let (fm, mm) = (mk(&frame_pose), mk(&model_pose));
@@ -255,7 +326,10 @@ fn tracking_system_matches_cpu_reference() {
     // An estimate off the truth, so that the residuals and b are not near zero.
     let t_mc = pose([0.3, 0.2, -0.2], [0.005, 0.0, -0.004]) * model_pose.inverse() * frame_pose;
     for weight in [0.0f32, 0.1] {
-        let cfg = TrackingConfig { photometric_weight: weight, ..TrackingConfig::default() };
+        let cfg = TrackingConfig {
+            photometric_weight: weight,
+            ..TrackingConfig::default()
+        };
         let tracking = Tracking::new(&ctx, &cfg, w, h).unwrap();
         let run = || {
             ctx.submit(None, |rec| {
@@ -268,7 +342,10 @@ fn tracking_system_matches_cpu_reference() {
         };
         let (gpu, bits_a) = run();
         let (_, bits_b) = run();
-        assert_eq!(bits_a, bits_b, "the reduction must give the same bits for the same input");
+        assert_eq!(
+            bits_a, bits_b,
+            "the reduction must give the same bits for the same input"
+        );
         let cpu_terms = cpu::tracking::system(&level(&fm), &level(&mm), &t_mc.as_mat4(), &k, &cfg);
         let cpu = System::from_terms(&cpu_terms);
         println!("weight {weight}: gpu {gpu:?}\ncpu {cpu:?}");
@@ -285,32 +362,65 @@ fn tracking_system_matches_cpu_reference() {
         ] {
             assert!((g - c).abs() <= slack, "{name}: gpu {g}, cpu {c}");
         }
-        assert!(cpu.inliers > 0.5 * cpu.source, "the test pose should pair most pixels");
+        assert!(
+            cpu.inliers > 0.5 * cpu.source,
+            "the test pose should pair most pixels"
+        );
         // Sums: f32 partial sums against f64, plus those few pixels: 0.5 % of the largest term.
         let hmax = cpu.h.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
         let bmax = cpu.b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for a in 0..6 {
             for b in 0..6 {
-                assert!((gpu.h[a][b] - cpu.h[a][b]).abs() <= 5e-3 * hmax, "H[{a}][{b}]: gpu {} cpu {}", gpu.h[a][b], cpu.h[a][b]);
+                assert!(
+                    (gpu.h[a][b] - cpu.h[a][b]).abs() <= 5e-3 * hmax,
+                    "H[{a}][{b}]: gpu {} cpu {}",
+                    gpu.h[a][b],
+                    cpu.h[a][b]
+                );
             }
-            assert!((gpu.b[a] - cpu.b[a]).abs() <= 5e-3 * bmax, "b[{a}]: gpu {} cpu {}", gpu.b[a], cpu.b[a]);
+            assert!(
+                (gpu.b[a] - cpu.b[a]).abs() <= 5e-3 * bmax,
+                "b[{a}]: gpu {} cpu {}",
+                gpu.b[a],
+                cpu.b[a]
+            );
         }
-        assert!((gpu.residual_depth - cpu.residual_depth).abs() <= 5e-3 * cpu.residual_depth.abs() + 1e-9);
-        assert!((gpu.residual_photo - cpu.residual_photo).abs() <= 5e-3 * cpu.residual_photo.abs() + 1e-9);
+        assert!(
+            (gpu.residual_depth - cpu.residual_depth).abs()
+                <= 5e-3 * cpu.residual_depth.abs() + 1e-9
+        );
+        assert!(
+            (gpu.residual_photo - cpu.residual_photo).abs()
+                <= 5e-3 * cpu.residual_photo.abs() + 1e-9
+        );
         assert!((gpu.depth_sum - cpu.depth_sum).abs() <= 5e-3 * cpu.depth_sum);
     }
     common::assert_no_validation_messages(&ctx);
 }
 
 fn level(c: &CpuLevel) -> cpu::tracking::LevelMaps<'_> {
-    cpu::tracking::LevelMaps { width: c.5, height: c.6, vertex: &c.2, normal: &c.3, intensity: &c.1, gradient: &c.4 }
+    cpu::tracking::LevelMaps {
+        width: c.5,
+        height: c.6,
+        vertex: &c.2,
+        normal: &c.3,
+        intensity: &c.1,
+        gradient: &c.4,
+    }
 }
 
 fn tracking_raw(t: &Tracking) -> Vec<u32> {
     let s = t.read_system().unwrap();
     // The f64 unpacking is exact, so comparing the unpacked floats' bits compares the buffer's.
-    let mut v: Vec<u32> = s.h.iter().flatten().chain(&s.b).map(|x| (*x as f32).to_bits()).collect();
-    v.extend([s.residual_depth, s.residual_photo, s.inliers, s.depth_sum].map(|x| (x as f32).to_bits()));
+    let mut v: Vec<u32> =
+        s.h.iter()
+            .flatten()
+            .chain(&s.b)
+            .map(|x| (*x as f32).to_bits())
+            .collect();
+    v.extend(
+        [s.residual_depth, s.residual_photo, s.inliers, s.depth_sum].map(|x| (x as f32).to_bits()),
+    );
     assert_eq!(TERMS, 36);
     v
 }
@@ -333,7 +443,10 @@ fn accumulate_matches_cpu_reference() {
             }
         }
     }
-    let (mi, ni) = (cpu::maps::intensity(&model.colour), cpu::maps::intensity(&new.colour));
+    let (mi, ni) = (
+        cpu::maps::intensity(&model.colour),
+        cpu::maps::intensity(&new.colour),
+    );
     let mut acc = Accumulate::new(&ctx, &cfg, w, h).unwrap();
     let bufs: Vec<Buffer<f32>> = [&model.depth, &mi, &new.depth, &ni]
         .iter()
@@ -354,20 +467,44 @@ fn accumulate_matches_cpu_reference() {
         Ok(())
     })
     .unwrap();
-    let (gd, gi) = (read_back(&ctx, acc.depth()), read_back(&ctx, acc.intensity()));
-    let (cd, ci) = cpu::accumulate::accumulate(&model.depth, &mi, &new.depth, &ni, Some(&t_cm.as_mat4()), w as usize, h as usize, &k, &cfg);
+    let (gd, gi) = (
+        read_back(&ctx, acc.depth()),
+        read_back(&ctx, acc.intensity()),
+    );
+    let (cd, ci) = cpu::accumulate::accumulate(
+        &model.depth,
+        &mi,
+        &new.depth,
+        &ni,
+        Some(&t_cm.as_mat4()),
+        w as usize,
+        h as usize,
+        &k,
+        &cfg,
+    );
     // A warped point within rounding of a pixel boundary may land in the neighbour: allow
     // 0.1 % of the pixels to differ; the rest agree to float rounding (1 um).
     let n = (w * h) as usize;
-    let differ = (0..n).filter(|&i| (gd[i] - cd[i]).abs() > 1e-6 || (gi[i] - ci[i]).abs() > 1e-5).count();
+    let differ = (0..n)
+        .filter(|&i| (gd[i] - cd[i]).abs() > 1e-6 || (gi[i] - ci[i]).abs() > 1e-5)
+        .count();
     println!("accumulate: {differ} of {n} pixels differ");
     assert!(differ <= n / 1000, "{differ} pixels differ");
     assert!(gd.iter().chain(&gi).all(|v| v.is_finite()));
     // The three cases of eq. 1 all occur.
-    let kept = (0..n).filter(|&i| new.depth[i] == 0.0 && cd[i] > 0.0).count();
-    let taken = (0..n).filter(|&i| new.depth[i] > 0.0 && cd[i] == new.depth[i]).count();
-    let blended = (0..n).filter(|&i| new.depth[i] > 0.0 && cd[i] != new.depth[i]).count();
-    assert!(kept > 100 && taken > 100 && blended > n / 4, "kept {kept}, taken {taken}, blended {blended}");
+    let kept = (0..n)
+        .filter(|&i| new.depth[i] == 0.0 && cd[i] > 0.0)
+        .count();
+    let taken = (0..n)
+        .filter(|&i| new.depth[i] > 0.0 && cd[i] == new.depth[i])
+        .count();
+    let blended = (0..n)
+        .filter(|&i| new.depth[i] > 0.0 && cd[i] != new.depth[i])
+        .count();
+    assert!(
+        kept > 100 && taken > 100 && blended > n / 4,
+        "kept {kept}, taken {taken}, blended {blended}"
+    );
     // Same input, same bits.
     let mut acc2 = Accumulate::new(&ctx, &cfg, w, h).unwrap();
     ctx.submit(None, |rec| {
@@ -385,7 +522,9 @@ fn accumulate_matches_cpu_reference() {
 
 fn rotation_deg(m: &DMat4) -> f64 {
     let r = DMat3::from_mat4(*m);
-    (((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0)).acos().to_degrees()
+    (((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0))
+        .acos()
+        .to_degrees()
 }
 
 #[test]
@@ -404,12 +543,20 @@ fn recovers_a_known_rigid_motion() {
         let f1 = render(Scene::Corner, &b, w, h, &k, 1);
         let o0 = engine.process(&f0, None, false).unwrap();
         let o1 = engine.process(&f1, None, false).unwrap();
-        assert_eq!(o0.pose(), DMat4::IDENTITY, "the first frame defines the world");
+        assert_eq!(
+            o0.pose(),
+            DMat4::IDENTITY,
+            "the first frame defines the world"
+        );
         assert_eq!(o1.tracking.state, TrackingState::Ok);
         // The estimate is T_w1 with the world at camera 0: it should equal the motion.
         let err = motion.inverse() * o1.pose();
         let (dt, dr) = (err.w_axis.truncate().length(), rotation_deg(&err));
-        println!("photometric weight {weight}: error {:.3} mm, {dr:.4} deg; health {:?}", dt * 1e3, o1.tracking.health);
+        println!(
+            "photometric weight {weight}: error {:.3} mm, {dr:.4} deg; health {:?}",
+            dt * 1e3,
+            o1.tracking.health
+        );
         assert!(dt < 1e-3 && dr < 0.1, "weight {weight}: {dt} m, {dr} deg");
     }
     common::assert_no_validation_messages(&ctx);
@@ -418,7 +565,10 @@ fn recovers_a_known_rigid_motion() {
 fn assert_finite(o: &arlight::frame::FrameOutput) {
     assert!(o.pose().is_finite(), "pose {:?}", o.pose());
     if let Some(hl) = &o.tracking.health {
-        assert!(hl.inlier_share.is_finite() && hl.residual.is_finite() && !hl.condition.is_nan(), "{hl:?}");
+        assert!(
+            hl.inlier_share.is_finite() && hl.residual.is_finite() && !hl.condition.is_nan(),
+            "{hl:?}"
+        );
     }
 }
 
@@ -431,24 +581,50 @@ fn degenerate_input_is_lost_without_nan() {
     // One untextured plane: rotation about and translation along it are unconstrained.
     let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
     for i in 0..3 {
-        let f = render(Scene::Plane, &pose([0.0, 0.0, 0.0], [0.005 * i as f64, 0.0, 0.0]), w, h, &k, i);
+        let f = render(
+            Scene::Plane,
+            &pose([0.0, 0.0, 0.0], [0.005 * i as f64, 0.0, 0.0]),
+            w,
+            h,
+            &k,
+            i,
+        );
         let o = engine.process(&f, None, false).unwrap();
         assert_finite(&o);
         if i > 0 {
-            assert_eq!(o.tracking.state, TrackingState::Lost, "plane frame {i}: {:?}", o.tracking.health);
+            assert_eq!(
+                o.tracking.state,
+                TrackingState::Lost,
+                "plane frame {i}: {:?}",
+                o.tracking.health
+            );
             assert_eq!(o.pose(), DMat4::IDENTITY, "a lost frame holds the pose");
         }
     }
     // A frame with no valid depth, after a good one.
     let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
-    engine.process(&render(Scene::Corner, &DMat4::IDENTITY, w, h, &k, 0), None, false).unwrap();
-    let o = engine.process(&render(Scene::Empty, &DMat4::IDENTITY, w, h, &k, 1), None, false).unwrap();
+    engine
+        .process(
+            &render(Scene::Corner, &DMat4::IDENTITY, w, h, &k, 0),
+            None,
+            false,
+        )
+        .unwrap();
+    let o = engine
+        .process(
+            &render(Scene::Empty, &DMat4::IDENTITY, w, h, &k, 1),
+            None,
+            false,
+        )
+        .unwrap();
     assert_finite(&o);
     assert_eq!(o.tracking.state, TrackingState::Lost);
     assert_eq!(o.tracking.health.unwrap().inlier_share, 0.0);
     // ... and tracking goes on against the model when depth comes back.
     let back = pose([0.2, 0.3, 0.0], [0.005, 0.0, 0.0]);
-    let o = engine.process(&render(Scene::Corner, &back, w, h, &k, 2), None, false).unwrap();
+    let o = engine
+        .process(&render(Scene::Corner, &back, w, h, &k, 2), None, false)
+        .unwrap();
     assert_eq!(o.tracking.state, TrackingState::Ok);
     assert!((o.pose().w_axis.truncate() - back.w_axis.truncate()).length() < 2e-3);
     common::assert_no_validation_messages(&ctx);
@@ -466,24 +642,39 @@ fn a_sudden_jump_is_lost_then_tracking_resumes() {
     // 0.10 m gate), where the camera then moves slowly on.
     let path = |i: usize| {
         let jump = if i >= 4 { 1.0 } else { 0.0 };
-        pose([0.0, 0.2 * i as f64, 0.0], [0.004 * i as f64, 0.0, jump + 0.003 * i as f64])
+        pose(
+            [0.0, 0.2 * i as f64, 0.0],
+            [0.004 * i as f64, 0.0, jump + 0.003 * i as f64],
+        )
     };
     let mut states = Vec::new();
     for i in 0..4 + reinit + 4 {
-        let o = engine.process(&render(Scene::Corner, &path(i), w, h, &k, i), None, false).unwrap();
+        let o = engine
+            .process(&render(Scene::Corner, &path(i), w, h, &k, i), None, false)
+            .unwrap();
         assert_finite(&o);
         states.push(o.tracking.state);
         if i >= 4 + reinit {
             // After re-initialisation the world continues from the held pose: the motion since
             // the re-initialising frame is tracked.
             let rel_est = o.pose();
-            assert_eq!(o.tracking.state, TrackingState::Ok, "frame {i} after re-initialisation: {:?}", o.tracking.health);
+            assert_eq!(
+                o.tracking.state,
+                TrackingState::Ok,
+                "frame {i} after re-initialisation: {:?}",
+                o.tracking.health
+            );
             assert!(rel_est.is_finite());
         }
     }
     println!("states: {states:?}");
     assert!(states[1..4].iter().all(|s| *s == TrackingState::Ok));
-    assert!(states[4..4 + reinit].iter().all(|s| *s == TrackingState::Lost), "lost from the jump until the re-initialisation");
+    assert!(
+        states[4..4 + reinit]
+            .iter()
+            .all(|s| *s == TrackingState::Lost),
+        "lost from the jump until the re-initialisation"
+    );
     common::assert_no_validation_messages(&ctx);
 }
 
@@ -493,32 +684,55 @@ fn a_sudden_jump_is_lost_then_tracking_resumes() {
 fn ate_of_run(input: &str, groundtruth: Option<&std::path::Path>, extra: &[&str]) -> f64 {
     let out = common::temp_dir("ate");
     let out_s = out.to_str().unwrap().to_string();
-    let mut args = vec!["run", "--headless", "--input", input, "--out", &out_s, "--set", "output.depth_png=false"];
+    let mut args = vec![
+        "run",
+        "--headless",
+        "--input",
+        input,
+        "--out",
+        &out_s,
+        "--set",
+        "output.depth_png=false",
+    ];
     args.extend_from_slice(extra);
     let (code, stdout, stderr) = common::arlight(&args);
     assert_eq!(code, 0, "arlight run failed:\n{stdout}\n{stderr}");
-    let gt = groundtruth.map(|p| p.to_path_buf()).unwrap_or_else(|| out.join("groundtruth.txt"));
+    let gt = groundtruth
+        .map(|p| p.to_path_buf())
+        .unwrap_or_else(|| out.join("groundtruth.txt"));
     let report = arlight::eval::evaluate_files(&out.join("trajectory.txt"), &gt, None).unwrap();
     let frames = std::fs::read_to_string(out.join("frames.csv")).unwrap();
     let lost = frames.lines().filter(|l| l.contains(",lost,")).count();
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(json["frames"]["lost"].as_u64(), Some(lost as u64));
     assert!(json["tracking"]["rejected"]["distance"].is_u64());
-    println!("{input}: ATE RMSE {:.4} m over {} matched frames, {lost} lost", report.ate.rmse, report.matched);
+    println!(
+        "{input}: ATE RMSE {:.4} m over {} matched frames, {lost} lost",
+        report.ate.rmse, report.matched
+    );
     report.ate.rmse
 }
 
 #[test]
 fn tum_fr1_xyz_trajectory_ate() {
     let dir = common::data_dir().join("tum_fr1_xyz_37");
-    let ate = ate_of_run(&format!("tum:{}", dir.display()), Some(&dir.join("groundtruth.txt")), &[]);
+    let ate = ate_of_run(
+        &format!("tum:{}", dir.display()),
+        Some(&dir.join("groundtruth.txt")),
+        &[],
+    );
     assert!(ate <= ATE_FR1, "fr1/xyz ATE {ate} m");
 }
 
 #[test]
 fn tum_fr3_teddy_trajectory_ate() {
     let dir = common::data_dir().join("tum_fr3_teddy_48");
-    let ate = ate_of_run(&format!("tum:{}", dir.display()), Some(&dir.join("groundtruth.txt")), &[]);
+    let ate = ate_of_run(
+        &format!("tum:{}", dir.display()),
+        Some(&dir.join("groundtruth.txt")),
+        &[],
+    );
     assert!(ate <= ATE_FR3, "fr3/teddy ATE {ate} m");
 }
 
@@ -535,4 +749,3 @@ fn synthetic_room_trajectory_ate() {
 const ATE_FR1: f64 = 0.0075;
 const ATE_FR3: f64 = 0.010;
 const ATE_SYNTHETIC: f64 = 0.01;
-

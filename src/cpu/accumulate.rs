@@ -57,7 +57,10 @@ pub fn accumulate(
         let prev = warp[i].map(|(bits, src)| (f32::from_bits(bits), model_intensity[src]));
         let (od, oc) = match prev {
             Some((dp, cp)) if d <= 0.0 => (dp, cp),
-            Some((dp, cp)) if (d - dp).abs() <= cfg.delta => (cfg.blend * d + (1.0 - cfg.blend) * dp, cfg.blend * c + (1.0 - cfg.blend) * cp),
+            Some((dp, cp)) if (d - dp).abs() <= cfg.delta => (
+                cfg.blend * d + (1.0 - cfg.blend) * dp,
+                cfg.blend * c + (1.0 - cfg.blend) * cp,
+            ),
             _ => (d, c),
         };
         out_d[i] = od;

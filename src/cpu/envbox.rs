@@ -18,7 +18,10 @@ impl BoxState {
     /// A never-observed box with `n` x `n` faces.
     pub fn new(n: u32) -> Self {
         let t = 6 * (n as usize).pow(2);
-        BoxState { texels: vec![[0.0; 4]; t], counts: vec![0; t] }
+        BoxState {
+            texels: vec![[0.0; 4]; t],
+            counts: vec![0; t],
+        }
     }
 }
 
@@ -82,7 +85,12 @@ pub fn update(
             *texel = [c_in[0], c_in[1], c_in[2], d_in];
         } else if diff < cfg.alpha {
             // Case (2): the same surface, averaged in.
-            *texel = [(c_in[0] + texel[0]) * 0.5, (c_in[1] + texel[1]) * 0.5, (c_in[2] + texel[2]) * 0.5, (d_in + texel[3]) * 0.5];
+            *texel = [
+                (c_in[0] + texel[0]) * 0.5,
+                (c_in[1] + texel[1]) * 0.5,
+                (c_in[2] + texel[2]) * 0.5,
+                (d_in + texel[3]) * 0.5,
+            ];
         } // Case (1): alpha <= diff <= beta, keep.
         state.counts[t] += 1;
     }

@@ -36,10 +36,21 @@ pub fn cells(texels: &[[f32; 4]], counts: &[u32], n: u32, cfg: &LightsConfig) ->
                         }
                         s.observed += 1;
                         let c = texels[t];
-                        let srgb = [linear_to_srgb(c[0]), linear_to_srgb(c[1]), linear_to_srgb(c[2])];
+                        let srgb = [
+                            linear_to_srgb(c[0]),
+                            linear_to_srgb(c[1]),
+                            linear_to_srgb(c[2]),
+                        ];
                         let v = srgb[0].max(srgb[1]).max(srgb[2]);
-                        let sat = if v > 0.0 { (v - srgb[0].min(srgb[1]).min(srgb[2])) / v } else { 0.0 };
-                        if v >= cfg.min_value && sat <= cfg.max_saturation && c[3] >= cfg.min_distance {
+                        let sat = if v > 0.0 {
+                            (v - srgb[0].min(srgb[1]).min(srgb[2])) / v
+                        } else {
+                            0.0
+                        };
+                        if v >= cfg.min_value
+                            && sat <= cfg.max_saturation
+                            && c[3] >= cfg.min_distance
+                        {
                             s.candidates += 1;
                             distance += c[3] as f64;
                             let uv = [(i as f64 + 0.5) / n as f64, (j as f64 + 0.5) / n as f64];

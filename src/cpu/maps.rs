@@ -17,7 +17,13 @@ pub fn intensity(rgb: &[u8]) -> Vec<f32> {
 /// (`width / 2` x `height / 2`). Depth: mean of the 2x2 block's valid depths within
 /// `range_cutoff` metres of the top-left depth, missing when that is missing. Intensity: the
 /// 2x2 mean.
-pub fn pyramid_down(depth: &[f32], intensity: &[f32], width: usize, height: usize, range_cutoff: f32) -> (Vec<f32>, Vec<f32>, usize, usize) {
+pub fn pyramid_down(
+    depth: &[f32],
+    intensity: &[f32],
+    width: usize,
+    height: usize,
+    range_cutoff: f32,
+) -> (Vec<f32>, Vec<f32>, usize, usize) {
     let (w, h) = ((width / 2).max(1), (height / 2).max(1));
     let mut d = vec![0.0f32; w * h];
     let mut c = vec![0.0f32; w * h];
@@ -40,12 +46,24 @@ pub fn pyramid_down(depth: &[f32], intensity: &[f32], width: usize, height: usiz
     (d, c, w, h)
 }
 
+/// Vertex, normal and gradient maps of one level.
+pub type VertexNormalGradient = (Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>);
+
 /// Vertex, normal and gradient maps of one level (see `glsl/maps_vertex.comp`): vertices and
 /// normals as `[x, y, z, valid]` (central differences over +-`step` pixels), gradients as
 /// `[d/dx, d/dy]`.
-pub fn vertex_normal_gradient(depth: &[f32], intensity: &[f32], width: usize, height: usize, k: &Intrinsics, step: usize) -> (Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>) {
+pub fn vertex_normal_gradient(
+    depth: &[f32],
+    intensity: &[f32],
+    width: usize,
+    height: usize,
+    k: &Intrinsics,
+    step: usize,
+) -> VertexNormalGradient {
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-    let bp = |x: usize, y: usize, z: f32| glam::Vec3::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z);
+    let bp = |x: usize, y: usize, z: f32| {
+        glam::Vec3::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z)
+    };
     let n = width * height;
     let mut vertex = vec![[0.0f32; 4]; n];
     let mut normal = vec![[0.0f32; 4]; n];
@@ -61,12 +79,20 @@ pub fn vertex_normal_gradient(depth: &[f32], intensity: &[f32], width: usize, he
             if x == 0 || y == 0 || x + 1 >= width || y + 1 >= height {
                 continue;
             }
-            gradient[i] = [0.5 * (intensity[i + 1] - intensity[i - 1]), 0.5 * (intensity[i + width] - intensity[i - width])];
+            gradient[i] = [
+                0.5 * (intensity[i + 1] - intensity[i - 1]),
+                0.5 * (intensity[i + width] - intensity[i - width]),
+            ];
             let s = step;
             if x < s || y < s || x + s >= width || y + s >= height {
                 continue;
             }
-            let (zl, zr, zu, zd) = (depth[i - s], depth[i + s], depth[i - s * width], depth[i + s * width]);
+            let (zl, zr, zu, zd) = (
+                depth[i - s],
+                depth[i + s],
+                depth[i - s * width],
+                depth[i + s * width],
+            );
             if z > 0.0 && zl > 0.0 && zr > 0.0 && zu > 0.0 && zd > 0.0 {
                 let dx = bp(x + s, y, zr) - bp(x - s, y, zl);
                 let dy = bp(x, y + s, zd) - bp(x, y - s, zu);

@@ -41,7 +41,13 @@ fn add_row(acc: &mut [f64; TERMS], j: [f32; 6], r: f32, w: f32) {
 
 /// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the
 /// level's intrinsics `k`.
-pub fn system(frame: &LevelMaps, model: &LevelMaps, t_mc: &Mat4, k: &Intrinsics, cfg: &TrackingConfig) -> [f64; TERMS] {
+pub fn system(
+    frame: &LevelMaps,
+    model: &LevelMaps,
+    t_mc: &Mat4,
+    k: &Intrinsics,
+    cfg: &TrackingConfig,
+) -> [f64; TERMS] {
     let mut acc = [0.0f64; TERMS];
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     let (w, h) = (model.width as i64, model.height as i64);
@@ -90,19 +96,46 @@ pub fn system(frame: &LevelMaps, model: &LevelMaps, t_mc: &Mat4, k: &Intrinsics,
         let pn = p.cross(nmv);
         add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wd);
         acc[27] += (wd * r * r) as f64;
-        if cfg.photometric_weight > 0.0 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= (w - 1) as f32 && uv.y <= (h - 1) as f32 {
+        if cfg.photometric_weight > 0.0
+            && uv.x >= 0.0
+            && uv.y >= 0.0
+            && uv.x <= (w - 1) as f32
+            && uv.y <= (h - 1) as f32
+        {
             let ax = (uv.x.floor() as i64).min(w - 2);
             let ay = (uv.y.floor() as i64).min(h - 2);
             let f = uv - Vec2::new(ax as f32, ay as f32);
             let j00 = (ay * w + ax) as usize;
             let wu = model.width;
             let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-            let im = lerp(lerp(model.intensity[j00], model.intensity[j00 + 1], f.x), lerp(model.intensity[j00 + wu], model.intensity[j00 + wu + 1], f.x), f.y);
-            let g = |c: usize| lerp(lerp(model.gradient[j00][c], model.gradient[j00 + 1][c], f.x), lerp(model.gradient[j00 + wu][c], model.gradient[j00 + wu + 1][c], f.x), f.y);
+            let im = lerp(
+                lerp(model.intensity[j00], model.intensity[j00 + 1], f.x),
+                lerp(
+                    model.intensity[j00 + wu],
+                    model.intensity[j00 + wu + 1],
+                    f.x,
+                ),
+                f.y,
+            );
+            let g = |c: usize| {
+                lerp(
+                    lerp(model.gradient[j00][c], model.gradient[j00 + 1][c], f.x),
+                    lerp(
+                        model.gradient[j00 + wu][c],
+                        model.gradient[j00 + wu + 1][c],
+                        f.x,
+                    ),
+                    f.y,
+                )
+            };
             let (gx, gy) = (g(0), g(1));
             let rp = im - frame.intensity[i];
             let iz = 1.0 / p.z;
-            let gv = Vec3::new(gx * fx * iz, gy * fy * iz, -(gx * fx * p.x + gy * fy * p.y) * iz * iz);
+            let gv = Vec3::new(
+                gx * fx * iz,
+                gy * fy * iz,
+                -(gx * fx * p.x + gy * fy * p.y) * iz * iz,
+            );
             let pg = p.cross(gv);
             let wp = cfg.photometric_weight * huber(rp, cfg.photometric_huber);
             add_row(&mut acc, [pg.x, pg.y, pg.z, gv.x, gv.y, gv.z], rp, wp);

@@ -220,7 +220,12 @@ impl<'a> Recorder<'a> {
     }
 
     /// Fills elements `range` of `dst` with the 32-bit pattern `value` (`T` a multiple of 4 bytes).
-    pub fn fill_range<T: Pod>(&mut self, dst: &Buffer<T>, range: std::ops::Range<usize>, value: u32) {
+    pub fn fill_range<T: Pod>(
+        &mut self,
+        dst: &Buffer<T>,
+        range: std::ops::Range<usize>,
+        value: u32,
+    ) {
         let size = std::mem::size_of::<T>() as u64;
         self.before_command();
         // SAFETY: the range lies inside the buffer; offsets and sizes are multiples of 4.

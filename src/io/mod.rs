@@ -15,14 +15,22 @@ pub struct Intrinsics {
 
 impl Intrinsics {
     /// The Kinect v1 colour camera's nominal intrinsics (DESIGN.md, intrinsics rule 5).
-    pub const KINECT_V1: Intrinsics = Intrinsics { fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5 };
+    pub const KINECT_V1: Intrinsics = Intrinsics {
+        fx: 525.0,
+        fy: 525.0,
+        cx: 319.5,
+        cy: 239.5,
+    };
 
     /// Parses `fx,fy,cx,cy` (comma- or space-separated, four positive finite numbers).
     pub fn parse(text: &str) -> std::result::Result<Intrinsics, String> {
         let v: Vec<f64> = text
             .split(|c: char| c == ',' || c.is_whitespace())
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<f64>().map_err(|_| format!("'{s}' is not a number")))
+            .map(|s| {
+                s.parse::<f64>()
+                    .map_err(|_| format!("'{s}' is not a number"))
+            })
             .collect::<std::result::Result<_, _>>()?;
         if v.len() != 4 {
             return Err(format!("expected 4 numbers fx,fy,cx,cy, got {}", v.len()));
@@ -30,7 +38,12 @@ impl Intrinsics {
         if v.iter().any(|x| !x.is_finite()) || v[0] <= 0.0 || v[1] <= 0.0 {
             return Err("expected finite numbers with fx > 0 and fy > 0".into());
         }
-        Ok(Intrinsics { fx: v[0], fy: v[1], cx: v[2], cy: v[3] })
+        Ok(Intrinsics {
+            fx: v[0],
+            fy: v[1],
+            cx: v[2],
+            cy: v[3],
+        })
     }
 }
 
@@ -84,5 +97,5 @@ pub mod oni;
 pub mod png;
 pub mod record;
 pub mod synthetic;
-pub mod tum;
 pub mod trajectory;
+pub mod tum;

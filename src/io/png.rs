@@ -66,7 +66,11 @@ pub fn write_rgb(path: &Path, img: &image::RgbImage) -> Result<()> {
 /// Linear to sRGB 8-bit (IEC 61966-2-1).
 pub fn linear_to_srgb8(c: f32) -> u8 {
     let c = c.clamp(0.0, 1.0);
-    let s = if c <= 0.003_130_8 { c * 12.92 } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
+    let s = if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
     (s * 255.0).round() as u8
 }
 
@@ -75,13 +79,20 @@ pub fn linear_to_srgb8(c: f32) -> u8 {
 /// (observations, clamped to 255), and `preview.png`, a cross of the six faces seen from the
 /// centre (the ceiling above, the floor below) with each light ringed in red.
 /// `lights` are unit directions from the centre.
-pub fn write_envbox(dir: &Path, texels: &[[f32; 4]], counts: &[u32], face_size: u32, lights: &[glam::Vec3]) -> Result<()> {
+pub fn write_envbox(
+    dir: &Path,
+    texels: &[[f32; 4]],
+    counts: &[u32],
+    face_size: u32,
+    lights: &[glam::Vec3],
+) -> Result<()> {
     use crate::stages::envbox::{cube_face, cube_texel, FACES};
     std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
     let n = face_size as usize;
     for (f, name) in FACES.iter().enumerate() {
         let mut colour = image::RgbImage::new(face_size, face_size);
-        let mut distance = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(face_size, face_size);
+        let mut distance =
+            image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(face_size, face_size);
         let mut coverage = image::GrayImage::new(face_size, face_size);
         for j in 0..n {
             for i in 0..n {
@@ -90,16 +101,32 @@ pub fn write_envbox(dir: &Path, texels: &[[f32; 4]], counts: &[u32], face_size: 
                     continue;
                 }
                 let c = texels[t];
-                colour.put_pixel(i as u32, j as u32, image::Rgb([linear_to_srgb8(c[0]), linear_to_srgb8(c[1]), linear_to_srgb8(c[2])]));
-                distance.put_pixel(i as u32, j as u32, image::Luma([(c[3] * 1000.0).round().clamp(1.0, 65535.0) as u16]));
+                colour.put_pixel(
+                    i as u32,
+                    j as u32,
+                    image::Rgb([
+                        linear_to_srgb8(c[0]),
+                        linear_to_srgb8(c[1]),
+                        linear_to_srgb8(c[2]),
+                    ]),
+                );
+                distance.put_pixel(
+                    i as u32,
+                    j as u32,
+                    image::Luma([(c[3] * 1000.0).round().clamp(1.0, 65535.0) as u16]),
+                );
                 coverage.put_pixel(i as u32, j as u32, image::Luma([counts[t].min(255) as u8]));
             }
         }
         write_rgb(&dir.join(format!("{name}_colour.png")), &colour)?;
         let p = dir.join(format!("{name}_distance.png"));
-        distance.save(&p).map_err(|e| Error::file(&p, format!("cannot write PNG: {e}")))?;
+        distance
+            .save(&p)
+            .map_err(|e| Error::file(&p, format!("cannot write PNG: {e}")))?;
         let p = dir.join(format!("{name}_coverage.png"));
-        coverage.save(&p).map_err(|e| Error::file(&p, format!("cannot write PNG: {e}")))?;
+        coverage
+            .save(&p)
+            .map_err(|e| Error::file(&p, format!("cannot write PNG: {e}")))?;
     }
     // The cross: (column, row, forward, right, down) of each cell, in world axes (y down).
     use glam::Vec3 as V;
@@ -125,25 +152,38 @@ pub fn write_envbox(dir: &Path, texels: &[[f32; 4]], counts: &[u32], face_size: 
                 let rgb = if counts[t] == 0 {
                     [40, 0, 40]
                 } else {
-                    [linear_to_srgb8(c[0]), linear_to_srgb8(c[1]), linear_to_srgb8(c[2])]
+                    [
+                        linear_to_srgb8(c[0]),
+                        linear_to_srgb8(c[1]),
+                        linear_to_srgb8(c[2]),
+                    ]
                 };
                 preview.put_pixel(cx * p + x, cy * p + y, image::Rgb(rgb));
             }
         }
     }
     for l in lights {
-        let Some(&(cx, cy, fwd, right, down)) = cells.iter().max_by(|a, b| a.2.dot(*l).total_cmp(&b.2.dot(*l))) else { continue };
+        let Some(&(cx, cy, fwd, right, down)) = cells
+            .iter()
+            .max_by(|a, b| a.2.dot(*l).total_cmp(&b.2.dot(*l)))
+        else {
+            continue;
+        };
         let depth = fwd.dot(*l);
         if depth <= 0.0 {
             continue;
         }
         let (a, b) = (right.dot(*l) / depth, down.dot(*l) / depth);
-        let (px, py) = ((cx * p) as f32 + (a + 1.0) * 0.5 * p as f32, (cy * p) as f32 + (b + 1.0) * 0.5 * p as f32);
+        let (px, py) = (
+            (cx * p) as f32 + (a + 1.0) * 0.5 * p as f32,
+            (cy * p) as f32 + (b + 1.0) * 0.5 * p as f32,
+        );
         for k in 0..64 {
             let phi = k as f32 / 64.0 * std::f32::consts::TAU;
             for r in [5.0f32, 6.0] {
                 let (x, y) = ((px + r * phi.cos()) as i64, (py + r * phi.sin()) as i64);
-                if x >= 0 && y >= 0 && (x as u32) < preview.width() && (y as u32) < preview.height() {
+                if x >= 0 && y >= 0 && (x as u32) < preview.width() && (y as u32) < preview.height()
+                {
                     preview.put_pixel(x as u32, y as u32, image::Rgb([255, 0, 0]));
                 }
             }

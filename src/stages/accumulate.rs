@@ -48,20 +48,49 @@ pub struct Accumulate {
 
 impl Accumulate {
     /// Creates the kernels and the map's buffers for `width` x `height` frames.
-    pub fn new(ctx: &Arc<Context>, cfg: &AccumulateConfig, width: u32, height: u32) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        cfg: &AccumulateConfig,
+        width: u32,
+        height: u32,
+    ) -> Result<Self> {
         let b = Binding::Buffer;
         let push = std::mem::size_of::<AccumulatePush>();
         let n = (width * height) as usize;
         let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device);
         Ok(Accumulate {
-            warp_depth_pass: Kernel::new(ctx, "accumulate_warp", spirv!("accumulate_warp"), &[b, b, b], push, &[(0, 0)])?,
-            warp_index_pass: Kernel::new(ctx, "accumulate_warp", spirv!("accumulate_warp"), &[b, b, b], push, &[(0, 1)])?,
-            merge: Kernel::new(ctx, "accumulate_merge", spirv!("accumulate_merge"), &[b, b, b, b, b, b, b], push, &[])?,
+            warp_depth_pass: Kernel::new(
+                ctx,
+                "accumulate_warp",
+                spirv!("accumulate_warp"),
+                &[b, b, b],
+                push,
+                &[(0, 0)],
+            )?,
+            warp_index_pass: Kernel::new(
+                ctx,
+                "accumulate_warp",
+                spirv!("accumulate_warp"),
+                &[b, b, b],
+                push,
+                &[(0, 1)],
+            )?,
+            merge: Kernel::new(
+                ctx,
+                "accumulate_merge",
+                spirv!("accumulate_merge"),
+                &[b, b, b, b, b, b, b],
+                push,
+                &[],
+            )?,
             cfg: cfg.clone(),
             width,
             height,
             depth: [buf("accumulate.depth.0")?, buf("accumulate.depth.1")?],
-            intensity: [buf("accumulate.intensity.0")?, buf("accumulate.intensity.1")?],
+            intensity: [
+                buf("accumulate.intensity.0")?,
+                buf("accumulate.intensity.1")?,
+            ],
             current: 0,
             warp_depth: Buffer::new(ctx, "accumulate.warp_depth", n, Memory::Device)?,
             warp_index: Buffer::new(ctx, "accumulate.warp_index", n, Memory::Device)?,
@@ -81,10 +110,21 @@ impl Accumulate {
     /// Records eq. 1: warps the map by `t_cm` (model camera -> current camera) and merges the
     /// new filtered `depth` and `intensity` into it. With `t_cm` `None`, the map starts anew
     /// from the new frame (the first frame, or a re-initialisation).
-    pub fn record(&mut self, rec: &mut Recorder, depth: &Buffer<f32>, intensity: &Buffer<f32>, t_cm: Option<&DMat4>, k: &Intrinsics) {
+    pub fn record(
+        &mut self,
+        rec: &mut Recorder,
+        depth: &Buffer<f32>,
+        intensity: &Buffer<f32>,
+        t_cm: Option<&DMat4>,
+        k: &Intrinsics,
+    ) {
         let (w, h) = (self.width, self.height);
         let push = AccumulatePush {
-            t_cm: t_cm.copied().unwrap_or(DMat4::IDENTITY).as_mat4().to_cols_array(),
+            t_cm: t_cm
+                .copied()
+                .unwrap_or(DMat4::IDENTITY)
+                .as_mat4()
+                .to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
             width: w,
             height: h,
@@ -97,13 +137,22 @@ impl Accumulate {
             rec.fill(&self.warp_depth, EMPTY);
             rec.fill(&self.warp_index, EMPTY);
             if t_cm.is_some() {
-                let bind: [&dyn crate::gpu::Bindable; 3] = [&self.depth[old], &self.warp_depth, &self.warp_index];
+                let bind: [&dyn crate::gpu::Bindable; 3] =
+                    [&self.depth[old], &self.warp_depth, &self.warp_index];
                 rec.dispatch(&self.warp_depth_pass, &bind, &push, grid);
                 rec.dispatch(&self.warp_index_pass, &bind, &push, grid);
             }
             rec.dispatch(
                 &self.merge,
-                &[depth, intensity, &self.warp_depth, &self.warp_index, &self.intensity[old], &self.depth[new], &self.intensity[new]],
+                &[
+                    depth,
+                    intensity,
+                    &self.warp_depth,
+                    &self.warp_index,
+                    &self.intensity[old],
+                    &self.depth[new],
+                    &self.intensity[new],
+                ],
                 &push,
                 grid,
             );

@@ -78,11 +78,23 @@ pub struct EnvboxPush {
 
 impl EnvboxPush {
     /// The push constants of a frame seen from `t_wc` for the box at `centre` (half `half`).
-    pub fn new(cfg: &EnvboxConfig, t_wc: &DMat4, k: &Intrinsics, centre: DVec3, half: f64, size: (u32, u32)) -> Self {
+    pub fn new(
+        cfg: &EnvboxConfig,
+        t_wc: &DMat4,
+        k: &Intrinsics,
+        centre: DVec3,
+        half: f64,
+        size: (u32, u32),
+    ) -> Self {
         EnvboxPush {
             t_wc: t_wc.as_mat4().to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            centre: [centre.x as f32, centre.y as f32, centre.z as f32, half as f32],
+            centre: [
+                centre.x as f32,
+                centre.y as f32,
+                centre.z as f32,
+                half as f32,
+            ],
             width: size.0,
             height: size.1,
             face_size: cfg.face_size,
@@ -129,7 +141,12 @@ pub struct Envbox {
 
 impl Envbox {
     /// Creates a box per object, cleared (never observed), for frames of `points` pixels.
-    pub fn new(ctx: &Arc<Context>, cfg: &EnvboxConfig, objects: &[VirtualObject], points: usize) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        cfg: &EnvboxConfig,
+        objects: &[VirtualObject],
+        points: usize,
+    ) -> Result<Self> {
         if !ctx.info.shader_int64_atomics {
             return Err(Error::NoDevice(format!(
                 "{}: the environment box needs 64-bit buffer atomics (shaderBufferInt64Atomics)",
@@ -167,13 +184,35 @@ impl Envbox {
                 centre: DVec3::from(o.centre),
                 half: o.radius,
                 keys: Buffer::new(ctx, &format!("envbox.{name}.keys"), texels, Memory::Device)?,
-                touched: Buffer::new(ctx, &format!("envbox.{name}.touched"), 1 + points.min(texels), Memory::Device)?,
-                texels: Buffer::new(ctx, &format!("envbox.{name}.texels"), texels, Memory::Device)?,
-                counts: Buffer::new(ctx, &format!("envbox.{name}.counts"), texels, Memory::Device)?,
+                touched: Buffer::new(
+                    ctx,
+                    &format!("envbox.{name}.touched"),
+                    1 + points.min(texels),
+                    Memory::Device,
+                )?,
+                texels: Buffer::new(
+                    ctx,
+                    &format!("envbox.{name}.texels"),
+                    texels,
+                    Memory::Device,
+                )?,
+                counts: Buffer::new(
+                    ctx,
+                    &format!("envbox.{name}.counts"),
+                    texels,
+                    Memory::Device,
+                )?,
                 name,
             });
         }
-        let envbox = Envbox { ctx: ctx.clone(), cfg: cfg.clone(), scatter, update, boxes, points };
+        let envbox = Envbox {
+            ctx: ctx.clone(),
+            cfg: cfg.clone(),
+            scatter,
+            update,
+            boxes,
+            points,
+        };
         ctx.submit(None, |rec| {
             for b in &envbox.boxes {
                 rec.fill(&b.keys, u32::MAX);
@@ -197,15 +236,36 @@ impl Envbox {
 
     /// Records the update of every box by a frame: `depth` (m) and `colour` (RGBA8 sRGB) seen
     /// from `t_wc` with intrinsics `k`.
-    pub fn record(&self, rec: &mut Recorder, depth: &Buffer<f32>, colour: &Buffer<u32>, t_wc: &DMat4, k: &Intrinsics, size: (u32, u32)) {
+    pub fn record(
+        &self,
+        rec: &mut Recorder,
+        depth: &Buffer<f32>,
+        colour: &Buffer<u32>,
+        t_wc: &DMat4,
+        k: &Intrinsics,
+        size: (u32, u32),
+    ) {
         debug_assert!((size.0 * size.1) as usize <= self.points);
-        let touched = groups((self.boxes.first().map_or(1, |b| b.touched.len()) - 1) as u32, 64);
+        let touched = groups(
+            (self.boxes.first().map_or(1, |b| b.touched.len()) - 1) as u32,
+            64,
+        );
         rec.scope("envbox", |rec| {
             for b in &self.boxes {
                 let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
                 rec.fill_range(&b.touched, 0..1, 0);
-                rec.dispatch(&self.scatter, &[depth, &b.keys, &b.touched], &push, [groups(size.0, 8), groups(size.1, 8), 1]);
-                rec.dispatch(&self.update, &[colour, &b.keys, &b.touched, &b.texels, &b.counts], &push, [touched, 1, 1]);
+                rec.dispatch(
+                    &self.scatter,
+                    &[depth, &b.keys, &b.touched],
+                    &push,
+                    [groups(size.0, 8), groups(size.1, 8), 1],
+                );
+                rec.dispatch(
+                    &self.update,
+                    &[colour, &b.keys, &b.touched, &b.texels, &b.counts],
+                    &push,
+                    [touched, 1, 1],
+                );
             }
         });
     }
@@ -221,6 +281,9 @@ impl Envbox {
             rec.copy(&b.counts, &counts);
             Ok(())
         })?;
-        Ok(BoxContents { texels: texels.read()?.to_vec(), counts: counts.read()?.to_vec() })
+        Ok(BoxContents {
+            texels: texels.read()?.to_vec(),
+            counts: counts.read()?.to_vec(),
+        })
     }
 }

@@ -121,7 +121,12 @@ impl Lights {
         for b in &envbox.boxes {
             cells.push((
                 Buffer::new(ctx, &format!("lights.{}.cells", b.name), n, Memory::Device)?,
-                Buffer::new(ctx, &format!("lights.{}.cells.read", b.name), n, Memory::Readback)?,
+                Buffer::new(
+                    ctx,
+                    &format!("lights.{}.cells.read", b.name),
+                    n,
+                    Memory::Readback,
+                )?,
                 Buffer::new(ctx, &format!("lights.{}.dirty", b.name), n, Memory::Device)?,
             ));
         }
@@ -159,8 +164,18 @@ impl Lights {
         };
         rec.scope("lights", |rec| {
             for (b, (cells, read, dirty)) in envbox.boxes.iter().zip(&self.cells) {
-                rec.dispatch(&self.mark, &[&b.touched, dirty], &push, [groups(self.points as u32, 64), 1, 1]);
-                rec.dispatch(&self.kernel, &[&b.texels, &b.counts, cells, dirty], &push, [groups(cells.len() as u32, 64), 1, 1]);
+                rec.dispatch(
+                    &self.mark,
+                    &[&b.touched, dirty],
+                    &push,
+                    [groups(self.points as u32, 64), 1, 1],
+                );
+                rec.dispatch(
+                    &self.kernel,
+                    &[&b.texels, &b.counts, cells, dirty],
+                    &push,
+                    [groups(cells.len() as u32, 64), 1, 1],
+                );
                 rec.copy(cells, read);
             }
         });
@@ -177,9 +192,19 @@ impl Lights {
         for (k, b) in envbox.boxes.iter().enumerate() {
             let cells = self.cells[k].1.read()?;
             let found = detect(cells, self.face_size, &self.cfg, &b.name, b.centre);
-            let lights = persist(found, &self.kept[k], frame, &mut self.next_id, self.face_size, self.cfg.cell);
+            let lights = persist(
+                found,
+                &self.kept[k],
+                frame,
+                &mut self.next_id,
+                self.face_size,
+                self.cfg.cell,
+            );
             self.kept[k] = lights.clone();
-            out.push(ObjectLights { lights, coverage: coverage(cells, self.face_size, self.cfg.cell) });
+            out.push(ObjectLights {
+                lights,
+                coverage: coverage(cells, self.face_size, self.cfg.cell),
+            });
         }
         self.last = out.clone();
         Ok(out)
@@ -209,7 +234,13 @@ pub fn cell_angle(face_size: u32, cell: u32) -> f64 {
 /// `min_observed` observed texels and a ratio of candidates to observed texels above phi. In
 /// face, then cell order; lights within one cell's footprint of an earlier one merge into it;
 /// the heaviest `max_lights` are kept.
-pub fn detect(cells: &[CellSums], face_size: u32, cfg: &LightsConfig, object: &str, centre: DVec3) -> Vec<Light> {
+pub fn detect(
+    cells: &[CellSums],
+    face_size: u32,
+    cfg: &LightsConfig,
+    object: &str,
+    centre: DVec3,
+) -> Vec<Light> {
     let per_side = face_size / cfg.cell;
     let angle = cell_angle(face_size, cfg.cell);
     let mut lights: Vec<Light> = Vec::new();
@@ -221,16 +252,28 @@ pub fn detect(cells: &[CellSums], face_size: u32, cfg: &LightsConfig, object: &s
         if ratio <= cfg.phi as f64 {
             continue;
         }
-        let dir = DVec3::new(c.direction[0] as f64, c.direction[1] as f64, c.direction[2] as f64).normalize_or_zero();
+        let dir = DVec3::new(
+            c.direction[0] as f64,
+            c.direction[1] as f64,
+            c.direction[2] as f64,
+        )
+        .normalize_or_zero();
         if dir == DVec3::ZERO {
             continue;
         }
         let n = c.candidates as f64;
         let distance = c.distance as f64 / n;
         let position = centre + dir * distance;
-        let colour = [c.colour[0] as f64 / n, c.colour[1] as f64 / n, c.colour[2] as f64 / n];
+        let colour = [
+            c.colour[0] as f64 / n,
+            c.colour[1] as f64 / n,
+            c.colour[2] as f64 / n,
+        ];
         let face = id / (per_side * per_side) as usize;
-        let cell = [(id % per_side as usize) as u32, ((id / per_side as usize) % per_side as usize) as u32];
+        let cell = [
+            (id % per_side as usize) as u32,
+            ((id / per_side as usize) % per_side as usize) as u32,
+        ];
         let light = Light {
             id: 0,
             object: object.to_string(),
@@ -244,7 +287,10 @@ pub fn detect(cells: &[CellSums], face_size: u32, cfg: &LightsConfig, object: &s
             distance,
         };
         let footprint = angle * distance;
-        match lights.iter_mut().find(|l| DVec3::from(l.position).distance(position) < footprint) {
+        match lights
+            .iter_mut()
+            .find(|l| DVec3::from(l.position).distance(position) < footprint)
+        {
             // Merge: the mean of the two, weighted by their ratios; the heavier one's weight.
             Some(l) => {
                 let (wa, wb) = (l.weight, ratio);
@@ -270,7 +316,14 @@ pub fn detect(cells: &[CellSums], face_size: u32, cfg: &LightsConfig, object: &s
 /// Carries identities across frames: a light within one cell's footprint of a light kept from
 /// the last frame takes its id and first_seen; others get a new id. Lights of the last frame
 /// that no cell supports any more are dropped.
-pub fn persist(found: Vec<Light>, kept: &[Light], frame: usize, next_id: &mut u32, face_size: u32, cell: u32) -> Vec<Light> {
+pub fn persist(
+    found: Vec<Light>,
+    kept: &[Light],
+    frame: usize,
+    next_id: &mut u32,
+    face_size: u32,
+    cell: u32,
+) -> Vec<Light> {
     let angle = cell_angle(face_size, cell);
     let mut taken = vec![false; kept.len()];
     found
@@ -280,8 +333,15 @@ pub fn persist(found: Vec<Light>, kept: &[Light], frame: usize, next_id: &mut u3
             let best = kept
                 .iter()
                 .enumerate()
-                .filter(|(i, k)| !taken[*i] && DVec3::from(k.position).distance(p) < angle * k.distance.max(l.distance))
-                .min_by(|a, b| DVec3::from(a.1.position).distance(p).total_cmp(&DVec3::from(b.1.position).distance(p)));
+                .filter(|(i, k)| {
+                    !taken[*i]
+                        && DVec3::from(k.position).distance(p) < angle * k.distance.max(l.distance)
+                })
+                .min_by(|a, b| {
+                    DVec3::from(a.1.position)
+                        .distance(p)
+                        .total_cmp(&DVec3::from(b.1.position).distance(p))
+                });
             match best {
                 Some((i, k)) => {
                     taken[i] = true;
@@ -309,7 +369,10 @@ pub fn coverage(cells: &[CellSums], face_size: u32, cell: u32) -> Coverage {
     let mut cov = Coverage::default();
     let mut total = 0u64;
     for (f, name) in FACES.iter().enumerate() {
-        let observed: u64 = cells[f * per_face..(f + 1) * per_face].iter().map(|c| c.observed as u64).sum();
+        let observed: u64 = cells[f * per_face..(f + 1) * per_face]
+            .iter()
+            .map(|c| c.observed as u64)
+            .sum();
         total += observed;
         cov.faces.insert(name, observed as f64 / texels_per_face);
     }

@@ -30,7 +30,12 @@ pub struct MapsPush {
 /// half-integers map as (c + 0.5) / 2 - 0.5).
 pub fn level_intrinsics(k: &Intrinsics, level: u32) -> Intrinsics {
     let s = 0.5f64.powi(level as i32);
-    Intrinsics { fx: k.fx * s, fy: k.fy * s, cx: (k.cx + 0.5) * s - 0.5, cy: (k.cy + 0.5) * s - 0.5 }
+    Intrinsics {
+        fx: k.fx * s,
+        fy: k.fy * s,
+        cx: (k.cx + 0.5) * s - 0.5,
+        cy: (k.cy + 0.5) * s - 0.5,
+    }
 }
 
 /// The size of pyramid level `level` of a `width` x `height` image (halved, rounded down).
@@ -62,7 +67,13 @@ pub struct MapSet {
 impl MapSet {
     /// Device buffers for `levels` levels of a `width` x `height` image. `name` prefixes the
     /// buffers' names.
-    pub fn new(ctx: &Arc<Context>, name: &str, width: u32, height: u32, levels: u32) -> Result<Self> {
+    pub fn new(
+        ctx: &Arc<Context>,
+        name: &str,
+        width: u32,
+        height: u32,
+        levels: u32,
+    ) -> Result<Self> {
         let levels = (0..levels)
             .map(|l| {
                 let (w, h) = level_size(width, height, l);
@@ -71,7 +82,12 @@ impl MapSet {
                     width: w,
                     height: h,
                     depth: Buffer::new(ctx, &format!("{name}.{l}.depth"), n, Memory::Device)?,
-                    intensity: Buffer::new(ctx, &format!("{name}.{l}.intensity"), n, Memory::Device)?,
+                    intensity: Buffer::new(
+                        ctx,
+                        &format!("{name}.{l}.intensity"),
+                        n,
+                        Memory::Device,
+                    )?,
                     vertex: Buffer::new(ctx, &format!("{name}.{l}.vertex"), n, Memory::Device)?,
                     normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?,
                     gradient: Buffer::new(ctx, &format!("{name}.{l}.gradient"), n, Memory::Device)?,
@@ -96,9 +112,30 @@ impl Maps {
         let push = std::mem::size_of::<MapsPush>();
         let b = Binding::Buffer;
         Ok(Maps {
-            intensity: Kernel::new(ctx, "maps_intensity", spirv!("maps_intensity"), &[b, b], push, &[])?,
-            pyramid: Kernel::new(ctx, "maps_pyramid", spirv!("maps_pyramid"), &[b, b, b, b], push, &[])?,
-            vertex: Kernel::new(ctx, "maps_vertex", spirv!("maps_vertex"), &[b, b, b, b, b], push, &[])?,
+            intensity: Kernel::new(
+                ctx,
+                "maps_intensity",
+                spirv!("maps_intensity"),
+                &[b, b],
+                push,
+                &[],
+            )?,
+            pyramid: Kernel::new(
+                ctx,
+                "maps_pyramid",
+                spirv!("maps_pyramid"),
+                &[b, b, b, b],
+                push,
+                &[],
+            )?,
+            vertex: Kernel::new(
+                ctx,
+                "maps_vertex",
+                spirv!("maps_vertex"),
+                &[b, b, b, b, b],
+                push,
+                &[],
+            )?,
             cfg: cfg.clone(),
         })
     }
@@ -106,8 +143,24 @@ impl Maps {
     /// Records the intensity of `colour` (sRGB RGBA8) into level 0 of `set`.
     pub fn record_intensity(&self, rec: &mut Recorder, colour: &Buffer<u32>, set: &MapSet) {
         let l0 = &set.levels[0];
-        let push = self.push(&Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 }, l0.width, l0.height, l0.width, l0.height);
-        rec.dispatch(&self.intensity, &[colour, &l0.intensity], &push, [groups(l0.width, 8), groups(l0.height, 8), 1]);
+        let push = self.push(
+            &Intrinsics {
+                fx: 1.0,
+                fy: 1.0,
+                cx: 0.0,
+                cy: 0.0,
+            },
+            l0.width,
+            l0.height,
+            l0.width,
+            l0.height,
+        );
+        rec.dispatch(
+            &self.intensity,
+            &[colour, &l0.intensity],
+            &push,
+            [groups(l0.width, 8), groups(l0.height, 8), 1],
+        );
     }
 
     /// Records the pyramid and every level's vertex, normal and gradient maps of `set`, whose
@@ -115,7 +168,13 @@ impl Maps {
     pub fn record(&self, rec: &mut Recorder, set: &MapSet, k: &Intrinsics) {
         for l in 1..set.levels.len() {
             let (src, dst) = (&set.levels[l - 1], &set.levels[l]);
-            let push = self.push(&level_intrinsics(k, l as u32), dst.width, dst.height, src.width, src.height);
+            let push = self.push(
+                &level_intrinsics(k, l as u32),
+                dst.width,
+                dst.height,
+                src.width,
+                src.height,
+            );
             rec.dispatch(
                 &self.pyramid,
                 &[&src.depth, &src.intensity, &dst.depth, &dst.intensity],
@@ -124,17 +183,36 @@ impl Maps {
             );
         }
         for (l, lv) in set.levels.iter().enumerate() {
-            let push = self.push(&level_intrinsics(k, l as u32), lv.width, lv.height, lv.width, lv.height);
+            let push = self.push(
+                &level_intrinsics(k, l as u32),
+                lv.width,
+                lv.height,
+                lv.width,
+                lv.height,
+            );
             rec.dispatch(
                 &self.vertex,
-                &[&lv.depth, &lv.intensity, &lv.vertex, &lv.normal, &lv.gradient],
+                &[
+                    &lv.depth,
+                    &lv.intensity,
+                    &lv.vertex,
+                    &lv.normal,
+                    &lv.gradient,
+                ],
                 &push,
                 [groups(lv.width, 8), groups(lv.height, 8), 1],
             );
         }
     }
 
-    fn push(&self, k: &Intrinsics, width: u32, height: u32, src_width: u32, src_height: u32) -> MapsPush {
+    fn push(
+        &self,
+        k: &Intrinsics,
+        width: u32,
+        height: u32,
+        src_width: u32,
+        src_height: u32,
+    ) -> MapsPush {
         MapsPush {
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
             width,

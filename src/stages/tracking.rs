@@ -43,7 +43,13 @@ const LOCAL: u32 = 64;
 
 impl TrackingPush {
     /// The push constants for level `k`, `width` x `height`, at `t_mc` (current -> model camera).
-    pub fn new(cfg: &TrackingConfig, t_mc: &DMat4, k: &Intrinsics, width: u32, height: u32) -> Self {
+    pub fn new(
+        cfg: &TrackingConfig,
+        t_mc: &DMat4,
+        k: &Intrinsics,
+        width: u32,
+        height: u32,
+    ) -> Self {
         TrackingPush {
             t_mc: t_mc.as_mat4().to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
@@ -147,8 +153,10 @@ impl System {
             }
         }
         let e = symmetric_eigenvalues(m);
-        let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| (lo.min(x), hi.max(x)));
-        if !(lo > 0.0) || !hi.is_finite() {
+        let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+        if lo.is_nan() || lo <= 0.0 || !hi.is_finite() {
             f64::INFINITY
         } else {
             hi / lo
@@ -156,6 +164,7 @@ impl System {
     }
 
     /// Solves H x = -b by Cholesky (LL^T) in f64; `None` when H is not positive definite.
+    #[allow(clippy::needless_range_loop)] // the textbook index form of the factorisation
     pub fn solve(&self) -> Option<[f64; 6]> {
         let mut l = [[0.0f64; 6]; 6];
         for i in 0..6 {
@@ -165,7 +174,7 @@ impl System {
                     s -= l[i][k] * l[j][k];
                 }
                 if i == j {
-                    if !(s > 1e-12 * self.h[i][i].abs().max(1e-300)) {
+                    if s.is_nan() || s <= 1e-12 * self.h[i][i].abs().max(1e-300) {
                         return None;
                     }
                     l[i][i] = s.sqrt();
@@ -195,9 +204,13 @@ impl System {
 }
 
 /// Eigenvalues of a symmetric 6x6 matrix by cyclic Jacobi rotations.
+#[allow(clippy::needless_range_loop)] // rotations of rows and columns by index
 fn symmetric_eigenvalues(mut a: [[f64; 6]; 6]) -> [f64; 6] {
     for _sweep in 0..50 {
-        let off: f64 = (0..6).flat_map(|i| (0..6).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
+        let off: f64 = (0..6)
+            .flat_map(|i| (0..6).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j] * a[i][j])
+            .sum();
         let diag: f64 = (0..6).map(|i| a[i][i] * a[i][i]).sum();
         if off <= 1e-30 * diag || !off.is_finite() {
             break;
@@ -232,8 +245,17 @@ fn symmetric_eigenvalues(mut a: [[f64; 6]; 6]) -> [f64; 6] {
 pub fn update_matrix(x: &[f64; 6]) -> DMat4 {
     let w = DVec3::new(x[0], x[1], x[2]);
     let angle = w.length();
-    let r = if angle > 0.0 { DMat3::from_axis_angle(w / angle, angle) } else { DMat3::IDENTITY };
-    DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), DVec3::new(x[3], x[4], x[5]).extend(1.0))
+    let r = if angle > 0.0 {
+        DMat3::from_axis_angle(w / angle, angle)
+    } else {
+        DMat3::IDENTITY
+    };
+    DMat4::from_cols(
+        r.x_axis.extend(0.0),
+        r.y_axis.extend(0.0),
+        r.z_axis.extend(0.0),
+        DVec3::new(x[3], x[4], x[5]).extend(1.0),
+    )
 }
 
 /// Whether a frame was tracked.
@@ -314,8 +336,22 @@ impl Tracking {
         let rows = associate_groups(width * height) as usize;
         Ok(Tracking {
             ctx: ctx.clone(),
-            associate: Kernel::new(ctx, "tracking_associate", spirv!("tracking_associate"), &[b; 8], push, &[(0, PIXELS_PER_THREAD)])?,
-            reduce: Kernel::new(ctx, "tracking_reduce", spirv!("tracking_reduce"), &[b, b], push, &[])?,
+            associate: Kernel::new(
+                ctx,
+                "tracking_associate",
+                spirv!("tracking_associate"),
+                &[b; 8],
+                push,
+                &[(0, PIXELS_PER_THREAD)],
+            )?,
+            reduce: Kernel::new(
+                ctx,
+                "tracking_reduce",
+                spirv!("tracking_reduce"),
+                &[b, b],
+                push,
+                &[],
+            )?,
             partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
             system: Buffer::new(ctx, "tracking.system", TERMS, Memory::Device)?,
             system_read: Buffer::new(ctx, "tracking.system.read", TERMS, Memory::Readback)?,
@@ -330,17 +366,38 @@ impl Tracking {
 
     /// Records one associate + reduce of `frame` against `model` at `t_mc` into the system
     /// buffer, and its copy to the host.
-    pub fn record_system(&self, rec: &mut Recorder, frame: &MapLevel, model: &MapLevel, t_mc: &DMat4, k: &Intrinsics) {
+    pub fn record_system(
+        &self,
+        rec: &mut Recorder,
+        frame: &MapLevel,
+        model: &MapLevel,
+        t_mc: &DMat4,
+        k: &Intrinsics,
+    ) {
         let mut push = TrackingPush::new(&self.cfg, t_mc, k, frame.width, frame.height);
         let groups = associate_groups(frame.width * frame.height);
         push.rows = groups;
         rec.dispatch(
             &self.associate,
-            &[&frame.vertex, &frame.normal, &frame.intensity, &model.vertex, &model.normal, &model.intensity, &model.gradient, &self.partials],
+            &[
+                &frame.vertex,
+                &frame.normal,
+                &frame.intensity,
+                &model.vertex,
+                &model.normal,
+                &model.intensity,
+                &model.gradient,
+                &self.partials,
+            ],
             &push,
             [groups, 1, 1],
         );
-        rec.dispatch(&self.reduce, &[&self.partials, &self.system], &push, [1, 1, 1]);
+        rec.dispatch(
+            &self.reduce,
+            &[&self.partials, &self.system],
+            &push,
+            [1, 1, 1],
+        );
         rec.copy(&self.system, &self.system_read);
     }
 
@@ -363,31 +420,55 @@ impl Tracking {
     /// Tracks the frame whose maps are `frame` against `model` (the accumulated map's maps),
     /// one submit per iteration under the `tracking` scope, and advances the pose state. The
     /// caller then merges the frame into the model when the result is ok or reinitialised.
-    pub fn track(&mut self, profiler: &mut Profiler, frame: &MapSet, model: &MapSet, k: &Intrinsics) -> Result<TrackingResult> {
+    pub fn track(
+        &mut self,
+        profiler: &mut Profiler,
+        frame: &MapSet,
+        model: &MapSet,
+        k: &Intrinsics,
+    ) -> Result<TrackingResult> {
         if !self.has_model {
             self.has_model = true;
             self.model_pose = self.pose;
             self.velocity = DMat4::IDENTITY;
-            return Ok(TrackingResult { pose: self.pose, state: TrackingState::Ok, health: None, reinitialised: true });
+            return Ok(TrackingResult {
+                pose: self.pose,
+                state: TrackingState::Ok,
+                health: None,
+                reinitialised: true,
+            });
         }
         // Constant velocity: the predicted pose repeats the last motion.
         let predicted = self.pose * self.velocity;
         let mut t_mc = self.model_pose.inverse() * predicted;
         let mut last = None;
         let mut iterations = 0;
-        let levels = frame.levels.len().min(model.levels.len()).min(self.cfg.iterations.len());
+        let levels = frame
+            .levels
+            .len()
+            .min(model.levels.len())
+            .min(self.cfg.iterations.len());
         for level in (0..levels).rev() {
             let kl = level_intrinsics(k, level as u32);
             for _ in 0..self.cfg.iterations[level] {
                 let t_push = t_mc;
                 self.ctx.submit(Some(profiler), |rec| {
-                    rec.scope("tracking", |rec| self.record_system(rec, &frame.levels[level], &model.levels[level], &t_push, &kl));
+                    rec.scope("tracking", |rec| {
+                        self.record_system(
+                            rec,
+                            &frame.levels[level],
+                            &model.levels[level],
+                            &t_push,
+                            &kl,
+                        )
+                    });
                     Ok(())
                 })?;
                 iterations += 1;
                 let s = self.read_system()?;
                 last = Some(s);
-                if s.inliers < 6.0 || !(s.condition() <= self.cfg.max_condition) {
+                let condition = s.condition();
+                if s.inliers < 6.0 || condition.is_nan() || condition > self.cfg.max_condition {
                     break;
                 }
                 let Some(x) = s.solve() else { break };
@@ -410,13 +491,20 @@ impl Tracking {
             iterations,
         };
         let pose = self.model_pose * t_mc;
-        let ok = health.inlier_share >= self.cfg.min_inlier_share && condition <= self.cfg.max_condition && pose.is_finite();
+        let ok = health.inlier_share >= self.cfg.min_inlier_share
+            && condition <= self.cfg.max_condition
+            && pose.is_finite();
         if ok {
             self.velocity = self.pose.inverse() * pose;
             self.pose = pose;
             self.model_pose = pose;
             self.lost_run = 0;
-            return Ok(TrackingResult { pose, state: TrackingState::Ok, health: Some(health), reinitialised: false });
+            return Ok(TrackingResult {
+                pose,
+                state: TrackingState::Ok,
+                health: Some(health),
+                reinitialised: false,
+            });
         }
         // Lost: hold the pose and forget the velocity; after `reinit_after` lost frames in a
         // row the model starts anew from this frame, at the held pose.
@@ -427,6 +515,11 @@ impl Tracking {
             self.lost_run = 0;
             self.model_pose = self.pose;
         }
-        Ok(TrackingResult { pose: self.pose, state: TrackingState::Lost, health: Some(health), reinitialised })
+        Ok(TrackingResult {
+            pose: self.pose,
+            state: TrackingState::Lost,
+            health: Some(health),
+            reinitialised,
+        })
     }
 }
