@@ -150,8 +150,7 @@ fn unpaired_frames_are_counted_not_fatal() {
         stdout.contains(out.to_str().unwrap()),
         "run prints where its outputs went: {stdout}"
     );
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     let frames = &report["frames"];
     assert_eq!(frames["processed"], frames["paired"]);
     assert_eq!(

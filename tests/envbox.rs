@@ -191,10 +191,8 @@ fn synthetic_room_lights_are_its_emitters() {
         "output.depth_png=false",
     ]);
     assert_eq!(code, 0, "{err}");
-    let scene: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
-    let lights: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    let scene = common::read_json(&out.join("scene.json"));
+    let lights = common::read_json(&out.join("lights.json"));
     assert_eq!(lights["frame_of_reference"], "world");
     let lights: Vec<[f64; 3]> = lights["lights"]
         .as_array()
@@ -252,8 +250,7 @@ fn synthetic_room_lights_are_its_emitters() {
         lights.len(),
         errors[errors.len() / 2]
     );
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     assert_eq!(report["lights"].as_u64().unwrap() as usize, lights.len());
     let cov = report["coverage"]["sphere0"]["overall"].as_f64().unwrap();
     assert!(cov > 0.0 && cov <= 1.0);
@@ -297,8 +294,7 @@ fn bad_poses_and_empty_boxes() {
     );
     assert_eq!(err.lines().count(), 1, "{err}");
     // The frames processed before the error are reported.
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     assert_eq!(report["frames"]["processed"], 3);
     let (code, _, err) = common::arlight(&[
         "run",
@@ -313,8 +309,7 @@ fn bad_poses_and_empty_boxes() {
         "poses.skip_uncovered=true",
     ]);
     assert_eq!(code, 0, "{err}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     assert_eq!(
         (
             report["frames"]["processed"].as_u64(),
@@ -335,8 +330,7 @@ fn bad_poses_and_empty_boxes() {
         "sphere@0,0,-40:0.1",
     ]);
     assert_eq!(code, 0, "{err}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     let faces = &report["coverage"]["sphere0"]["faces"];
     assert!(faces["+z"].as_f64().unwrap() > 0.0);
     for f in ["+x", "-x", "+y", "-y", "-z"] {
@@ -367,8 +361,7 @@ fn kinect_window_lights_are_on_the_window() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
-    let lights: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("lights.json")).unwrap()).unwrap();
+    let lights = common::read_json(&out.join("lights.json"));
     let lights = lights["lights"].as_array().unwrap().clone();
     assert!(!lights.is_empty(), "the window yields lights");
     // The first colour frame, un-mirrored as the run sees it.
@@ -385,8 +378,7 @@ fn kinect_window_lights_are_on_the_window() {
         let min = *c.iter().min().unwrap() as f64 / 255.0;
         v >= 0.95 && (v - min) / v <= 0.25
     };
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     let coverage = report["coverage"]["sphere0"]["overall"].as_f64().unwrap();
     println!(
         "{} lights, coverage {:.1} %",

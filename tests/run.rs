@@ -81,8 +81,7 @@ fn main_job_writes_its_outputs() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = common::read_json(&out.join("report.json"));
     assert_eq!(report["input"], "synthetic");
     assert_eq!(report["frames"]["processed"], 3);
     assert!(report["stages"]["bilateral"]["median_ms"].as_f64().unwrap() > 0.0);
@@ -90,8 +89,7 @@ fn main_job_writes_its_outputs() {
     let csv = std::fs::read_to_string(out.join("timings.csv")).unwrap();
     assert_eq!(csv.lines().next(), Some("frame,stage,gpu_ms"));
     assert_eq!(csv.lines().filter(|l| l.contains(",bilateral,")).count(), 3);
-    let trace: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("trace.json")).unwrap()).unwrap();
+    let trace: serde_json::Value = common::read_json(&out.join("trace.json"));
     let events = trace["traceEvents"].as_array().unwrap();
     assert!(events
         .iter()
@@ -114,8 +112,7 @@ fn main_job_writes_its_outputs() {
         &[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
         "the ground truth starts at the identity"
     );
-    let scene: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("scene.json")).unwrap()).unwrap();
+    let scene = common::read_json(&out.join("scene.json"));
     assert_eq!(scene["emitters"].as_array().unwrap().len(), 3);
     assert_eq!(scene["distractors"].as_array().unwrap().len(), 2);
 }

@@ -703,8 +703,7 @@ fn ate_of_run(input: &str, groundtruth: Option<&std::path::Path>, extra: &[&str]
     let report = arlight::eval::evaluate_files(&out.join("trajectory.txt"), &gt, None).unwrap();
     let frames = std::fs::read_to_string(out.join("frames.csv")).unwrap();
     let lost = frames.lines().filter(|l| l.contains(",lost,")).count();
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let json: serde_json::Value = common::read_json(&out.join("report.json"));
     assert_eq!(json["frames"]["lost"].as_u64(), Some(lost as u64));
     assert!(json["tracking"]["rejected"]["distance"].is_u64());
     println!(

@@ -99,6 +99,14 @@ pub fn depth_to_tum(metres: f32) -> u16 {
     }
 }
 
+/// The error for a frame whose buffer does not hold `width` x `height` values.
+fn size_error(frame: &Frame, what: &str, len: usize) -> Error {
+    Error::Internal(format!(
+        "frame {} has {len} {what} for {}x{}",
+        frame.index, frame.width, frame.height
+    ))
+}
+
 fn write_depth_png(path: &Path, frame: &Frame) -> Result<()> {
     let pixels: Vec<u16> = frame.depth.iter().map(|&d| depth_to_tum(d)).collect();
     let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
@@ -106,30 +114,14 @@ fn write_depth_png(path: &Path, frame: &Frame) -> Result<()> {
         frame.height,
         pixels,
     )
-    .ok_or_else(|| {
-        Error::Internal(format!(
-            "frame {} has {} depth values for {}x{}",
-            frame.index,
-            frame.depth.len(),
-            frame.width,
-            frame.height
-        ))
-    })?;
+    .ok_or_else(|| size_error(frame, "depth values", frame.depth.len()))?;
     img.save_with_format(path, image::ImageFormat::Png)
         .map_err(|e| Error::file(path, format!("cannot write the depth PNG: {e}")))
 }
 
 fn write_rgb_png(path: &Path, frame: &Frame) -> Result<()> {
     let img = image::RgbImage::from_raw(frame.width, frame.height, frame.colour.clone())
-        .ok_or_else(|| {
-            Error::Internal(format!(
-                "frame {} has {} colour bytes for {}x{}",
-                frame.index,
-                frame.colour.len(),
-                frame.width,
-                frame.height
-            ))
-        })?;
+        .ok_or_else(|| size_error(frame, "colour bytes", frame.colour.len()))?;
     img.save_with_format(path, image::ImageFormat::Png)
         .map_err(|e| Error::file(path, format!("cannot write the colour PNG: {e}")))
 }

@@ -5,7 +5,10 @@ use std::ffi::CString;
 use std::os::raw::{c_int, c_void};
 use std::sync::Arc;
 
-use super::{check, initialise, list_all_devices, sys, DeviceInfo, SensorType, Stream, VideoMode};
+use super::{
+    check, initialise, list_all_devices, sensor_modes, sys, DeviceInfo, SensorType, Stream,
+    VideoMode,
+};
 use crate::error::{Error, Result};
 
 /// What `arlight` says when no sensor can be found, on one line.
@@ -107,19 +110,7 @@ impl Device {
     /// The video modes the sensor supports (empty when the device has no such sensor).
     pub fn video_modes(&self, sensor: SensorType) -> Vec<VideoMode> {
         // SAFETY: valid handle; OpenNI2 owns the returned info for the device's lifetime.
-        let info = unsafe { sys::oniDeviceGetSensorInfo(self.handle.0, sensor.to_sys()) };
-        if info.is_null() {
-            return Vec::new();
-        }
-        // SAFETY: non-null, points to an OniSensorInfo owned by the open device.
-        let info = unsafe { &*info };
-        if info.pSupportedVideoModes.is_null() {
-            return Vec::new();
-        }
-        (0..info.numSupportedVideoModes.max(0) as usize)
-            // SAFETY: the array holds numSupportedVideoModes entries.
-            .map(|i| VideoMode::from_sys(unsafe { &*info.pSupportedVideoModes.add(i) }))
-            .collect()
+        unsafe { sensor_modes(sys::oniDeviceGetSensorInfo(self.handle.0, sensor.to_sys())) }
     }
 
     /// Creates a (stopped) stream of the sensor.

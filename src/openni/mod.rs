@@ -49,6 +49,24 @@ pub struct DeviceInfo {
     pub usb_product_id: u16,
 }
 
+/// The video modes of a sensor info that OpenNI2 owns (none for a null pointer).
+///
+/// # Safety
+/// `info` is null or points to a live `OniSensorInfo` (owned by an open device or stream).
+unsafe fn sensor_modes(info: *const sys::OniSensorInfo) -> Vec<VideoMode> {
+    // SAFETY: the caller's contract.
+    let Some(info) = (unsafe { info.as_ref() }) else {
+        return Vec::new();
+    };
+    if info.pSupportedVideoModes.is_null() {
+        return Vec::new();
+    }
+    (0..info.numSupportedVideoModes.max(0) as usize)
+        // SAFETY: the array holds numSupportedVideoModes entries.
+        .map(|i| VideoMode::from_sys(unsafe { &*info.pSupportedVideoModes.add(i) }))
+        .collect()
+}
+
 impl DeviceInfo {
     fn from_sys(info: &sys::OniDeviceInfo) -> DeviceInfo {
         DeviceInfo {

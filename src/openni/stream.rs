@@ -5,7 +5,7 @@ use std::os::raw::{c_int, c_void};
 use std::sync::Arc;
 
 use super::device::DeviceHandle;
-use super::{check, sys, PixelFormat, SensorType, VideoMode};
+use super::{check, sensor_modes, sys, PixelFormat, SensorType, VideoMode};
 use crate::error::{Error, Result};
 
 /// One sensor's stream. It keeps its device open, stops itself and is destroyed in `Drop`.
@@ -55,19 +55,7 @@ impl Stream {
     /// The video modes the stream's sensor supports.
     pub fn supported_modes(&self) -> Vec<VideoMode> {
         // SAFETY: valid handle; OpenNI2 owns the info while the stream lives.
-        let info = unsafe { sys::oniStreamGetSensorInfo(self.raw) };
-        if info.is_null() {
-            return Vec::new();
-        }
-        // SAFETY: non-null OniSensorInfo owned by the stream.
-        let info = unsafe { &*info };
-        if info.pSupportedVideoModes.is_null() {
-            return Vec::new();
-        }
-        (0..info.numSupportedVideoModes.max(0) as usize)
-            // SAFETY: the array holds numSupportedVideoModes entries.
-            .map(|i| VideoMode::from_sys(unsafe { &*info.pSupportedVideoModes.add(i) }))
-            .collect()
+        unsafe { sensor_modes(sys::oniStreamGetSensorInfo(self.raw)) }
     }
 
     /// The current video mode.
