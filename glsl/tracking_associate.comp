@@ -132,31 +132,33 @@ void pixel(uint i) {
     }
 }
 
-// Term t of the system in the host's layout: the upper triangle of H row by row, b, then the
-// sums.
-float term(uint t) {
-    switch (t) {
-        case 0u: return rr[0][0]; case 1u: return rr[1][0]; case 2u: return rr[2][0];
-        case 3u: return rt[0][0]; case 4u: return rt[1][0]; case 5u: return rt[2][0];
-        case 6u: return rr[1][1]; case 7u: return rr[2][1];
-        case 8u: return rt[0][1]; case 9u: return rt[1][1]; case 10u: return rt[2][1];
-        case 11u: return rr[2][2];
-        case 12u: return rt[0][2]; case 13u: return rt[1][2]; case 14u: return rt[2][2];
-        case 15u: return tt[0][0]; case 16u: return tt[1][0]; case 17u: return tt[2][0];
-        case 18u: return tt[1][1]; case 19u: return tt[2][1];
-        case 20u: return tt[2][2];
-        case 21u: return br.x; case 22u: return br.y; case 23u: return br.z;
-        case 24u: return bt.x; case 25u: return bt.y; case 26u: return bt.z;
-        case T_RES_DEPTH: return res_depth;
-        case T_RES_PHOTO: return res_photo;
-        case T_INLIERS: return inliers;
-        case T_REJ_DIST: return rej_dist;
-        case T_REJ_ANGLE: return rej_angle;
-        case T_REJ_INVALID: return rej_invalid;
-        case T_SOURCE: return source;
-        case T_DEPTH_SUM: return depth_sum;
-        default: return photo_pairs;
-    }
+// Subgroup sum of value V into slot T of this subgroup's row of sub_sums. Written out per term
+// (below) rather than looped: a loop over a switch of the terms costs a chain of selects per
+// term on lavapipe.
+#define SUBGROUP_SUM(T, V) { float s_ = subgroupAdd(V); if (subgroupElect()) { sub_sums[gl_SubgroupID * TERMS + (T)] = s_; } }
+
+// The terms in the host's layout: the upper triangle of H row by row, b, then the sums.
+void subgroup_sums() {
+    SUBGROUP_SUM(0u, rr[0][0]) SUBGROUP_SUM(1u, rr[1][0]) SUBGROUP_SUM(2u, rr[2][0])
+    SUBGROUP_SUM(3u, rt[0][0]) SUBGROUP_SUM(4u, rt[1][0]) SUBGROUP_SUM(5u, rt[2][0])
+    SUBGROUP_SUM(6u, rr[1][1]) SUBGROUP_SUM(7u, rr[2][1])
+    SUBGROUP_SUM(8u, rt[0][1]) SUBGROUP_SUM(9u, rt[1][1]) SUBGROUP_SUM(10u, rt[2][1])
+    SUBGROUP_SUM(11u, rr[2][2])
+    SUBGROUP_SUM(12u, rt[0][2]) SUBGROUP_SUM(13u, rt[1][2]) SUBGROUP_SUM(14u, rt[2][2])
+    SUBGROUP_SUM(15u, tt[0][0]) SUBGROUP_SUM(16u, tt[1][0]) SUBGROUP_SUM(17u, tt[2][0])
+    SUBGROUP_SUM(18u, tt[1][1]) SUBGROUP_SUM(19u, tt[2][1])
+    SUBGROUP_SUM(20u, tt[2][2])
+    SUBGROUP_SUM(21u, br.x) SUBGROUP_SUM(22u, br.y) SUBGROUP_SUM(23u, br.z)
+    SUBGROUP_SUM(24u, bt.x) SUBGROUP_SUM(25u, bt.y) SUBGROUP_SUM(26u, bt.z)
+    SUBGROUP_SUM(T_RES_DEPTH, res_depth)
+    SUBGROUP_SUM(T_RES_PHOTO, res_photo)
+    SUBGROUP_SUM(T_INLIERS, inliers)
+    SUBGROUP_SUM(T_REJ_DIST, rej_dist)
+    SUBGROUP_SUM(T_REJ_ANGLE, rej_angle)
+    SUBGROUP_SUM(T_REJ_INVALID, rej_invalid)
+    SUBGROUP_SUM(T_SOURCE, source)
+    SUBGROUP_SUM(T_DEPTH_SUM, depth_sum)
+    SUBGROUP_SUM(T_PHOTO_PAIRS, photo_pairs)
 }
 
 void main() {
@@ -167,12 +169,7 @@ void main() {
             pixel(first + k);
         }
     }
-    for (uint t = 0; t < TERMS; ++t) {
-        float s = subgroupAdd(term(t));
-        if (subgroupElect()) {
-            sub_sums[gl_SubgroupID * TERMS + t] = s;
-        }
-    }
+    subgroup_sums();
     barrier();
     uint t = gl_LocalInvocationIndex;
     if (t < TERMS) {

@@ -36,8 +36,10 @@ pub struct TrackingPush {
 
 /// Floats in one reduced system (`TERMS` in `glsl/common/tracking.glsl`).
 pub const TERMS: usize = 36;
-/// Pixels each associate invocation sums (its specialization constant).
-pub const PIXELS_PER_THREAD: u32 = 8;
+/// Pixels each associate invocation sums (its specialization constant). Measured on lavapipe,
+/// one 640x480 iteration: 8 pixels 10.5 ms, 16 pixels 9.5 ms, 32 pixels 9.2 ms; 16 keeps 19
+/// workgroups on the 160x120 level.
+pub const PIXELS_PER_THREAD: u32 = 16;
 /// Invocations per associate workgroup.
 const LOCAL: u32 = 64;
 
