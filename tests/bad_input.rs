@@ -179,3 +179,50 @@ fn absent_sensor_and_missing_recording() {
     assert!(err.contains("no OpenNI2 device found"), "{err}");
     assert!(!std::path::Path::new("/tmp/arlight-never-written/depth.txt").exists());
 }
+
+#[test]
+fn a_frame_without_depth_is_lost_not_fatal() {
+    // The frames after the first have no valid depth: tracking marks them lost and holds the
+    // pose, the boxes skip them, and the run goes on; with given poses the boxes take them and
+    // see nothing.
+    let dir = small_tum("no-depth-frame", 4);
+    let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
+    for line in text.lines().skip(1) {
+        let later = dir.join(line.split_whitespace().nth(1).unwrap());
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(640, 480)
+            .save(&later)
+            .unwrap();
+    }
+    let out = common::temp_dir("no-depth-frame-out");
+    let o = out.to_str().unwrap();
+    let input = format!("tum:{}", dir.display());
+    let (code, _, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", o]);
+    assert_eq!(code, 0, "{err}");
+    let frames = std::fs::read_to_string(out.join("frames.csv")).unwrap();
+    let states: Vec<&str> = frames
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert!(states.contains(&"lost"), "{frames}");
+    let trajectory = std::fs::read_to_string(out.join("trajectory.txt")).unwrap();
+    assert!(
+        !trajectory.contains("NaN") && !trajectory.contains("inf"),
+        "{trajectory}"
+    );
+    let poses = out.join("trajectory.txt");
+    let given = common::temp_dir("no-depth-frame-given");
+    let (code, _, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--input",
+        &input,
+        "--out",
+        given.to_str().unwrap(),
+        "--poses",
+        poses.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let report = common::read_json(&given.join("report.json"));
+    assert_eq!(report["frames"]["processed"], report["frames"]["paired"]);
+}
