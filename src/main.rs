@@ -36,7 +36,7 @@ struct Common {
     #[arg(long, value_parser = Intrinsics::parse)]
     intrinsics: Option<Intrinsics>,
     /// TUM depth PNG units per metre (default 5000).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     depth_scale: Option<f64>,
 }
 
