@@ -74,3 +74,44 @@ fn buffers_and_images_round_trip() {
     assert!(filled.read().unwrap().iter().all(|&v| v == 0xdead_beef));
     common::assert_no_validation_messages(&ctx);
 }
+
+#[test]
+fn a_wrong_dispatch_is_an_error_not_a_gpu_fault() {
+    let ctx = common::context();
+    let spv = arlight::spirv!("bilateral");
+    let push = arlight::stages::bilateral::BilateralPush {
+        width: 16,
+        height: 8,
+        space_coeff: -0.1,
+        range_coeff: -500.0,
+        range_cutoff: 0.09,
+    };
+    let kernel = Kernel::new(
+        &ctx,
+        "bilateral",
+        spv,
+        &[Binding::Buffer, Binding::Buffer],
+        std::mem::size_of_val(&push),
+        &[],
+    )
+    .unwrap();
+    let buffer = Buffer::<f32>::new(&ctx, "b", 128, Memory::Device).unwrap();
+    let image = Image::new(&ctx, "img", 16, 8, ash::vk::Format::R32_SFLOAT).unwrap();
+    let e = ctx
+        .submit(None, |rec| {
+            rec.dispatch(&kernel, &[&buffer, &image], &push, [1, 1, 1]);
+            Ok(())
+        })
+        .err()
+        .expect("an image where a buffer is expected");
+    assert!(e.to_string().contains("dispatch of bilateral"), "{e}");
+    let e = ctx
+        .submit(None, |rec| {
+            rec.dispatch(&kernel, &[&buffer], &push, [1, 1, 1]);
+            Ok(())
+        })
+        .err()
+        .expect("a missing binding");
+    assert!(e.to_string().contains("1 bindings"), "{e}");
+    common::assert_no_validation_messages(&ctx);
+}

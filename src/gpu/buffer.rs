@@ -157,7 +157,7 @@ impl<T: Pod> Buffer<T> {
 }
 
 impl<T: Pod> Bindable for Buffer<T> {
-    fn bind(&self) -> Bind<'_> {
+    fn bind(&self) -> Bind {
         Bind::Buffer(self.raw, self.size_bytes())
     }
 }

@@ -6,7 +6,7 @@ use ash::vk;
 use bytemuck::Pod;
 
 use super::profiler::Profiler;
-use super::{Bind, Bindable, Buffer, Context, Image, Kernel};
+use super::{Bind, Bindable, Binding, Buffer, Context, Image, Kernel};
 use crate::error::{Error, Result};
 
 const WORK: vk::PipelineStageFlags2 = vk::PipelineStageFlags2::from_raw(
@@ -134,8 +134,21 @@ impl<'a> Recorder<'a> {
         if groups.contains(&0) {
             return;
         }
-        self.before_command();
         let binds: Vec<Bind> = bind.iter().map(|b| b.bind()).collect();
+        let kinds_match = binds.iter().zip(&kernel.bindings).all(|(b, k)| {
+            matches!(
+                (b, k),
+                (Bind::Buffer(..), Binding::Buffer) | (Bind::Image(_), Binding::Image)
+            )
+        });
+        if !kinds_match {
+            self.error.get_or_insert(Error::Internal(format!(
+                "dispatch of {}: a buffer bound where the kernel takes an image, or the reverse",
+                kernel.name
+            )));
+            return;
+        }
+        self.before_command();
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = binds
             .iter()
             .map(|b| match b {
@@ -144,7 +157,7 @@ impl<'a> Recorder<'a> {
                     offset: 0,
                     range: *size,
                 }],
-                _ => [vk::DescriptorBufferInfo::default()],
+                Bind::Image(_) => [vk::DescriptorBufferInfo::default()],
             })
             .collect();
         let image_infos: Vec<[vk::DescriptorImageInfo; 1]> = binds
@@ -155,7 +168,7 @@ impl<'a> Recorder<'a> {
                     image_view: *view,
                     image_layout: vk::ImageLayout::GENERAL,
                 }],
-                _ => [vk::DescriptorImageInfo::default()],
+                Bind::Buffer(..) => [vk::DescriptorImageInfo::default()],
             })
             .collect();
         let writes: Vec<vk::WriteDescriptorSet> = binds
@@ -167,7 +180,7 @@ impl<'a> Recorder<'a> {
                     Bind::Image(_) => w
                         .descriptor_type(vk::DescriptorType::STORAGE_IMAGE)
                         .image_info(&image_infos[i]),
-                    _ => w
+                    Bind::Buffer(..) => w
                         .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
                         .buffer_info(&buffer_infos[i]),
                 }

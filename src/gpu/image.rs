@@ -105,7 +105,7 @@ impl Image {
 }
 
 impl Bindable for Image {
-    fn bind(&self) -> Bind<'_> {
+    fn bind(&self) -> Bind {
         Bind::Image(self.view)
     }
 }

@@ -25,17 +25,17 @@ macro_rules! spirv {
     };
 }
 
-/// Something that can be bound to a kernel's descriptor slot.
-pub enum Bind<'a> {
+/// What a kernel's descriptor slot is bound to.
+pub enum Bind {
+    /// A storage buffer and its size in bytes.
     Buffer(ash::vk::Buffer, u64),
+    /// A storage image's view (in the GENERAL layout).
     Image(ash::vk::ImageView),
-    #[doc(hidden)]
-    _Phantom(std::marker::PhantomData<&'a ()>),
 }
 
 /// Anything that can be bound (a [`Buffer`] or an [`Image`]).
 pub trait Bindable {
-    fn bind(&self) -> Bind<'_>;
+    fn bind(&self) -> Bind;
 }
 
 /// Workgroup count covering `n` items with groups of `local`.
