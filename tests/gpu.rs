@@ -102,16 +102,14 @@ fn a_wrong_dispatch_is_an_error_not_a_gpu_fault() {
             rec.dispatch(&kernel, &[&buffer, &image], &push, [1, 1, 1]);
             Ok(())
         })
-        .err()
-        .expect("an image where a buffer is expected");
+        .expect_err("an image where a buffer is expected");
     assert!(e.to_string().contains("dispatch of bilateral"), "{e}");
     let e = ctx
         .submit(None, |rec| {
             rec.dispatch(&kernel, &[&buffer], &push, [1, 1, 1]);
             Ok(())
         })
-        .err()
-        .expect("a missing binding");
+        .expect_err("a missing binding");
     assert!(e.to_string().contains("1 bindings"), "{e}");
     common::assert_no_validation_messages(&ctx);
 }
