@@ -1,7 +1,8 @@
 //! The per-frame schedule: runs the stages in DESIGN.md's order on the one queue.
 //!
 //! Submits per frame: one for source, bilateral and maps; one per Gauss-Newton iteration of
-//! tracking; one for accumulate. The profiler adds up each stage's scopes across them.
+//! tracking (each reads its 6x6 system back); one for accumulate, envbox and lights (whose cell
+//! sums are read back). The profiler adds up each stage's scopes across them.
 
 use std::sync::Arc;
 
