@@ -113,3 +113,83 @@ fn a_wrong_dispatch_is_an_error_not_a_gpu_fault() {
     assert!(e.to_string().contains("1 bindings"), "{e}");
     common::assert_no_validation_messages(&ctx);
 }
+
+#[test]
+fn the_validation_layer_reports_to_the_tests() {
+    // The check that every GPU test makes can fail: an invalid call (a buffer of size 0,
+    // VUID-VkBufferCreateInfo-size-00912) reaches the context's messages.
+    let ctx = common::context();
+    assert!(ctx.validation());
+    let info = ash::vk::BufferCreateInfo::default()
+        .size(0)
+        .usage(ash::vk::BufferUsageFlags::STORAGE_BUFFER);
+    // SAFETY: deliberately invalid create info; the buffer, if any, is destroyed at once.
+    unsafe {
+        if let Ok(b) = ctx.device.create_buffer(&info, None) {
+            ctx.device.destroy_buffer(b, None);
+        }
+    }
+    let messages = ctx.validation_messages();
+    assert!(
+        messages.iter().any(|m| m.contains("size")),
+        "no validation message: {messages:?}"
+    );
+}
+
+#[test]
+fn synchronization_validation_is_on() {
+    // Two copies into one buffer with no barrier between them: a write-after-write hazard that
+    // only synchronization validation reports. (The engine's recorder always puts a barrier
+    // there; this records the commands by hand.)
+    use ash::vk;
+    let ctx = common::context();
+    let src = Buffer::from_slice(&ctx, "src", &[1u32; 64]).unwrap();
+    let dst = Buffer::<u32>::new(&ctx, "dst", 64, Memory::Device).unwrap();
+    let d = &ctx.device;
+    // SAFETY: every handle is created, used and destroyed here; the submit is waited for.
+    unsafe {
+        let pool = d
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family),
+                None,
+            )
+            .unwrap();
+        let cmd = d
+            .allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(pool)
+                    .command_buffer_count(1),
+            )
+            .unwrap()[0];
+        d.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        let region = [vk::BufferCopy {
+            src_offset: 0,
+            dst_offset: 0,
+            size: 256,
+        }];
+        d.cmd_copy_buffer(cmd, src.raw(), dst.raw(), &region);
+        d.cmd_copy_buffer(cmd, src.raw(), dst.raw(), &region);
+        d.end_command_buffer(cmd).unwrap();
+        let fence = d
+            .create_fence(&vk::FenceCreateInfo::default(), None)
+            .unwrap();
+        let cmds = [cmd];
+        d.queue_submit(
+            ctx.queue,
+            &[vk::SubmitInfo::default().command_buffers(&cmds)],
+            fence,
+        )
+        .unwrap();
+        d.wait_for_fences(&[fence], true, u64::MAX).unwrap();
+        d.destroy_fence(fence, None);
+        d.destroy_command_pool(pool, None);
+    }
+    let messages = ctx.validation_messages();
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.contains("SYNC-HAZARD-WRITE-AFTER-WRITE")),
+        "synchronization validation did not report the hazard: {messages:?}"
+    );
+}
