@@ -26,8 +26,8 @@ const MAX_SCOPES: u32 = 256;
 /// What the host reads back of a frame.
 #[derive(Clone, Debug, Default)]
 pub struct Readback {
-    /// Raw and filtered depth (metres), when asked for.
-    pub depth: Option<(Vec<f32>, Vec<f32>)>,
+    /// The filtered depth (metres), when asked for (the raw depth is the frame's own).
+    pub filtered_depth: Option<Vec<f32>>,
 }
 
 /// Everything a frame produced.
@@ -63,7 +63,6 @@ pub struct Engine {
     frame_maps: MapSet,
     /// The model's maps (the accumulated map at the model camera).
     model_maps: MapSet,
-    raw_read: Buffer<f32>,
     filtered_read: Buffer<f32>,
     config: Config,
     /// The environment boxes and their lights, once the objects are placed.
@@ -87,7 +86,6 @@ impl Engine {
             accumulate: Accumulate::new(ctx, &config.accumulate, width, height)?,
             frame_maps: MapSet::new(ctx, "maps.frame", width, height, levels)?,
             model_maps: MapSet::new(ctx, "maps.model", width, height, levels)?,
-            raw_read: Buffer::new(ctx, "readback.raw_depth", n, Memory::Readback)?,
             filtered_read: Buffer::new(ctx, "readback.filtered_depth", n, Memory::Readback)?,
             config: config.clone(),
             boxes: None,
@@ -116,7 +114,7 @@ impl Engine {
 
     /// Runs every stage on `frame`. With `given` (a `--poses` pose, camera to world), the pose
     /// replaces tracking; otherwise the frame is tracked against the accumulated model. Reads
-    /// back the depth maps when `read_depth`.
+    /// back the filtered depth when `read_depth`.
     pub fn process(
         &mut self,
         frame: &Frame,
@@ -138,7 +136,6 @@ impl Engine {
             frame_maps,
             model_maps,
             accumulate,
-            raw_read,
             filtered_read,
             ..
         } = self;
@@ -158,7 +155,6 @@ impl Engine {
                 });
             }
             if read_depth {
-                rec.copy(&source.depth, raw_read);
                 rec.copy(filtered, filtered_read);
             }
             Ok(())
@@ -207,11 +203,8 @@ impl Engine {
             })?;
         }
         let timings = self.profiler.end_frame()?;
-        let depth = if read_depth {
-            Some((
-                self.raw_read.read()?.to_vec(),
-                self.filtered_read.read()?.to_vec(),
-            ))
+        let filtered_depth = if read_depth {
+            Some(self.filtered_read.read()?.to_vec())
         } else {
             None
         };
@@ -222,7 +215,7 @@ impl Engine {
         };
         Ok(FrameOutput {
             timings,
-            readback: Readback { depth },
+            readback: Readback { filtered_depth },
             tracking: result,
             lights,
         })

@@ -340,12 +340,12 @@ pub fn run(options: &RunOptions) -> Result<RunSummary> {
             if output.tracking.state == TrackingState::Lost {
                 counts.lost += 1;
             }
-            if let Some((raw, filtered)) = &output.readback.depth {
+            if let Some(filtered) = &output.readback.filtered_depth {
                 let t2 = recorder.now_us();
                 let path = depth_dir.join(format!("{:06}.png", frame.index));
                 crate::io::png::write_depth_side_by_side(
                     &path,
-                    &[raw, filtered],
+                    &[&frame.depth, filtered],
                     width,
                     height,
                     config.output.depth_png_max,
