@@ -3,6 +3,7 @@
 
 use glam::{DMat4, Vec3, Vec4};
 
+use super::colour::srgb_to_linear;
 use crate::config::EnvboxConfig;
 use crate::io::Intrinsics;
 use crate::stages::envbox::{cube_face, cube_texel};
@@ -22,15 +23,6 @@ impl BoxState {
             texels: vec![[0.0; 4]; t],
             counts: vec![0; t],
         }
-    }
-}
-
-/// sRGB to linear (IEC 61966-2-1), as `glsl/common/colour.glsl`.
-pub fn srgb_to_linear(c: f32) -> f32 {
-    if c > 0.04045 {
-        ((c + 0.055) / 1.055).powf(2.4)
-    } else {
-        c / 12.92
     }
 }
 

@@ -3,19 +3,10 @@
 
 use glam::DVec3;
 
+use super::colour::linear_to_srgb;
 use crate::config::LightsConfig;
 use crate::stages::envbox::face_direction;
 use crate::stages::lights::CellSums;
-
-/// Linear to sRGB (IEC 61966-2-1), in [0, 1].
-fn linear_to_srgb(c: f32) -> f32 {
-    let c = c.clamp(0.0, 1.0);
-    if c > 0.003_130_8 {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    } else {
-        c * 12.92
-    }
-}
 
 /// The cell sums of a box with `n` x `n` faces (face-major texels and counts).
 pub fn cells(texels: &[[f32; 4]], counts: &[u32], n: u32, cfg: &LightsConfig) -> Vec<CellSums> {

@@ -65,13 +65,7 @@ pub fn write_rgb(path: &Path, img: &image::RgbImage) -> Result<()> {
 
 /// Linear to sRGB 8-bit (IEC 61966-2-1).
 pub fn linear_to_srgb8(c: f32) -> u8 {
-    let c = c.clamp(0.0, 1.0);
-    let s = if c <= 0.003_130_8 {
-        c * 12.92
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0).round() as u8
+    (crate::cpu::colour::linear_to_srgb(c) * 255.0).round() as u8
 }
 
 /// Writes an environment box into `dir`: per face `<face>_colour.png` (sRGB),

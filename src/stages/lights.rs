@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use super::envbox::{face_direction, Envbox, FACES};
 use crate::config::LightsConfig;
+use crate::cpu::colour::srgb_to_linear;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
 use crate::spirv;
@@ -160,7 +161,7 @@ impl Lights {
             min_distance: self.cfg.min_distance,
             // sRGB -> linear of min_value (IEC 61966-2-1), less a margin that keeps the early
             // rejection exact: a texel this dark is darker than min_value whatever the rounding.
-            reject_linear: (srgb_to_linear(self.cfg.min_value as f64) * (1.0 - 1e-4)) as f32,
+            reject_linear: srgb_to_linear(self.cfg.min_value) * (1.0 - 1e-4),
         };
         rec.scope("lights", |rec| {
             for (b, (cells, read, dirty)) in envbox.boxes.iter().zip(&self.cells) {
@@ -213,15 +214,6 @@ impl Lights {
     /// The result of the last `update` (for a frame that does not update the boxes).
     pub fn last(&self) -> &[ObjectLights] {
         &self.last
-    }
-}
-
-/// sRGB to linear (IEC 61966-2-1), in f64.
-fn srgb_to_linear(c: f64) -> f64 {
-    if c > 0.04045 {
-        ((c + 0.055) / 1.055).powf(2.4)
-    } else {
-        c / 12.92
     }
 }
 
