@@ -2,7 +2,10 @@
 // Stage 5, `accumulate`: eq. 1 per pixel, between the new filtered depth D (and intensity)
 // and the warped accumulated map Dprev: D missing -> keep Dprev; Dprev missing or
 // |D - Dprev| > delta -> take D; otherwise blend D + (1 - blend) Dprev. The intensity follows
-// the same case; where both depths are missing it takes the new intensity.
+// the same case; where both depths are missing it takes the new intensity. The old intensity
+// is sampled bilinearly where this pixel's ray meets the warped surface (at depth Dprev),
+// not carried with the warped point: the warp's rounding to the nearest pixel would shift the
+// texture by up to half a pixel per frame.
 #extension GL_GOOGLE_include_directive : require
 #include "accumulate.glsl"
 
@@ -11,10 +14,9 @@ layout(local_size_x = 8, local_size_y = 8) in;
 layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
 layout(std430, set = 0, binding = 1) readonly buffer Intensity { float intensity[]; };
 layout(std430, set = 0, binding = 2) readonly buffer WarpDepth { uint warp_depth[]; };
-layout(std430, set = 0, binding = 3) readonly buffer WarpIndex { uint warp_index[]; };
-layout(std430, set = 0, binding = 4) readonly buffer OldIntensity { float old_intensity[]; };
-layout(std430, set = 0, binding = 5) writeonly buffer NewDepth { float new_depth[]; };
-layout(std430, set = 0, binding = 6) writeonly buffer NewIntensity { float new_intensity[]; };
+layout(std430, set = 0, binding = 3) readonly buffer OldIntensity { float old_intensity[]; };
+layout(std430, set = 0, binding = 4) writeonly buffer NewDepth { float new_depth[]; };
+layout(std430, set = 0, binding = 5) writeonly buffer NewIntensity { float new_intensity[]; };
 
 void main() {
     uvec2 p = gl_GlobalInvocationID.xy;
@@ -27,7 +29,22 @@ void main() {
     uint key = warp_depth[i];
     bool has_prev = key != 0xffffffffu;
     float dp = has_prev ? uintBitsToFloat(key) : 0.0;
-    float cp = has_prev ? old_intensity[warp_index[i]] : 0.0;
+    float cp = 0.0;
+    if (has_prev) {
+        vec4 k = pc.intrinsics;
+        vec3 x = vec3((float(p.x) - k.z) / k.x * dp, (float(p.y) - k.w) / k.y * dp, dp);
+        mat3 r = mat3(pc.t_cm);
+        vec3 y = transpose(r) * (x - pc.t_cm[3].xyz);
+        vec2 uv = vec2(k.x * y.x / y.z + k.z, k.y * y.y / y.z + k.w);
+        vec2 lim = vec2(float(pc.width) - 1.0, float(pc.height) - 1.0);
+        uv = clamp(uv, vec2(0.0), lim);
+        ivec2 a = min(ivec2(floor(uv)), ivec2(lim) - 1);
+        vec2 f = uv - vec2(a);
+        uint j = uint(a.y) * pc.width + uint(a.x);
+        float i0 = mix(old_intensity[j], old_intensity[j + 1u], f.x);
+        float i1 = mix(old_intensity[j + pc.width], old_intensity[j + pc.width + 1u], f.x);
+        cp = mix(i0, i1, f.y);
+    }
     float od = d;
     float oc = c;
     if (d <= 0.0) {

@@ -1,18 +1,15 @@
 #version 460
 // Stage 5, `accumulate`, eq. 1's Dprev: forward-warps the accumulated map (at the model
-// camera) into the current camera with a depth test. PASS 0: atomicMin of the warped depth's
-// bits per target pixel (positive floats order as their bits). PASS 1: among the points whose
-// depth won, atomicMin of the source index, so that the intensity carried along is chosen
-// deterministically. Both are integer atomics: the result does not depend on the order.
+// camera) into the current camera with a depth test: atomicMin of the warped depth's bits per
+// target pixel (positive floats order as their bits), an integer atomic, so the result does
+// not depend on the order. The merge resamples the intensity at the winning depth.
 #extension GL_GOOGLE_include_directive : require
 #include "accumulate.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
-layout(constant_id = 0) const uint PASS = 0;
 
 layout(std430, set = 0, binding = 0) readonly buffer ModelDepth { float model_depth[]; };
 layout(std430, set = 0, binding = 1) buffer WarpDepth { uint warp_depth[]; };
-layout(std430, set = 0, binding = 2) buffer WarpIndex { uint warp_index[]; };
 
 void main() {
     ivec2 p = ivec2(gl_GlobalInvocationID.xy);
@@ -37,10 +34,5 @@ void main() {
         return;
     }
     uint j = uint(q.y * w + q.x);
-    uint bits = floatBitsToUint(c.z);
-    if (PASS == 0) {
-        atomicMin(warp_depth[j], bits);
-    } else if (warp_depth[j] == bits) {
-        atomicMin(warp_index[j], i);
-    }
+    atomicMin(warp_depth[j], floatBitsToUint(c.z));
 }

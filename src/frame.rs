@@ -167,10 +167,13 @@ impl Engine {
                 health: None,
                 reinitialised: false,
             },
-            None => {
-                self.tracking
-                    .track(&mut self.profiler, &self.frame_maps, &self.model_maps, &k)?
-            }
+            None => self.tracking.track(
+                &mut self.profiler,
+                &self.frame_maps,
+                &self.model_maps,
+                &k,
+                frame.timestamp,
+            )?,
         };
         // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
         // boxes take every frame whose pose is trusted, never a lost one.

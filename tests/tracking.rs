@@ -748,3 +748,22 @@ fn synthetic_room_trajectory_ate() {
 const ATE_FR1: f64 = 0.0075;
 const ATE_FR3: f64 = 0.010;
 const ATE_SYNTHETIC: f64 = 0.01;
+
+#[test]
+fn constant_velocity_scales_with_the_frame_interval() {
+    use arlight::stages::tracking::{motion_scale, scale_motion};
+    let rotation = DMat4::from_axis_angle(DVec3::new(0.3, -0.8, 0.5).normalize(), 0.04);
+    let motion = DMat4::from_translation(DVec3::new(0.01, -0.02, 0.005)) * rotation;
+    let close = |a: &DMat4, b: &DMat4| a.abs_diff_eq(*b, 1e-12);
+    assert!(close(&scale_motion(&motion, 1.0), &motion));
+    assert!(close(&scale_motion(&motion, 0.0), &DMat4::IDENTITY));
+    // A rotation about one axis, scaled by 2, is the rotation applied twice.
+    assert!(close(&scale_motion(&rotation, 2.0), &(rotation * rotation)));
+    let shift = DMat4::from_translation(DVec3::new(0.01, 0.0, -0.03));
+    assert!(close(&scale_motion(&shift, 3.0), &(shift * shift * shift)));
+    // A dropped frame (twice the interval) doubles the prediction; unknown intervals keep it.
+    assert_eq!(motion_scale(0.066, 0.033), 2.0);
+    assert_eq!(motion_scale(0.033, 0.0), 1.0);
+    assert_eq!(motion_scale(-0.1, 0.033), 1.0);
+    assert_eq!(motion_scale(1.0, 0.033), 4.0);
+}

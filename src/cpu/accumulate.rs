@@ -5,9 +5,10 @@ use glam::{Mat4, Vec3, Vec4Swizzles};
 use crate::config::AccumulateConfig;
 use crate::io::Intrinsics;
 
-/// Warps the accumulated `model_depth` / `model_intensity` (at the model camera) by `t_cm`
-/// (model camera -> current camera) with a depth test (nearest wins; on equal depth the lowest
-/// source index), then merges the new `depth` / `intensity` per eq. 1. Returns the new map.
+/// Warps the accumulated `model_depth` (at the model camera) by `t_cm` (model camera ->
+/// current camera) with a depth test (nearest wins), samples `model_intensity` bilinearly
+/// where each pixel's ray meets the warped depth, then merges the new `depth` / `intensity`
+/// per eq. 1. Returns the new map.
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate(
     model_depth: &[f32],
@@ -22,8 +23,8 @@ pub fn accumulate(
 ) -> (Vec<f32>, Vec<f32>) {
     let n = width * height;
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-    // (depth bits, source index) of the winner per pixel.
-    let mut warp: Vec<Option<(u32, usize)>> = vec![None; n];
+    // Depth bits of the winner per pixel.
+    let mut warp: Vec<Option<u32>> = vec![None; n];
     if let Some(t) = t_cm {
         for y in 0..height {
             for x in 0..width {
@@ -43,7 +44,7 @@ pub fn accumulate(
                     continue;
                 }
                 let j = qy as usize * width + qx as usize;
-                let key = (c.z.to_bits(), i);
+                let key = c.z.to_bits();
                 if warp[j].is_none_or(|w| key < w) {
                     warp[j] = Some(key);
                 }
@@ -52,9 +53,18 @@ pub fn accumulate(
     }
     let mut out_d = vec![0.0f32; n];
     let mut out_c = vec![0.0f32; n];
+    let t_mc = t_cm.map(|t| t.inverse()).unwrap_or(Mat4::IDENTITY);
     for i in 0..n {
         let (d, c) = (depth[i], intensity[i]);
-        let prev = warp[i].map(|(bits, src)| (f32::from_bits(bits), model_intensity[src]));
+        let (x, y) = ((i % width) as f32, (i / width) as f32);
+        let prev = warp[i].map(|bits| {
+            let dp = f32::from_bits(bits);
+            let v = Vec3::new((x - cx) / fx * dp, (y - cy) / fy * dp, dp);
+            let m = (t_mc * v.extend(1.0)).xyz();
+            let u = (fx * m.x / m.z + cx).clamp(0.0, (width - 1) as f32);
+            let w = (fy * m.y / m.z + cy).clamp(0.0, (height - 1) as f32);
+            (dp, bilinear(model_intensity, width, u, w))
+        });
         let (od, oc) = match prev {
             Some((dp, cp)) if d <= 0.0 => (dp, cp),
             Some((dp, cp)) if (d - dp).abs() <= cfg.delta => (
@@ -67,4 +77,19 @@ pub fn accumulate(
         out_c[i] = oc;
     }
     (out_d, out_c)
+}
+
+/// `image` (`width` wide, at least 2x2) at (u, v), bilinear; (u, v) within the image.
+fn bilinear(image: &[f32], width: usize, u: f32, v: f32) -> f32 {
+    let height = image.len() / width;
+    let (a, b) = (
+        (u.floor() as usize).min(width - 2),
+        (v.floor() as usize).min(height - 2),
+    );
+    let (fu, fv) = (u - a as f32, v - b as f32);
+    let j = b * width + a;
+    let lerp = |p: f32, q: f32, f: f32| p + (q - p) * f;
+    let i0 = lerp(image[j], image[j + 1], fu);
+    let i1 = lerp(image[j + width], image[j + width + 1], fu);
+    lerp(i0, i1, fv)
 }

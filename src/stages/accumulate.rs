@@ -33,8 +33,7 @@ pub const EMPTY: u32 = u32::MAX;
 /// The accumulate stage: its kernels and the accumulated map (two copies, read and written in
 /// turn).
 pub struct Accumulate {
-    warp_depth_pass: Kernel,
-    warp_index_pass: Kernel,
+    warp: Kernel,
     merge: Kernel,
     cfg: AccumulateConfig,
     width: u32,
@@ -43,7 +42,6 @@ pub struct Accumulate {
     intensity: [Buffer<f32>; 2],
     current: usize,
     warp_depth: Buffer<u32>,
-    warp_index: Buffer<u32>,
 }
 
 impl Accumulate {
@@ -59,27 +57,19 @@ impl Accumulate {
         let n = (width * height) as usize;
         let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device);
         Ok(Accumulate {
-            warp_depth_pass: Kernel::new(
+            warp: Kernel::new(
                 ctx,
                 "accumulate_warp",
                 spirv!("accumulate_warp"),
-                &[b, b, b],
+                &[b, b],
                 push,
-                &[(0, 0)],
-            )?,
-            warp_index_pass: Kernel::new(
-                ctx,
-                "accumulate_warp",
-                spirv!("accumulate_warp"),
-                &[b, b, b],
-                push,
-                &[(0, 1)],
+                &[],
             )?,
             merge: Kernel::new(
                 ctx,
                 "accumulate_merge",
                 spirv!("accumulate_merge"),
-                &[b, b, b, b, b, b, b],
+                &[b, b, b, b, b, b],
                 push,
                 &[],
             )?,
@@ -93,7 +83,6 @@ impl Accumulate {
             ],
             current: 0,
             warp_depth: Buffer::new(ctx, "accumulate.warp_depth", n, Memory::Device)?,
-            warp_index: Buffer::new(ctx, "accumulate.warp_index", n, Memory::Device)?,
         })
     }
 
@@ -135,12 +124,13 @@ impl Accumulate {
         let (old, new) = (self.current, 1 - self.current);
         rec.scope("accumulate", |rec| {
             rec.fill(&self.warp_depth, EMPTY);
-            rec.fill(&self.warp_index, EMPTY);
             if t_cm.is_some() {
-                let bind: [&dyn crate::gpu::Bindable; 3] =
-                    [&self.depth[old], &self.warp_depth, &self.warp_index];
-                rec.dispatch(&self.warp_depth_pass, &bind, &push, grid);
-                rec.dispatch(&self.warp_index_pass, &bind, &push, grid);
+                rec.dispatch(
+                    &self.warp,
+                    &[&self.depth[old], &self.warp_depth],
+                    &push,
+                    grid,
+                );
             }
             rec.dispatch(
                 &self.merge,
@@ -148,7 +138,6 @@ impl Accumulate {
                     depth,
                     intensity,
                     &self.warp_depth,
-                    &self.warp_index,
                     &self.intensity[old],
                     &self.depth[new],
                     &self.intensity[new],

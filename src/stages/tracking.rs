@@ -260,6 +260,32 @@ pub fn update_matrix(x: &[f64; 6]) -> DMat4 {
     )
 }
 
+/// The factor by which a motion that took `velocity_dt` seconds is scaled to predict one of
+/// `dt` seconds: 1 when either interval is unknown or not positive, at most 4.
+pub fn motion_scale(dt: f64, velocity_dt: f64) -> f64 {
+    if dt > 0.0 && velocity_dt > 0.0 {
+        (dt / velocity_dt).min(4.0)
+    } else {
+        1.0
+    }
+}
+
+/// The rigid motion `m` scaled by `s`: its rotation angle and its translation times `s` (the
+/// screw motion's first-order power, exact for s = 0 and 1).
+pub fn scale_motion(m: &DMat4, s: f64) -> DMat4 {
+    if s == 1.0 {
+        return *m;
+    }
+    let (axis, angle) = glam::DQuat::from_mat4(m).to_axis_angle();
+    let r = DMat3::from_axis_angle(axis, angle * s);
+    DMat4::from_cols(
+        r.x_axis.extend(0.0),
+        r.y_axis.extend(0.0),
+        r.z_axis.extend(0.0),
+        (m.w_axis.truncate() * s).extend(1.0),
+    )
+}
+
 /// Whether a frame was tracked.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TrackingState {
@@ -322,8 +348,12 @@ pub struct Tracking {
     cfg: TrackingConfig,
     /// Pose of the last frame.
     pose: DMat4,
-    /// Pose of the last frame before it (for constant velocity), when tracked.
+    /// The last tracked motion (previous frame -> last frame), for constant velocity.
     velocity: DMat4,
+    /// The time the last motion took, seconds (0 when unknown).
+    velocity_dt: f64,
+    /// Timestamp of the last frame.
+    last_time: Option<f64>,
     /// Pose of the camera at which the model lives.
     model_pose: DMat4,
     has_model: bool,
@@ -360,6 +390,8 @@ impl Tracking {
             cfg: cfg.clone(),
             pose: DMat4::IDENTITY,
             velocity: DMat4::IDENTITY,
+            velocity_dt: 0.0,
+            last_time: None,
             model_pose: DMat4::IDENTITY,
             has_model: false,
             lost_run: 0,
@@ -419,16 +451,20 @@ impl Tracking {
         self.model_pose
     }
 
-    /// Tracks the frame whose maps are `frame` against `model` (the accumulated map's maps),
-    /// one submit per iteration under the `tracking` scope, and advances the pose state. The
-    /// caller then merges the frame into the model when the result is ok or reinitialised.
+    /// Tracks the frame whose maps are `frame` (taken at `timestamp`, seconds) against `model`
+    /// (the accumulated map's maps), one submit per iteration under the `tracking` scope, and
+    /// advances the pose state. The caller then merges the frame into the model when the
+    /// result is ok or reinitialised.
     pub fn track(
         &mut self,
         profiler: &mut Profiler,
         frame: &MapSet,
         model: &MapSet,
         k: &Intrinsics,
+        timestamp: f64,
     ) -> Result<TrackingResult> {
+        let dt = self.last_time.map_or(0.0, |t| timestamp - t);
+        self.last_time = Some(timestamp);
         if !self.has_model {
             self.has_model = true;
             self.model_pose = self.pose;
@@ -440,8 +476,10 @@ impl Tracking {
                 reinitialised: true,
             });
         }
-        // Constant velocity: the predicted pose repeats the last motion.
-        let predicted = self.pose * self.velocity;
+        // Constant velocity: the predicted pose repeats the last motion, scaled to this frame's
+        // interval (a dropped frame doubles it).
+        let predicted =
+            self.pose * scale_motion(&self.velocity, motion_scale(dt, self.velocity_dt));
         let mut t_mc = self.model_pose.inverse() * predicted;
         let mut last = None;
         let mut iterations = 0;
@@ -498,6 +536,7 @@ impl Tracking {
             && pose.is_finite();
         if ok {
             self.velocity = self.pose.inverse() * pose;
+            self.velocity_dt = dt;
             self.pose = pose;
             self.model_pose = pose;
             self.lost_run = 0;
