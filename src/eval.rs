@@ -2,9 +2,11 @@
 //! trajectory against ground truth, as TUM's `evaluate_ate.py` and `evaluate_rpe.py` define
 //! them, and a PNG plot of both trajectories and of the ATE over time.
 //!
-//! - **Association** ([`associate`]): as TUM's `associate.py` with `max_difference` 0.02 s and
-//!   no offset: every (estimate, ground truth) pair with `|dt| < 20 ms` is a candidate, and the
-//!   candidates are taken greedily by the smallest `|dt|`, each sample at most once.
+//! - **Association** ([`associate`]): as TUM's `associate.py` with `max_difference` 0.02 s:
+//!   every (estimate, ground truth) pair with `|dt| < 20 ms` is a candidate, and the
+//!   candidates are taken greedily by the smallest `|dt|`, each sample at most once. No time
+//!   offset by default; `--offset` adds one to the ground truth's timestamps, as
+//!   `evaluate_ate.py --offset` does (to study a sensor's latency against the motion capture).
 //! - **ATE**: the matched estimated positions are aligned rigidly (rotation and translation, no
 //!   scale: Horn's closed form, [`align`]) onto the ground-truth positions; the statistics are
 //!   those of the remaining position residuals, in metres. DESIGN.md: a tracked run's world is
@@ -106,6 +108,8 @@ pub struct EvalReport {
     pub ate: Stats,
     /// Relative pose error over 1 s.
     pub rpe_1s: Rpe,
+    /// The offset added to the ground truth's timestamps before matching, in seconds.
+    pub offset_s: f64,
 }
 
 /// Matches estimated samples to ground-truth samples by timestamp, as TUM's `associate.py`:
@@ -412,6 +416,7 @@ fn run_evaluation(est: &Trajectory, gt: &Trajectory) -> Result<Evaluation> {
             matched: matches.len(),
             ate,
             rpe_1s: rpe,
+            offset_s: 0.0,
         },
         matches,
         alignment,
@@ -426,15 +431,24 @@ pub fn evaluate(est: &Trajectory, gt: &Trajectory) -> Result<EvalReport> {
     Ok(run_evaluation(est, gt)?.report)
 }
 
-/// Reads both TUM files, evaluates them, and writes the plot to `plot_path` when given.
-/// Errors name the files.
+/// Reads both TUM files, adds `offset_s` seconds to the ground truth's timestamps, evaluates
+/// them, and writes the plot to `plot_path` when given. Errors name the files.
 pub fn evaluate_files(
     est_path: &Path,
     gt_path: &Path,
+    offset_s: f64,
     plot_path: Option<&Path>,
 ) -> Result<EvalReport> {
+    if !offset_s.is_finite() || offset_s.abs() > 1.0 {
+        return Err(Error::input(format!(
+            "--offset {offset_s}: expected a time offset in seconds within [-1, 1]"
+        )));
+    }
     let est = Trajectory::read(est_path)?;
-    let gt = Trajectory::read(gt_path)?;
+    let mut gt = Trajectory::read(gt_path)?;
+    for s in &mut gt.stamps {
+        *s += offset_s;
+    }
     let evaluation = run_evaluation(&est, &gt).map_err(|e| match e {
         Error::Input(msg) => Error::input(format!(
             "{} against {}: {msg}",
@@ -446,7 +460,10 @@ pub fn evaluate_files(
     if let Some(path) = plot_path {
         draw(&est, &gt, &evaluation, path)?;
     }
-    Ok(evaluation.report)
+    Ok(EvalReport {
+        offset_s,
+        ..evaluation.report
+    })
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -84,6 +84,10 @@ enum Command {
         /// Write a plot of both trajectories and of the error over time (PNG).
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Seconds added to the ground truth's timestamps before matching (as TUM's
+        /// evaluate_ate.py --offset)
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        offset: f64,
     },
     /// Record an OpenNI2 sensor or recording into a TUM folder that `--input tum:DIR` replays.
     Record {
@@ -248,14 +252,19 @@ fn run(cli: Cli) -> Result<()> {
             groundtruth,
             json,
             plot,
+            offset,
         } => {
-            let r = arlight::eval::evaluate_files(&trajectory, &groundtruth, plot.as_deref())?;
+            let r =
+                arlight::eval::evaluate_files(&trajectory, &groundtruth, offset, plot.as_deref())?;
             if json {
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&r).map_err(|e| Error::Internal(e.to_string()))?
                 );
             } else {
+                if r.offset_s != 0.0 {
+                    println!("ground truth shifted by {:+.4} s", r.offset_s);
+                }
                 println!("frames {}, matched {}", r.frames, r.matched);
                 println!(
                     "ATE  rmse {:.4} m  mean {:.4} m  median {:.4} m  max {:.4} m",

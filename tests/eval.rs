@@ -304,7 +304,7 @@ fn too_few_matches_is_a_bad_input_error_naming_the_files() {
             w.write(*t, p).unwrap();
         }
     }
-    let msg = eval::evaluate_files(&pe, &pg, None)
+    let msg = eval::evaluate_files(&pe, &pg, 0.0, None)
         .unwrap_err()
         .to_string();
     assert!(
@@ -583,12 +583,45 @@ fn plot_writes_a_png_of_the_stated_size() {
     }
     std::fs::copy(fr1_groundtruth(), &pg).unwrap();
     let plot2 = dir.join("eval2.png");
-    let r2 = eval::evaluate_files(&pe, &pg, Some(&plot2)).unwrap();
+    let r2 = eval::evaluate_files(&pe, &pg, 0.0, Some(&plot2)).unwrap();
     assert_eq!(r2.matched, 100);
     assert!((r2.ate.rmse - report.ate.rmse).abs() < 1e-6);
     assert_eq!(
         image::open(&plot2).unwrap().to_rgb8().dimensions(),
         (1200, 800)
     );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn offset_shifts_the_ground_truth_timestamps() {
+    // The estimate is the ground truth 15 ms late: its pose stamped t is the one at t - 15 ms
+    // (a sensor whose stamps lag the motion capture). `--offset 0.015` matches it exactly.
+    let lag = 0.015;
+    let gt = synthetic(120, 100.0, 0.0);
+    let late = synthetic(120, 100.0, lag);
+    let est = Trajectory {
+        stamps: late.stamps.iter().step_by(3).copied().collect(),
+        poses: late.poses.iter().step_by(3).copied().collect(),
+    };
+    let dir = temp_dir("offset");
+    let (pe, pg) = (dir.join("est.txt"), dir.join("gt.txt"));
+    for (path, traj) in [(&pe, &est), (&pg, &gt)] {
+        let mut w = TrajectoryWriter::create(path).unwrap();
+        for (t, p) in traj.stamps.iter().zip(&traj.poses) {
+            w.write(*t, p).unwrap();
+        }
+    }
+    let shifted = eval::evaluate_files(&pe, &pg, lag, None).unwrap();
+    assert_eq!(shifted.offset_s, lag);
+    assert_eq!(shifted.matched, est.stamps.len());
+    assert!(shifted.ate.max < 1e-6, "{:?}", shifted.ate);
+    let plain = eval::evaluate_files(&pe, &pg, 0.0, None).unwrap();
+    assert!(plain.ate.rmse > 1e-3, "{:?}", plain.ate);
+    for bad in [f64::NAN, 2.0] {
+        let err = eval::evaluate_files(&pe, &pg, bad, None).unwrap_err();
+        assert_eq!(err.exit_code(), 2);
+        assert!(err.to_string().contains("--offset"), "{err}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -700,7 +700,8 @@ fn ate_of_run(input: &str, groundtruth: Option<&std::path::Path>, extra: &[&str]
     let gt = groundtruth
         .map(|p| p.to_path_buf())
         .unwrap_or_else(|| out.join("groundtruth.txt"));
-    let report = arlight::eval::evaluate_files(&out.join("trajectory.txt"), &gt, None).unwrap();
+    let report =
+        arlight::eval::evaluate_files(&out.join("trajectory.txt"), &gt, 0.0, None).unwrap();
     let frames = std::fs::read_to_string(out.join("frames.csv")).unwrap();
     let lost = frames.lines().filter(|l| l.contains(",lost,")).count();
     let json: serde_json::Value = common::read_json(&out.join("report.json"));
