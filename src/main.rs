@@ -318,6 +318,10 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
                 println!("  {:<12} median {:8.3} ms", "frame", report.frame_median_ms);
+                println!(
+                    "  tracking: {:.1} Gauss-Newton iterations per frame, {:.1} at full size",
+                    report.tracking_iterations_mean, report.tracking_full_iterations_mean
+                );
             }
             Ok(())
         }

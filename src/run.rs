@@ -465,6 +465,10 @@ pub struct BenchReport {
     pub warmup: usize,
     pub stages: BTreeMap<&'static str, StageStats>,
     pub frame_median_ms: f64,
+    /// Mean Gauss-Newton iterations per tracked frame, over all levels and at full size (each
+    /// is one associate + reduce; the early stop makes them vary).
+    pub tracking_iterations_mean: f64,
+    pub tracking_full_iterations_mean: f64,
 }
 
 /// Runs the engine over `frames` frames without writing outputs, and returns the median GPU
@@ -476,6 +480,7 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     let mut engine = Engine::new(&ctx, &options.config, width, height)?;
     let mut per_stage: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let mut frame_ms = Vec::new();
+    let mut iterations = (0u64, 0u64, 0u64);
     let mut objects = options.config.objects.clone();
     let mut processed = 0;
     while processed < options.frames {
@@ -493,6 +498,11 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
         if processed >= options.warmup {
             let stages = output.timings.per_stage();
             frame_ms.push(stages.iter().map(|(_, ms)| ms).sum());
+            if let Some(h) = output.tracking.health {
+                iterations.0 += 1;
+                iterations.1 += u64::from(h.iterations);
+                iterations.2 += u64::from(h.full_iterations);
+            }
             for (name, ms) in stages {
                 per_stage.entry(name).or_default().push(ms);
             }
@@ -520,5 +530,7 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
         warmup: options.warmup,
         stages: per_stage.iter().map(|(k, v)| (*k, stats(v))).collect(),
         frame_median_ms: percentile(&frame_ms, 0.5),
+        tracking_iterations_mean: iterations.1 as f64 / iterations.0.max(1) as f64,
+        tracking_full_iterations_mean: iterations.2 as f64 / iterations.0.max(1) as f64,
     })
 }

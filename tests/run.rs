@@ -127,3 +127,36 @@ fn print_config_round_trips() {
     expected.bilateral.sigma_space = 4.0;
     assert_eq!(parsed, expected);
 }
+
+#[test]
+fn bench_json_reports_every_stage_and_the_iterations() {
+    // Structure, not speed: `arlight bench --json` on 8 TUM frames (5 warm-up) under the
+    // validation layer.
+    let seq = common::data_dir().join("tum_fr1_xyz_37");
+    let input = format!("tum:{}", seq.display());
+    let (code, stdout, stderr) =
+        common::arlight(&["bench", "--json", "--input", &input, "--frames", "8"]);
+    assert_eq!(code, 0, "{stderr}");
+    let r: serde_json::Value = serde_json::from_str(&stdout).expect("bench --json prints JSON");
+    assert_eq!(r["frames"], 8);
+    assert_eq!(r["warmup"], 5);
+    for stage in ["source", "bilateral", "maps", "tracking", "accumulate"] {
+        let s = &r["stages"][stage];
+        assert_eq!(s["samples"], 3, "{stage}: {s}");
+        let (p10, median, p90) = (
+            s["p10_ms"].as_f64().unwrap(),
+            s["median_ms"].as_f64().unwrap(),
+            s["p90_ms"].as_f64().unwrap(),
+        );
+        assert!(0.0 < p10 && p10 <= median && median <= p90, "{stage}: {s}");
+    }
+    // At most the configured 10 + 5 + 4 iterations, at least one per level.
+    let (all, full) = (
+        r["tracking_iterations_mean"].as_f64().unwrap(),
+        r["tracking_full_iterations_mean"].as_f64().unwrap(),
+    );
+    assert!(
+        (3.0..=19.0).contains(&all) && (1.0..=10.0).contains(&full) && full < all,
+        "{r}"
+    );
+}

@@ -98,6 +98,10 @@ def table(outdir, method, seqs):
                          f"{count(stages.get('tracking'), 'samples')}/{count(o3, 'pairs')}"))
             if have:
                 seq_sum["maps_tracking_median_ms"] = a_ms
+                if "tracking_iterations_mean" in ar:
+                    notes.append(f"{seq}: arlight ran {ar['tracking_iterations_mean']:.1f} "
+                                 f"Gauss-Newton iterations per frame, "
+                                 f"{ar['tracking_full_iterations_mean']:.1f} at full size")
         elif ar:
             notes.append(f"{seq}: tracking is not built yet (arlight bench has no "
                          f"{' and '.join(repr(s) for s in ODOMETRY_STAGES)} stages): "

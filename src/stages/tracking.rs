@@ -335,6 +335,8 @@ pub struct TrackingHealth {
     pub rejected_invalid: u64,
     /// Gauss-Newton iterations run, over all levels.
     pub iterations: u32,
+    /// Of those, the iterations at full resolution (level 0).
+    pub full_iterations: u32,
 }
 
 /// The tracking stage: kernels, the reduction buffers, and the pose state between frames.
@@ -483,6 +485,7 @@ impl Tracking {
         let mut t_mc = self.model_pose.inverse() * predicted;
         let mut last = None;
         let mut iterations = 0;
+        let mut full_iterations = 0;
         let levels = frame
             .levels
             .len()
@@ -505,6 +508,7 @@ impl Tracking {
                     Ok(())
                 })?;
                 iterations += 1;
+                full_iterations += u32::from(level == 0);
                 let s = self.read_system()?;
                 last = Some(s);
                 let condition = s.condition();
@@ -529,6 +533,7 @@ impl Tracking {
             rejected_angle: s.rejected_angle as u64,
             rejected_invalid: s.rejected_invalid as u64,
             iterations,
+            full_iterations,
         };
         let pose = self.model_pose * t_mc;
         let ok = health.inlier_share >= self.cfg.min_inlier_share
