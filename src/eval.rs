@@ -108,8 +108,14 @@ pub struct EvalReport {
     pub ate: Stats,
     /// Relative pose error over 1 s.
     pub rpe_1s: Rpe,
-    /// The offset added to the ground truth's timestamps before matching, in seconds.
+    /// The offset added to the ground truth's timestamps before matching, in seconds (in the
+    /// JSON only when not 0, so that the default report keeps DESIGN.md's keys).
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub offset_s: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Matches estimated samples to ground-truth samples by timestamp, as TUM's `associate.py`:

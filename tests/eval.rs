@@ -614,6 +614,8 @@ fn offset_shifts_the_ground_truth_timestamps() {
     }
     let shifted = eval::evaluate_files(&pe, &pg, lag, None).unwrap();
     assert_eq!(shifted.offset_s, lag);
+    let json = serde_json::to_value(shifted).unwrap();
+    assert_eq!(json["offset_s"], lag);
     assert_eq!(shifted.matched, est.stamps.len());
     assert!(shifted.ate.max < 1e-6, "{:?}", shifted.ate);
     let plain = eval::evaluate_files(&pe, &pg, 0.0, None).unwrap();
