@@ -3,9 +3,10 @@
 // (the accumulated depth and intensity, at the model camera) and the terms of one Gauss-Newton
 // step, summed per workgroup.
 //
-// Each current pixel with depth in range is moved by t_mc into the model camera and projected
-// (nearest pixel). The pair is rejected as invalid (no normal here, outside the model image,
-// no model vertex or normal, model depth out of range), by distance (> dist_max) or by normal
+// Each current pixel with depth in range is back-projected, moved by t_mc into the model camera
+// and projected (nearest pixel). The pair is rejected as invalid (no normal here, outside the
+// model image, no model depth or normal, model depth out of range), by distance (> dist_max)
+// or by normal
 // angle (> acos(cos_angle)). An inlier adds
 // - the point-to-plane residual r = n_m . (p - q) (Chen & Medioni 1991; KinectFusion), with a
 //   Huber weight, and J = [p x n_m, n_m] for the left update p <- p + w x p + t;
@@ -22,17 +23,19 @@
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #include "tracking.glsl"
+#include "packing.glsl"
 
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
 
-layout(std430, set = 0, binding = 0) readonly buffer FrameVertex { vec4 frame_vertex[]; };
-layout(std430, set = 0, binding = 1) readonly buffer FrameNormal { vec4 frame_normal[]; };
+// Every map is one 32-bit word per pixel (packing.glsl): 13 words read per pixel.
+layout(std430, set = 0, binding = 0) readonly buffer FrameDepth { float frame_depth[]; };
+layout(std430, set = 0, binding = 1) readonly buffer FrameNormal { uint frame_normal[]; };
 layout(std430, set = 0, binding = 2) readonly buffer FrameIntensity { float frame_intensity[]; };
-layout(std430, set = 0, binding = 3) readonly buffer ModelVertex { vec4 model_vertex[]; };
-layout(std430, set = 0, binding = 4) readonly buffer ModelNormal { vec4 model_normal[]; };
+layout(std430, set = 0, binding = 3) readonly buffer ModelDepth { float model_depth[]; };
+layout(std430, set = 0, binding = 4) readonly buffer ModelNormal { uint model_normal[]; };
 layout(std430, set = 0, binding = 5) readonly buffer ModelIntensity { float model_intensity[]; };
-layout(std430, set = 0, binding = 6) readonly buffer ModelGradient { vec2 model_gradient[]; };
+layout(std430, set = 0, binding = 6) readonly buffer ModelGradient { uint model_gradient[]; };
 layout(std430, set = 0, binding = 7) writeonly buffer Partials { float partials[]; };
 
 shared float sub_sums[64 * TERMS];
@@ -65,50 +68,59 @@ float huber(float r, float k) {
     return a <= k ? 1.0 : k / a;
 }
 
+vec3 back_project(vec2 xy, float z) {
+    vec4 k = pc.intrinsics;
+    return vec3((xy - k.zw) / k.xy * z, z);
+}
+
 void pixel(uint i) {
-    vec4 vc = frame_vertex[i];
-    if (vc.w == 0.0 || vc.z < pc.depth_min || vc.z > pc.depth_max) {
+    float zc = frame_depth[i];
+    if (zc <= 0.0 || zc < pc.depth_min || zc > pc.depth_max) {
         return;
     }
     source += 1.0;
-    vec4 nc = frame_normal[i];
-    vec3 p = (pc.t_mc * vec4(vc.xyz, 1.0)).xyz;
-    if (nc.w == 0.0 || p.z <= 0.0) {
+    uint nc_bits = frame_normal[i];
+    int w = int(pc.width);
+    int h = int(pc.height);
+    // Row and column without an integer division: (i + 0.5) / w is at least 0.5 / w from an
+    // integer, far more than its rounding error for any image that fits in memory.
+    float row = floor((float(i) + 0.5) / float(w));
+    vec3 p = (pc.t_mc * vec4(back_project(vec2(float(i) - row * float(w), row), zc), 1.0)).xyz;
+    if (nc_bits == 0u || p.z <= 0.0) {
         rej_invalid += 1.0;
         return;
     }
     vec4 k = pc.intrinsics;
     vec2 uv = vec2(k.x * p.x / p.z + k.z, k.y * p.y / p.z + k.w);
-    int w = int(pc.width);
-    int h = int(pc.height);
     ivec2 q = ivec2(floor(uv + 0.5));
     if (q.x < 0 || q.y < 0 || q.x >= w || q.y >= h) {
         rej_invalid += 1.0;
         return;
     }
     uint j = uint(q.y * w + q.x);
-    vec4 vm = model_vertex[j];
-    vec4 nm = model_normal[j];
-    if (vm.w == 0.0 || nm.w == 0.0 || vm.z < pc.depth_min || vm.z > pc.depth_max) {
+    float zm = model_depth[j];
+    uint nm_bits = model_normal[j];
+    if (zm <= 0.0 || nm_bits == 0u || zm < pc.depth_min || zm > pc.depth_max) {
         rej_invalid += 1.0;
         return;
     }
-    vec3 d = p - vm.xyz;
+    vec3 d = p - back_project(vec2(q), zm);
     if (dot(d, d) > pc.dist_max * pc.dist_max) {
         rej_dist += 1.0;
         return;
     }
-    vec3 n = mat3(pc.t_mc) * nc.xyz;
-    if (dot(n, nm.xyz) < pc.cos_angle) {
+    vec3 nm = unpack_normal(nm_bits);
+    vec3 n = mat3(pc.t_mc) * unpack_normal(nc_bits);
+    if (dot(n, nm) < pc.cos_angle) {
         rej_angle += 1.0;
         return;
     }
     inliers += 1.0;
     depth_sum += p.z;
-    float r = dot(nm.xyz, d);
+    float r = dot(nm, d);
     float wd = huber(r, pc.huber_k);
-    vec3 pn = cross(p, nm.xyz);
-    add_row(pn, nm.xyz, r, wd);
+    vec3 pn = cross(p, nm);
+    add_row(pn, nm, r, wd);
     res_depth += wd * r * r;
     if (pc.photo_weight > 0.0 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= float(w - 1) && uv.y <= float(h - 1)) {
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
@@ -116,8 +128,8 @@ void pixel(uint i) {
         uint j00 = uint(a.y * w + a.x);
         float i0 = mix(model_intensity[j00], model_intensity[j00 + 1u], f.x);
         float i1 = mix(model_intensity[j00 + uint(w)], model_intensity[j00 + uint(w) + 1u], f.x);
-        vec2 g0 = mix(model_gradient[j00], model_gradient[j00 + 1u], f.x);
-        vec2 g1 = mix(model_gradient[j00 + uint(w)], model_gradient[j00 + uint(w) + 1u], f.x);
+        vec2 g0 = mix(unpack_gradient(model_gradient[j00]), unpack_gradient(model_gradient[j00 + 1u]), f.x);
+        vec2 g1 = mix(unpack_gradient(model_gradient[j00 + uint(w)]), unpack_gradient(model_gradient[j00 + uint(w) + 1u]), f.x);
         float im = mix(i0, i1, f.y);
         vec2 gi = mix(g0, g1, f.y);
         float rp = im - frame_intensity[i];

@@ -232,7 +232,7 @@ impl VirtualObject {
     }
 }
 
-/// Stage 3, `maps`: vertex, normal and intensity maps and their pyramid.
+/// Stage 3, `maps`: depth, normal and intensity maps and their pyramid.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct MapsConfig {

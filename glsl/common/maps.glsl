@@ -1,4 +1,4 @@
-// Push constants of maps_intensity.comp, maps_pyramid.comp and maps_vertex.comp; twin of
+// Push constants of maps_intensity.comp, maps_pyramid.comp and maps_normal.comp; twin of
 // `stages::maps::MapsPush` in Rust.
 layout(push_constant, std430) uniform MapsPush {
     vec4 intrinsics;    // fx, fy, cx, cy of the level written, in its pixels
@@ -7,5 +7,5 @@ layout(push_constant, std430) uniform MapsPush {
     uint src_width;     // pixels of the level read (maps_pyramid: the finer level)
     uint src_height;    // pixels of the level read
     float range_cutoff; // 3 sigma_range, m: maps_pyramid averages depths this close to the top-left one
-    int normal_step;    // pixels: maps_vertex's central differences span +-normal_step
+    int normal_step;    // pixels: maps_normal's central differences span +-normal_step
 } pc;

@@ -1,5 +1,7 @@
 //! References of `glsl/maps_intensity.comp`, `glsl/maps_pyramid.comp` and
-//! `glsl/maps_vertex.comp`, in f32.
+//! `glsl/maps_normal.comp`, in f32, and the twins of `glsl/common/packing.glsl`.
+
+use glam::Vec3;
 
 use crate::io::Intrinsics;
 
@@ -46,44 +48,35 @@ pub fn pyramid_down(
     (d, c, w, h)
 }
 
-/// Vertex, normal and gradient maps of one level.
-pub type VertexNormalGradient = (Vec<[f32; 4]>, Vec<[f32; 4]>, Vec<[f32; 2]>);
+/// The camera-frame point of pixel (`x`, `y`) at depth `z` (metres) with intrinsics `k`.
+pub fn back_project(k: &Intrinsics, x: f32, y: f32, z: f32) -> Vec3 {
+    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+    Vec3::new((x - cx) / fx * z, (y - cy) / fy * z, z)
+}
 
-/// Vertex, normal and gradient maps of one level (see `glsl/maps_vertex.comp`): vertices and
-/// normals as `[x, y, z, valid]` (central differences over +-`step` pixels), gradients as
-/// `[d/dx, d/dy]`.
-pub fn vertex_normal_gradient(
+/// Normal and gradient maps of one level (see `glsl/maps_normal.comp`), packed as
+/// [`pack_normal`] (0 = no normal: central differences over +-`step` pixels need all 5
+/// depths) and [`pack_gradient`] (0 on the border).
+pub fn normal_gradient(
     depth: &[f32],
     intensity: &[f32],
     width: usize,
     height: usize,
     k: &Intrinsics,
     step: usize,
-) -> VertexNormalGradient {
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-    let bp = |x: usize, y: usize, z: f32| {
-        glam::Vec3::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z)
-    };
+) -> (Vec<u32>, Vec<u32>) {
+    let bp = |x: usize, y: usize, z: f32| back_project(k, x as f32, y as f32, z);
     let n = width * height;
-    let mut vertex = vec![[0.0f32; 4]; n];
-    let mut normal = vec![[0.0f32; 4]; n];
-    let mut gradient = vec![[0.0f32; 2]; n];
-    for y in 0..height {
-        for x in 0..width {
+    let mut normal = vec![0u32; n];
+    let mut gradient = vec![0u32; n];
+    for y in 1..height.saturating_sub(1) {
+        for x in 1..width.saturating_sub(1) {
             let i = y * width + x;
-            let z = depth[i];
-            if z > 0.0 {
-                let v = bp(x, y, z);
-                vertex[i] = [v.x, v.y, v.z, 1.0];
-            }
-            if x == 0 || y == 0 || x + 1 >= width || y + 1 >= height {
-                continue;
-            }
-            gradient[i] = [
+            gradient[i] = pack_gradient([
                 0.5 * (intensity[i + 1] - intensity[i - 1]),
                 0.5 * (intensity[i + width] - intensity[i - width]),
-            ];
-            let s = step;
+            ]);
+            let (s, z) = (step, depth[i]);
             if x < s || y < s || x + s >= width || y + s >= height {
                 continue;
             }
@@ -103,10 +96,69 @@ pub fn vertex_normal_gradient(
                     if c.dot(bp(x, y, z)) > 0.0 {
                         c = -c;
                     }
-                    normal[i] = [c.x, c.y, c.z, 1.0];
+                    normal[i] = pack_normal(c);
                 }
             }
         }
     }
-    (vertex, normal, gradient)
+    (normal, gradient)
+}
+
+/// GLSL's `packSnorm2x16`: each of `v` clamped to [-1, 1], times 32767, rounded; x in the low
+/// half.
+pub fn pack_snorm2x16(v: [f32; 2]) -> u32 {
+    let q = |c: f32| ((c.clamp(-1.0, 1.0) * 32767.0).round() as i16) as u16 as u32;
+    q(v[0]) | q(v[1]) << 16
+}
+
+/// GLSL's `unpackSnorm2x16`.
+pub fn unpack_snorm2x16(bits: u32) -> [f32; 2] {
+    let u = |h: u32| ((h as u16 as i16) as f32 / 32767.0).clamp(-1.0, 1.0);
+    [u(bits & 0xffff), u(bits >> 16)]
+}
+
+fn sign_not_zero(v: f32) -> f32 {
+    if v >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+/// Twin of `pack_normal` in `glsl/common/packing.glsl`: a unit normal, octahedral, in two
+/// snorm16; 0 = no normal.
+pub fn pack_normal(n: Vec3) -> u32 {
+    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+    let (mut px, mut py) = (n.x / l1, n.y / l1);
+    if n.z < 0.0 {
+        (px, py) = (
+            (1.0 - py.abs()) * sign_not_zero(px),
+            (1.0 - px.abs()) * sign_not_zero(py),
+        );
+    }
+    pack_snorm2x16([px, py])
+}
+
+/// Twin of `unpack_normal` in `glsl/common/packing.glsl`.
+pub fn unpack_normal(bits: u32) -> Vec3 {
+    let [px, py] = unpack_snorm2x16(bits);
+    let mut n = Vec3::new(px, py, 1.0 - px.abs() - py.abs());
+    if n.z < 0.0 {
+        (n.x, n.y) = (
+            (1.0 - py.abs()) * sign_not_zero(px),
+            (1.0 - px.abs()) * sign_not_zero(py),
+        );
+    }
+    n.normalize()
+}
+
+/// Twin of `pack_gradient` in `glsl/common/packing.glsl` (each component within +-0.5).
+pub fn pack_gradient(g: [f32; 2]) -> u32 {
+    pack_snorm2x16([2.0 * g[0], 2.0 * g[1]])
+}
+
+/// Twin of `unpack_gradient` in `glsl/common/packing.glsl`.
+pub fn unpack_gradient(bits: u32) -> [f32; 2] {
+    let [x, y] = unpack_snorm2x16(bits);
+    [0.5 * x, 0.5 * y]
 }

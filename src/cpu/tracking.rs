@@ -5,17 +5,18 @@
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4Swizzles};
 
 use crate::config::TrackingConfig;
+use crate::cpu::maps::{back_project, unpack_gradient, unpack_normal};
 use crate::io::Intrinsics;
 use crate::stages::tracking::TERMS;
 
-/// One level's maps as `cpu::maps` makes them.
+/// One level's maps as `cpu::maps` makes them (normals and gradients packed).
 pub struct LevelMaps<'a> {
     pub width: usize,
     pub height: usize,
-    pub vertex: &'a [[f32; 4]],
-    pub normal: &'a [[f32; 4]],
+    pub depth: &'a [f32],
+    pub normal: &'a [u32],
     pub intensity: &'a [f32],
-    pub gradient: &'a [[f32; 2]],
+    pub gradient: &'a [u32],
 }
 
 fn huber(r: f32, k: f32) -> f32 {
@@ -54,14 +55,15 @@ pub fn system(
     let cos_angle = cfg.max_angle_deg.to_radians().cos();
     let rot = Mat3::from_mat4(*t_mc);
     for i in 0..frame.width * frame.height {
-        let vc = frame.vertex[i];
-        if vc[3] == 0.0 || vc[2] < cfg.depth_min || vc[2] > cfg.depth_max {
+        let zc = frame.depth[i];
+        if zc <= 0.0 || zc < cfg.depth_min || zc > cfg.depth_max {
             continue;
         }
         acc[33] += 1.0;
         let nc = frame.normal[i];
-        let p = (*t_mc * Vec3::new(vc[0], vc[1], vc[2]).extend(1.0)).xyz();
-        if nc[3] == 0.0 || p.z <= 0.0 {
+        let (x, y) = ((i % frame.width) as f32, (i / frame.width) as f32);
+        let p = (*t_mc * back_project(k, x, y, zc).extend(1.0)).xyz();
+        if nc == 0 || p.z <= 0.0 {
             acc[32] += 1.0;
             continue;
         }
@@ -72,19 +74,18 @@ pub fn system(
             continue;
         }
         let j = (qy * w + qx) as usize;
-        let (vm, nm) = (model.vertex[j], model.normal[j]);
-        if vm[3] == 0.0 || nm[3] == 0.0 || vm[2] < cfg.depth_min || vm[2] > cfg.depth_max {
+        let (zm, nm) = (model.depth[j], model.normal[j]);
+        if zm <= 0.0 || nm == 0 || zm < cfg.depth_min || zm > cfg.depth_max {
             acc[32] += 1.0;
             continue;
         }
-        let q = Vec3::new(vm[0], vm[1], vm[2]);
-        let nmv = Vec3::new(nm[0], nm[1], nm[2]);
-        let d = p - q;
+        let d = p - back_project(k, qx as f32, qy as f32, zm);
         if d.dot(d) > cfg.max_distance * cfg.max_distance {
             acc[30] += 1.0;
             continue;
         }
-        let n = rot * Vec3::new(nc[0], nc[1], nc[2]);
+        let nmv = unpack_normal(nm);
+        let n = rot * unpack_normal(nc);
         if n.dot(nmv) < cos_angle {
             acc[31] += 1.0;
             continue;
@@ -118,13 +119,10 @@ pub fn system(
                 f.y,
             );
             let g = |c: usize| {
+                let at = |j: usize| unpack_gradient(model.gradient[j])[c];
                 lerp(
-                    lerp(model.gradient[j00][c], model.gradient[j00 + 1][c], f.x),
-                    lerp(
-                        model.gradient[j00 + wu][c],
-                        model.gradient[j00 + wu + 1][c],
-                        f.x,
-                    ),
+                    lerp(at(j00), at(j00 + 1), f.x),
+                    lerp(at(j00 + wu), at(j00 + wu + 1), f.x),
                     f.y,
                 )
             };

@@ -1,7 +1,8 @@
 //! Stage 3, `maps`: the intensity of the registered colour, a pyramid of depth and intensity
-//! (2x2 blocks), and per level the vertex and normal maps (camera frame, metres) and the
-//! intensity's gradient (`glsl/maps_*.comp`). Tracking uses two sets: the current frame's and
-//! the model's.
+//! (2x2 blocks), and per level the normal map (camera frame) and the intensity's gradient,
+//! each packed in one word per pixel (`glsl/maps_*.comp`, `glsl/common/packing.glsl`).
+//! Tracking uses two sets: the current frame's and the model's; it back-projects the depth
+//! itself, so there is no vertex map.
 
 use std::sync::Arc;
 
@@ -51,12 +52,12 @@ pub struct MapLevel {
     pub depth: Buffer<f32>,
     /// Intensity 0..1 (never missing).
     pub intensity: Buffer<f32>,
-    /// Camera-frame points in metres; w = 1 where valid, all 0 where the depth is missing.
-    pub vertex: Buffer<[f32; 4]>,
-    /// Unit normals towards the camera; w = 1 where valid, all 0 where invalid.
-    pub normal: Buffer<[f32; 4]>,
-    /// Intensity gradient (d/dx, d/dy) per pixel of the level; 0 on the border.
-    pub gradient: Buffer<[f32; 2]>,
+    /// Unit normals towards the camera, camera frame, as `cpu::maps::pack_normal`; 0 where
+    /// there is none.
+    pub normal: Buffer<u32>,
+    /// Intensity gradient (d/dx, d/dy) per pixel of the level, as `cpu::maps::pack_gradient`;
+    /// 0 on the border.
+    pub gradient: Buffer<u32>,
 }
 
 /// The maps of one depth + intensity image at every pyramid level (level 0 = full size).
@@ -88,7 +89,6 @@ impl MapSet {
                         n,
                         Memory::Device,
                     )?,
-                    vertex: Buffer::new(ctx, &format!("{name}.{l}.vertex"), n, Memory::Device)?,
                     normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?,
                     gradient: Buffer::new(ctx, &format!("{name}.{l}.gradient"), n, Memory::Device)?,
                 })
@@ -102,7 +102,7 @@ impl MapSet {
 pub struct Maps {
     intensity: Kernel,
     pyramid: Kernel,
-    vertex: Kernel,
+    normal: Kernel,
     cfg: MapsConfig,
 }
 
@@ -128,11 +128,11 @@ impl Maps {
                 push,
                 &[],
             )?,
-            vertex: Kernel::new(
+            normal: Kernel::new(
                 ctx,
-                "maps_vertex",
-                spirv!("maps_vertex"),
-                &[b, b, b, b, b],
+                "maps_normal",
+                spirv!("maps_normal"),
+                &[b, b, b, b],
                 push,
                 &[],
             )?,
@@ -163,7 +163,7 @@ impl Maps {
         );
     }
 
-    /// Records the pyramid and every level's vertex, normal and gradient maps of `set`, whose
+    /// Records the pyramid and every level's normal and gradient maps of `set`, whose
     /// level 0 depth and intensity are filled. `k` is the camera's full-size intrinsics.
     pub fn record(&self, rec: &mut Recorder, set: &MapSet, k: &Intrinsics) {
         for l in 1..set.levels.len() {
@@ -191,14 +191,8 @@ impl Maps {
                 lv.height,
             );
             rec.dispatch(
-                &self.vertex,
-                &[
-                    &lv.depth,
-                    &lv.intensity,
-                    &lv.vertex,
-                    &lv.normal,
-                    &lv.gradient,
-                ],
+                &self.normal,
+                &[&lv.depth, &lv.intensity, &lv.normal, &lv.gradient],
                 &push,
                 [groups(lv.width, 8), groups(lv.height, 8), 1],
             );

@@ -416,10 +416,10 @@ impl Tracking {
         rec.dispatch(
             &self.associate,
             &[
-                &frame.vertex,
+                &frame.depth,
                 &frame.normal,
                 &frame.intensity,
-                &model.vertex,
+                &model.depth,
                 &model.normal,
                 &model.intensity,
                 &model.gradient,
