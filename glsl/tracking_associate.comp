@@ -11,8 +11,10 @@
 // - the point-to-plane residual r = n_m . (p - q) (Chen & Medioni 1991; KinectFusion), with a
 //   Huber weight, and J = [p x n_m, n_m] for the left update p <- p + w x p + t;
 // - with photo_weight > 0, the photometric residual r = I_m(pi(p)) - I_c (Steinbruecker et
-//   al. 2011; Kerl et al. 2013), bilinear in the model intensity and its gradient, with
-//   J = [p x g, g], g = d pi/dp^T grad I_m, and a Huber weight times photo_weight.
+//   al. 2011; Kerl et al. 2013), bilinear in the model intensity, with J = [p x g, g],
+//   g = d pi/dp^T grad I_m where grad I_m is the bilinear patch's own gradient (the exact
+//   derivative of the sampled residual, from the same 4 loads), and a Huber weight times
+//   photo_weight.
 //
 // Reduction (deterministic): each invocation sums PIXELS_PER_THREAD pixels in order, then
 // subgroupAdd per subgroup (a fixed order for a fixed subgroup size), one barrier, and TERMS
@@ -28,15 +30,14 @@
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
 
-// Every map is one 32-bit word per pixel (packing.glsl): 13 words read per pixel.
+// Every map is one 32-bit word per pixel (packing.glsl): at most 9 words read per pixel.
 layout(std430, set = 0, binding = 0) readonly buffer FrameDepth { float frame_depth[]; };
 layout(std430, set = 0, binding = 1) readonly buffer FrameNormal { uint frame_normal[]; };
 layout(std430, set = 0, binding = 2) readonly buffer FrameIntensity { float frame_intensity[]; };
 layout(std430, set = 0, binding = 3) readonly buffer ModelDepth { float model_depth[]; };
 layout(std430, set = 0, binding = 4) readonly buffer ModelNormal { uint model_normal[]; };
 layout(std430, set = 0, binding = 5) readonly buffer ModelIntensity { float model_intensity[]; };
-layout(std430, set = 0, binding = 6) readonly buffer ModelGradient { uint model_gradient[]; };
-layout(std430, set = 0, binding = 7) writeonly buffer Partials { float partials[]; };
+layout(std430, set = 0, binding = 6) writeonly buffer Partials { float partials[]; };
 
 shared float sub_sums[64 * TERMS];
 
@@ -126,12 +127,13 @@ void pixel(uint i) {
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
         uint j00 = uint(a.y * w + a.x);
-        float i0 = mix(model_intensity[j00], model_intensity[j00 + 1u], f.x);
-        float i1 = mix(model_intensity[j00 + uint(w)], model_intensity[j00 + uint(w) + 1u], f.x);
-        vec2 g0 = mix(unpack_gradient(model_gradient[j00]), unpack_gradient(model_gradient[j00 + 1u]), f.x);
-        vec2 g1 = mix(unpack_gradient(model_gradient[j00 + uint(w)]), unpack_gradient(model_gradient[j00 + uint(w) + 1u]), f.x);
-        float im = mix(i0, i1, f.y);
-        vec2 gi = mix(g0, g1, f.y);
+        float a00 = model_intensity[j00];
+        float a01 = model_intensity[j00 + 1u];
+        float a10 = model_intensity[j00 + uint(w)];
+        float a11 = model_intensity[j00 + uint(w) + 1u];
+        float im = mix(mix(a00, a01, f.x), mix(a10, a11, f.x), f.y);
+        // The gradient of that bilinear patch: the exact derivative of the residual as sampled.
+        vec2 gi = vec2(mix(a01 - a00, a11 - a10, f.y), mix(a10 - a00, a11 - a01, f.x));
         float rp = im - frame_intensity[i];
         float iz = 1.0 / p.z;
         vec3 g = vec3(gi.x * k.x * iz, gi.y * k.y * iz, -(gi.x * k.x * p.x + gi.y * k.y * p.y) * iz * iz);

@@ -154,9 +154,8 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 // ---------------------------------------------------------------------------------------------
 // Kernels against their CPU references.
 
-/// CPU maps of every level: (depth, intensity, vertex, normal, gradient, width, height).
-/// One level of CPU maps: depth, intensity, packed normals, packed gradients, width, height.
-type CpuLevel = (Vec<f32>, Vec<f32>, Vec<u32>, Vec<u32>, usize, usize);
+/// One level of CPU maps: depth, intensity, packed normals, width, height.
+type CpuLevel = (Vec<f32>, Vec<f32>, Vec<u32>, usize, usize);
 
 fn cpu_maps(
     depth: &[f32],
@@ -172,15 +171,14 @@ fn cpu_maps(
         if l > 0 {
             (d, c, lw, lh) = cpu::maps::pyramid_down(&d, &c, lw, lh, 3.0 * cfg.sigma_range);
         }
-        let (n, g) = cpu::maps::normal_gradient(
+        let n = cpu::maps::normals(
             &d,
-            &c,
             lw,
             lh,
             &level_intrinsics(k, l),
             cfg.normal_step as usize,
         );
-        out.push((d.clone(), c.clone(), n, g, lw, lh));
+        out.push((d.clone(), c.clone(), n, lw, lh));
     }
     out
 }
@@ -232,42 +230,32 @@ fn maps_match_cpu_reference() {
     for (l, (lv, c)) in set.levels.iter().zip(&cpu).enumerate() {
         assert_eq!(
             (lv.width as usize, lv.height as usize),
-            (c.4, c.5),
+            (c.3, c.4),
             "level {l} size"
         );
         let d = read_back(&ctx, &lv.depth);
         let i = read_back(&ctx, &lv.intensity);
-        let (n, g) = (read_back(&ctx, &lv.normal), read_back(&ctx, &lv.gradient));
+        let n = read_back(&ctx, &lv.normal);
         let (ed, ei) = (max_abs_diff(&d, &c.0), max_abs_diff(&i, &c.1));
         // Validity is a yes/no decision on the same depths: it must agree exactly.
         assert!(
             n.iter().zip(&c.2).all(|(a, b)| (*a == 0) == (*b == 0)),
             "level {l}: valid normals differ"
         );
-        let (mut en, mut eg) = (0.0f32, 0.0f32);
+        let mut en = 0.0f32;
         for (a, b) in n.iter().zip(&c.2).filter(|(a, _)| **a != 0) {
             let (na, nb) = (cpu::maps::unpack_normal(*a), cpu::maps::unpack_normal(*b));
             en = en.max((na - nb).abs().max_element());
         }
-        for (a, b) in g.iter().zip(&c.3) {
-            let (ga, gb) = (
-                cpu::maps::unpack_gradient(*a),
-                cpu::maps::unpack_gradient(*b),
-            );
-            eg = eg.max((ga[0] - gb[0]).abs().max((ga[1] - gb[1]).abs()));
-        }
-        println!("level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, normal {en:e}, gradient {eg:e}");
+        println!("level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, normal {en:e}");
         // Float rounding only (fused multiply-adds, division order): 2 um for depth, 1e-5 for
         // intensity, 1e-3 for unit normals (a cross product of differences of nearby points
-        // amplifies the rounding); the packed gradient is within a step (1.5e-5) of the other.
+        // amplifies the rounding).
         assert!(ed < 2e-6, "level {l}: depth {ed}");
-        assert!(
-            ei < 1e-5 && eg < 2e-5,
-            "level {l}: intensity {ei}, gradient {eg}"
-        );
+        assert!(ei < 1e-5, "level {l}: intensity {ei}");
         assert!(en < 1e-3, "level {l}: normal {en}");
         assert!(
-            c.2.iter().filter(|&&b| b != 0).count() > c.4 * c.5 / 4,
+            c.2.iter().filter(|&&b| b != 0).count() > c.3 * c.4 / 4,
             "level {l}: the test should have valid normals"
         );
     }
@@ -276,19 +264,17 @@ fn maps_match_cpu_reference() {
 
 /// Uploads CPU maps of one level into a one-level GPU set.
 fn upload_level(ctx: &Arc<Context>, c: &CpuLevel) -> MapSet {
-    let set = MapSet::new(ctx, "test", c.4 as u32, c.5 as u32, 1).unwrap();
+    let set = MapSet::new(ctx, "test", c.3 as u32, c.4 as u32, 1).unwrap();
     let l = &set.levels[0];
-    let (a, b, n, g) = (
+    let (a, b, n) = (
         Buffer::from_slice(ctx, "u", &c.0).unwrap(),
         Buffer::from_slice(ctx, "u", &c.1).unwrap(),
         Buffer::from_slice(ctx, "u", &c.2).unwrap(),
-        Buffer::from_slice(ctx, "u", &c.3).unwrap(),
     );
     ctx.submit(None, |rec| {
         rec.copy(&a, &l.depth);
         rec.copy(&b, &l.intensity);
         rec.copy(&n, &l.normal);
-        rec.copy(&g, &l.gradient);
         Ok(())
     })
     .unwrap();
@@ -397,12 +383,11 @@ fn tracking_system_matches_cpu_reference() {
 
 fn level(c: &CpuLevel) -> cpu::tracking::LevelMaps<'_> {
     cpu::tracking::LevelMaps {
-        width: c.4,
-        height: c.5,
+        width: c.3,
+        height: c.4,
         depth: &c.0,
         normal: &c.2,
         intensity: &c.1,
-        gradient: &c.3,
     }
 }
 
@@ -767,8 +752,8 @@ fn constant_velocity_scales_with_the_frame_interval() {
 }
 
 #[test]
-fn packed_normals_and_gradients_round_trip() {
-    use arlight::cpu::maps::{pack_gradient, pack_normal, unpack_gradient, unpack_normal};
+fn packed_normals_round_trip() {
+    use arlight::cpu::maps::{pack_normal, unpack_normal};
     use glam::Vec3;
     // Directions over the whole sphere (a Fibonacci spiral), the axes and the octahedron's
     // fold (z = 0): within 1e-4 rad after packing, and never the "no normal" word 0 except
@@ -796,16 +781,4 @@ fn packed_normals_and_gradients_round_trip() {
     println!("worst packed normal error {worst:e} rad");
     assert!(worst < 1e-4, "{worst}");
     assert_eq!(pack_normal(Vec3::Z), 0);
-    for g in [
-        [0.0f32, 0.0],
-        [0.5, -0.5],
-        [-0.123_456, 0.031_25],
-        [0.25, 0.499],
-    ] {
-        let u = unpack_gradient(pack_gradient(g));
-        assert!(
-            (u[0] - g[0]).abs() <= 7.7e-6 && (u[1] - g[1]).abs() <= 7.7e-6,
-            "{g:?} {u:?}"
-        );
-    }
 }

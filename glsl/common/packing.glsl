@@ -1,9 +1,7 @@
-// One 32-bit word per map texel for the maps the tracking kernel reads: a normal or a gradient
-// in one word instead of four or two, and no vertex map (the depth is back-projected). The
-// associate kernel reads 13 words per pixel instead of 29. Measured on lavapipe (2 cores,
-// tum_fr3_teddy_48, medians of 3 interleaved runs): one 640x480 Gauss-Newton iteration 8.9 ->
-// 8.3 ms, the maps stage 15.5 -> 12.6 ms. Twin of `cpu::maps::{pack_normal, unpack_normal,
-// pack_gradient, unpack_gradient}` in Rust.
+// A unit normal in one 32-bit word instead of four: with no vertex map (the depth is
+// back-projected) and no gradient map (the bilinear patch is differentiated), the associate
+// kernel reads 9 words per pixel instead of 29 (DESIGN.md's lavapipe costs: each word read is
+// a load per lane). Twin of `cpu::maps::{pack_normal, unpack_normal}` in Rust.
 
 vec2 sign_not_zero(vec2 v) {
     return vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0);
@@ -27,14 +25,4 @@ vec3 unpack_normal(uint bits) {
         n.xy = (1.0 - abs(n.yx)) * sign_not_zero(n.xy);
     }
     return normalize(n);
-}
-
-// An intensity gradient (d/dx, d/dy of an intensity in 0..1 by central differences, so each
-// within +-0.5) in two snorm16: steps of 1.5e-5.
-uint pack_gradient(vec2 g) {
-    return packSnorm2x16(2.0 * g);
-}
-
-vec2 unpack_gradient(uint bits) {
-    return 0.5 * unpackSnorm2x16(bits);
 }

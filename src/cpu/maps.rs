@@ -54,28 +54,21 @@ pub fn back_project(k: &Intrinsics, x: f32, y: f32, z: f32) -> Vec3 {
     Vec3::new((x - cx) / fx * z, (y - cy) / fy * z, z)
 }
 
-/// Normal and gradient maps of one level (see `glsl/maps_normal.comp`), packed as
-/// [`pack_normal`] (0 = no normal: central differences over +-`step` pixels need all 5
-/// depths) and [`pack_gradient`] (0 on the border).
-pub fn normal_gradient(
+/// The normal map of one level (see `glsl/maps_normal.comp`), packed as [`pack_normal`]
+/// (0 = no normal: central differences over +-`step` pixels need all 5 depths).
+pub fn normals(
     depth: &[f32],
-    intensity: &[f32],
     width: usize,
     height: usize,
     k: &Intrinsics,
     step: usize,
-) -> (Vec<u32>, Vec<u32>) {
+) -> Vec<u32> {
     let bp = |x: usize, y: usize, z: f32| back_project(k, x as f32, y as f32, z);
     let n = width * height;
     let mut normal = vec![0u32; n];
-    let mut gradient = vec![0u32; n];
-    for y in 1..height.saturating_sub(1) {
-        for x in 1..width.saturating_sub(1) {
+    for y in 0..height {
+        for x in 0..width {
             let i = y * width + x;
-            gradient[i] = pack_gradient([
-                0.5 * (intensity[i + 1] - intensity[i - 1]),
-                0.5 * (intensity[i + width] - intensity[i - width]),
-            ]);
             let (s, z) = (step, depth[i]);
             if x < s || y < s || x + s >= width || y + s >= height {
                 continue;
@@ -101,7 +94,7 @@ pub fn normal_gradient(
             }
         }
     }
-    (normal, gradient)
+    normal
 }
 
 /// GLSL's `packSnorm2x16`: each of `v` clamped to [-1, 1], times 32767, rounded; x in the low
@@ -150,15 +143,4 @@ pub fn unpack_normal(bits: u32) -> Vec3 {
         );
     }
     n.normalize()
-}
-
-/// Twin of `pack_gradient` in `glsl/common/packing.glsl` (each component within +-0.5).
-pub fn pack_gradient(g: [f32; 2]) -> u32 {
-    pack_snorm2x16([2.0 * g[0], 2.0 * g[1]])
-}
-
-/// Twin of `unpack_gradient` in `glsl/common/packing.glsl`.
-pub fn unpack_gradient(bits: u32) -> [f32; 2] {
-    let [x, y] = unpack_snorm2x16(bits);
-    [0.5 * x, 0.5 * y]
 }

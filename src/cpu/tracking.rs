@@ -5,18 +5,17 @@
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4Swizzles};
 
 use crate::config::TrackingConfig;
-use crate::cpu::maps::{back_project, unpack_gradient, unpack_normal};
+use crate::cpu::maps::{back_project, unpack_normal};
 use crate::io::Intrinsics;
 use crate::stages::tracking::TERMS;
 
-/// One level's maps as `cpu::maps` makes them (normals and gradients packed).
+/// One level's maps as `cpu::maps` makes them (normals packed).
 pub struct LevelMaps<'a> {
     pub width: usize,
     pub height: usize,
     pub depth: &'a [f32],
     pub normal: &'a [u32],
     pub intensity: &'a [f32],
-    pub gradient: &'a [u32],
 }
 
 fn huber(r: f32, k: f32) -> f32 {
@@ -109,24 +108,12 @@ pub fn system(
             let j00 = (ay * w + ax) as usize;
             let wu = model.width;
             let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-            let im = lerp(
-                lerp(model.intensity[j00], model.intensity[j00 + 1], f.x),
-                lerp(
-                    model.intensity[j00 + wu],
-                    model.intensity[j00 + wu + 1],
-                    f.x,
-                ),
-                f.y,
-            );
-            let g = |c: usize| {
-                let at = |j: usize| unpack_gradient(model.gradient[j])[c];
-                lerp(
-                    lerp(at(j00), at(j00 + 1), f.x),
-                    lerp(at(j00 + wu), at(j00 + wu + 1), f.x),
-                    f.y,
-                )
-            };
-            let (gx, gy) = (g(0), g(1));
+            let (a00, a01) = (model.intensity[j00], model.intensity[j00 + 1]);
+            let (a10, a11) = (model.intensity[j00 + wu], model.intensity[j00 + wu + 1]);
+            let im = lerp(lerp(a00, a01, f.x), lerp(a10, a11, f.x), f.y);
+            // The bilinear patch's own gradient.
+            let gx = lerp(a01 - a00, a11 - a10, f.y);
+            let gy = lerp(a10 - a00, a11 - a01, f.x);
             let rp = im - frame.intensity[i];
             let iz = 1.0 / p.z;
             let gv = Vec3::new(

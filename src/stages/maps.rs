@@ -1,8 +1,8 @@
 //! Stage 3, `maps`: the intensity of the registered colour, a pyramid of depth and intensity
-//! (2x2 blocks), and per level the normal map (camera frame) and the intensity's gradient,
-//! each packed in one word per pixel (`glsl/maps_*.comp`, `glsl/common/packing.glsl`).
-//! Tracking uses two sets: the current frame's and the model's; it back-projects the depth
-//! itself, so there is no vertex map.
+//! (2x2 blocks), and per level the normal map (camera frame), packed in one word per pixel
+//! (`glsl/maps_*.comp`, `glsl/common/packing.glsl`). Tracking uses two sets: the current
+//! frame's and the model's; it back-projects the depth and differentiates the intensity
+//! itself, so there are no vertex or gradient maps.
 
 use std::sync::Arc;
 
@@ -55,9 +55,6 @@ pub struct MapLevel {
     /// Unit normals towards the camera, camera frame, as `cpu::maps::pack_normal`; 0 where
     /// there is none.
     pub normal: Buffer<u32>,
-    /// Intensity gradient (d/dx, d/dy) per pixel of the level, as `cpu::maps::pack_gradient`;
-    /// 0 on the border.
-    pub gradient: Buffer<u32>,
 }
 
 /// The maps of one depth + intensity image at every pyramid level (level 0 = full size).
@@ -90,7 +87,6 @@ impl MapSet {
                         Memory::Device,
                     )?,
                     normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?,
-                    gradient: Buffer::new(ctx, &format!("{name}.{l}.gradient"), n, Memory::Device)?,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -132,7 +128,7 @@ impl Maps {
                 ctx,
                 "maps_normal",
                 spirv!("maps_normal"),
-                &[b, b, b, b],
+                &[b, b],
                 push,
                 &[],
             )?,
@@ -163,7 +159,7 @@ impl Maps {
         );
     }
 
-    /// Records the pyramid and every level's normal and gradient maps of `set`, whose
+    /// Records the pyramid and every level's normal map of `set`, whose
     /// level 0 depth and intensity are filled. `k` is the camera's full-size intrinsics.
     pub fn record(&self, rec: &mut Recorder, set: &MapSet, k: &Intrinsics) {
         for l in 1..set.levels.len() {
@@ -192,7 +188,7 @@ impl Maps {
             );
             rec.dispatch(
                 &self.normal,
-                &[&lv.depth, &lv.intensity, &lv.normal, &lv.gradient],
+                &[&lv.depth, &lv.normal],
                 &push,
                 [groups(lv.width, 8), groups(lv.height, 8), 1],
             );
