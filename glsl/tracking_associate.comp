@@ -1,7 +1,7 @@
 #version 460
 // Stage 4, `tracking`: projective data association of the current frame against the model
 // (the accumulated depth and intensity, at the model camera) and the terms of one Gauss-Newton
-// step, summed per workgroup.
+// step, summed per workgroup, over the usable pixels that tracking_compact listed.
 //
 // Each current pixel with depth in range is back-projected, moved by t_mc into the model camera
 // and projected (nearest pixel). The pair is rejected as invalid (no normal here, outside the
@@ -16,7 +16,8 @@
 //   derivative of the sampled residual, from the same 4 loads), and a Huber weight times
 //   photo_weight.
 //
-// Reduction (deterministic): each invocation sums PIXELS_PER_THREAD pixels in order, then
+// Reduction (deterministic): each invocation sums its (at most PIXELS_PER_THREAD) pixels of
+// the workgroup's block of tracking_compact's list in order, then
 // subgroupAdd per subgroup (a fixed order for a fixed subgroup size), one barrier, and TERMS
 // invocations each add the subgroups' sums in subgroup order. Correct for any subgroup size:
 // nothing assumes how many subgroups there are. (A shared-memory tree costs ~10x more on
@@ -37,7 +38,9 @@ layout(std430, set = 0, binding = 2) readonly buffer FrameIntensity { float fram
 layout(std430, set = 0, binding = 3) readonly buffer ModelDepth { float model_depth[]; };
 layout(std430, set = 0, binding = 4) readonly buffer ModelNormal { uint model_normal[]; };
 layout(std430, set = 0, binding = 5) readonly buffer ModelIntensity { float model_intensity[]; };
-layout(std430, set = 0, binding = 6) writeonly buffer Partials { float partials[]; };
+layout(std430, set = 0, binding = 6) readonly buffer List { uint list[]; };
+layout(std430, set = 0, binding = 7) readonly buffer Counts { uvec2 counts[]; };
+layout(std430, set = 0, binding = 8) writeonly buffer Partials { float partials[]; };
 
 shared float sub_sums[64 * TERMS];
 
@@ -74,11 +77,9 @@ vec3 back_project(vec2 xy, float z) {
     return vec3((xy - k.zw) / k.xy * z, z);
 }
 
+// Pixel i of tracking_compact's list: its depth is in range and it has a normal.
 void pixel(uint i) {
     float zc = frame_depth[i];
-    if (zc <= 0.0 || zc < pc.depth_min || zc > pc.depth_max) {
-        return;
-    }
     source += 1.0;
     uint nc_bits = frame_normal[i];
     int w = int(pc.width);
@@ -87,7 +88,7 @@ void pixel(uint i) {
     // integer, far more than its rounding error for any image that fits in memory.
     float row = floor((float(i) + 0.5) / float(w));
     vec3 p = (pc.t_mc * vec4(back_project(vec2(float(i) - row * float(w), row), zc), 1.0)).xyz;
-    if (nc_bits == 0u || p.z <= 0.0) {
+    if (p.z <= 0.0) {
         rej_invalid += 1.0;
         return;
     }
@@ -165,12 +166,20 @@ void subgroup_sums() {
 }
 
 void main() {
-    uint n = pc.width * pc.height;
-    uint first = gl_GlobalInvocationID.x * PIXELS_PER_THREAD;
-    for (uint k = 0; k < PIXELS_PER_THREAD; ++k) {
-        if (first + k < n) {
-            pixel(first + k);
+    // This workgroup's block of tracking_compact's list: a uniform number of rounds, each of
+    // 64 neighbouring entries.
+    uvec2 c = counts[gl_WorkGroupID.x];
+    uint block = gl_WorkGroupID.x * gl_WorkGroupSize.x * PIXELS_PER_THREAD;
+    uint rounds = (c.x + gl_WorkGroupSize.x - 1u) / gl_WorkGroupSize.x;
+    for (uint k = 0; k < rounds; ++k) {
+        uint e = k * gl_WorkGroupSize.x + gl_LocalInvocationIndex;
+        if (e < c.x) {
+            pixel(list[block + e]);
         }
+    }
+    if (gl_LocalInvocationIndex == 0u) {
+        source += float(c.y);
+        rej_invalid += float(c.y);
     }
     subgroup_sums();
     barrier();

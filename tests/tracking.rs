@@ -316,6 +316,7 @@ fn tracking_system_matches_cpu_reference() {
         let tracking = Tracking::new(&ctx, &cfg, w, h).unwrap();
         let run = || {
             ctx.submit(None, |rec| {
+                tracking.record_compact(rec, &fg.levels[0], &k);
                 tracking.record_system(rec, &fg.levels[0], &mg.levels[0], &t_mc, &k);
                 Ok(())
             })

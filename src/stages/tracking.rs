@@ -1,8 +1,9 @@
 //! Stage 4, `tracking`: projective point-to-plane ICP plus a photometric term, of the current
 //! frame against the model (the accumulated depth and intensity at the model camera), coarse to
-//! fine. Each Gauss-Newton iteration is one submit: `glsl/tracking_associate.comp` forms the
-//! terms per workgroup, `glsl/tracking_reduce.comp` sums them (deterministically), and the host
-//! solves the 6x6 system in f64.
+//! fine. Per level, `glsl/tracking_compact.comp` lists the usable pixels once; each
+//! Gauss-Newton iteration is one submit: `glsl/tracking_associate.comp` forms the terms per
+//! workgroup over that list, `glsl/tracking_reduce.comp` sums them (deterministically), and
+//! the host solves the 6x6 system in f64.
 
 use std::sync::Arc;
 
@@ -342,8 +343,13 @@ pub struct TrackingHealth {
 /// The tracking stage: kernels, the reduction buffers, and the pose state between frames.
 pub struct Tracking {
     ctx: Arc<Context>,
+    compact: Kernel,
     associate: Kernel,
     reduce: Kernel,
+    /// The current level's usable pixels, per associate block (`glsl/tracking_compact.comp`).
+    list: Buffer<u32>,
+    /// Per block: (usable pixels, pixels in range without a normal).
+    counts: Buffer<[u32; 2]>,
     partials: Buffer<f32>,
     system: Buffer<f32>,
     system_read: Buffer<f32>,
@@ -368,13 +374,22 @@ impl Tracking {
         let b = Binding::Buffer;
         let push = std::mem::size_of::<TrackingPush>();
         let rows = associate_groups(width * height) as usize;
+        let block = (PIXELS_PER_THREAD * LOCAL) as usize;
         Ok(Tracking {
             ctx: ctx.clone(),
+            compact: Kernel::new(
+                ctx,
+                "tracking_compact",
+                spirv!("tracking_compact"),
+                &[b; 4],
+                push,
+                &[(0, PIXELS_PER_THREAD)],
+            )?,
             associate: Kernel::new(
                 ctx,
                 "tracking_associate",
                 spirv!("tracking_associate"),
-                &[b; 7],
+                &[b; 9],
                 push,
                 &[(0, PIXELS_PER_THREAD)],
             )?,
@@ -386,6 +401,8 @@ impl Tracking {
                 push,
                 &[],
             )?,
+            list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?,
+            counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
             partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
             system: Buffer::new(ctx, "tracking.system", TERMS, Memory::Device)?,
             system_read: Buffer::new(ctx, "tracking.system.read", TERMS, Memory::Readback)?,
@@ -400,8 +417,21 @@ impl Tracking {
         })
     }
 
+    /// Records the list of `frame`'s usable pixels that the following
+    /// [`Tracking::record_system`]s of this level read. `k` is the level's intrinsics.
+    pub fn record_compact(&self, rec: &mut Recorder, frame: &MapLevel, k: &Intrinsics) {
+        let push = TrackingPush::new(&self.cfg, &DMat4::IDENTITY, k, frame.width, frame.height);
+        rec.dispatch(
+            &self.compact,
+            &[&frame.depth, &frame.normal, &self.list, &self.counts],
+            &push,
+            [associate_groups(frame.width * frame.height), 1, 1],
+        );
+    }
+
     /// Records one associate + reduce of `frame` against `model` at `t_mc` into the system
-    /// buffer, and its copy to the host.
+    /// buffer, and its copy to the host. The level's [`Tracking::record_compact`] must come
+    /// first.
     pub fn record_system(
         &self,
         rec: &mut Recorder,
@@ -422,6 +452,8 @@ impl Tracking {
                 &model.depth,
                 &model.normal,
                 &model.intensity,
+                &self.list,
+                &self.counts,
                 &self.partials,
             ],
             &push,
@@ -492,10 +524,13 @@ impl Tracking {
             .min(self.cfg.iterations.len());
         for level in (0..levels).rev() {
             let kl = level_intrinsics(k, level as u32);
-            for _ in 0..self.cfg.iterations[level] {
+            for iteration in 0..self.cfg.iterations[level] {
                 let t_push = t_mc;
                 self.ctx.submit(Some(profiler), |rec| {
                     rec.scope("tracking", |rec| {
+                        if iteration == 0 {
+                            self.record_compact(rec, &frame.levels[level], &kl);
+                        }
                         self.record_system(
                             rec,
                             &frame.levels[level],
