@@ -16,7 +16,7 @@
 #include "tracking.glsl"
 
 layout(local_size_x = 64) in;
-layout(constant_id = 0) const uint PIXELS_PER_THREAD = 16;
+layout(constant_id = 0) const uint PIXELS_PER_THREAD = 16; // at most 32: the bit mask below
 
 layout(std430, set = 0, binding = 0) readonly buffer FrameDepth { float frame_depth[]; };
 layout(std430, set = 0, binding = 1) readonly buffer FrameNormal { uint frame_normal[]; };

@@ -37,10 +37,11 @@ pub struct TrackingPush {
 
 /// Floats in one reduced system (`TERMS` in `glsl/common/tracking.glsl`).
 pub const TERMS: usize = 36;
-/// Pixels each associate invocation sums (its specialization constant). Measured on lavapipe,
-/// one 640x480 iteration: 8 pixels 10.5 ms, 16 pixels 9.5 ms, 32 pixels 9.2 ms; 16 keeps 19
-/// workgroups on the 160x120 level.
-pub const PIXELS_PER_THREAD: u32 = 16;
+/// Pixels of the list each associate invocation sums, and of the image each compact
+/// invocation looks at (their specialization constant; at most 32, the compact kernel's bit
+/// mask). Measured on lavapipe, one 640x480 iteration over the list (tum_fr3_teddy_48): 16
+/// pixels 5.6 ms, 32 pixels 4.9 ms; 32 still gives 10 workgroups on the 160x120 level.
+pub const PIXELS_PER_THREAD: u32 = 32;
 /// Invocations per associate workgroup.
 const LOCAL: u32 = 64;
 
