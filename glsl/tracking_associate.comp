@@ -148,8 +148,9 @@ void pixel(uint i) {
 }
 
 // Subgroup sums of 4 terms at once, into slots T..T+3 of this subgroup's row of sub_sums.
-// Measured on lavapipe, one 640x480 iteration: 9.2 ms with these 9 vec4 sums, 9.5 ms with 36
-// scalar ones, 7.1 ms with no reduction at all (the pixels' own work).
+// Measured on lavapipe, one 640x480 iteration (before the packed maps and the pixel list): 9.2
+// ms with these 9 vec4 sums, 9.5 ms with 36 scalar ones. Now (tum_fr3_teddy_48): 4.9 ms, of
+// which 0.5 ms with no pixel work at all (the list, the sums and the reduction).
 #define SUBGROUP_SUM4(T, V) { vec4 s_ = subgroupAdd(V); if (subgroupElect()) { uint o_ = gl_SubgroupID * TERMS + (T); sub_sums[o_] = s_.x; sub_sums[o_ + 1u] = s_.y; sub_sums[o_ + 2u] = s_.z; sub_sums[o_ + 3u] = s_.w; } }
 
 // The terms in the host's layout: the upper triangle of H row by row, b, then the sums.
