@@ -727,7 +727,7 @@ fn synthetic_room_trajectory_ate() {
 
 // The bounds the tests hold the tracker to, in metres. Issue 11's targets are 0.004 (fr1),
 // 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.0066 m with the default
-// photometric weight 0.05 (0.0053 m depth-only, which loses fr3 at 0.040 m); the bound here
+// photometric weight 0.05 (0.0053 m depth-only, which loses fr3 at 0.046 m); the bound here
 // is a regression guard at the measured value plus margin, not the target.
 const ATE_FR1: f64 = 0.0075;
 const ATE_FR3: f64 = 0.010;
