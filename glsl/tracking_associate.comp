@@ -32,13 +32,15 @@ layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
 
 // Every map is one 32-bit word per pixel (packing.glsl): at most 9 words read per pixel.
-layout(std430, set = 0, binding = 0) readonly buffer FrameDepth { float frame_depth[]; };
-layout(std430, set = 0, binding = 1) readonly buffer FrameNormal { uint frame_normal[]; };
-layout(std430, set = 0, binding = 2) readonly buffer FrameIntensity { float frame_intensity[]; };
-layout(std430, set = 0, binding = 3) readonly buffer ModelDepth { float model_depth[]; };
-layout(std430, set = 0, binding = 4) readonly buffer ModelNormal { uint model_normal[]; };
-layout(std430, set = 0, binding = 5) readonly buffer ModelIntensity { float model_intensity[]; };
-layout(std430, set = 0, binding = 6) readonly buffer List { uint list[]; };
+// The per-pixel reads go through storage texel buffers: on lavapipe an imageLoad is a gather,
+// a storage buffer's load a loop over the lanes.
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer frame_depth;
+layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer frame_normal;
+layout(set = 0, binding = 2, r32f) uniform readonly imageBuffer frame_intensity;
+layout(set = 0, binding = 3, r32f) uniform readonly imageBuffer model_depth;
+layout(set = 0, binding = 4, r32ui) uniform readonly uimageBuffer model_normal;
+layout(set = 0, binding = 5, r32f) uniform readonly imageBuffer model_intensity;
+layout(set = 0, binding = 6, r32ui) uniform readonly uimageBuffer list;
 layout(std430, set = 0, binding = 7) readonly buffer Counts { uvec2 counts[]; };
 layout(std430, set = 0, binding = 8) writeonly buffer Partials { float partials[]; };
 
@@ -79,9 +81,9 @@ vec3 back_project(vec2 xy, float z) {
 
 // Pixel i of tracking_compact's list: its depth is in range and it has a normal.
 void pixel(uint i) {
-    float zc = frame_depth[i];
+    float zc = imageLoad(frame_depth, int(i)).x;
     source += 1.0;
-    uint nc_bits = frame_normal[i];
+    uint nc_bits = imageLoad(frame_normal, int(i)).x;
     int w = int(pc.width);
     int h = int(pc.height);
     // Row and column without an integer division: (i + 0.5) / w is at least 0.5 / w from an
@@ -100,8 +102,8 @@ void pixel(uint i) {
         return;
     }
     uint j = uint(q.y * w + q.x);
-    float zm = model_depth[j];
-    uint nm_bits = model_normal[j];
+    float zm = imageLoad(model_depth, int(j)).x;
+    uint nm_bits = imageLoad(model_normal, int(j)).x;
     if (zm <= 0.0 || nm_bits == 0u || zm < pc.depth_min || zm > pc.depth_max) {
         rej_invalid += 1.0;
         return;
@@ -128,14 +130,14 @@ void pixel(uint i) {
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
         uint j00 = uint(a.y * w + a.x);
-        float a00 = model_intensity[j00];
-        float a01 = model_intensity[j00 + 1u];
-        float a10 = model_intensity[j00 + uint(w)];
-        float a11 = model_intensity[j00 + uint(w) + 1u];
+        float a00 = imageLoad(model_intensity, int(j00)).x;
+        float a01 = imageLoad(model_intensity, int(j00) + 1).x;
+        float a10 = imageLoad(model_intensity, int(j00) + w).x;
+        float a11 = imageLoad(model_intensity, int(j00) + w + 1).x;
         float im = mix(mix(a00, a01, f.x), mix(a10, a11, f.x), f.y);
         // The gradient of that bilinear patch: the exact derivative of the residual as sampled.
         vec2 gi = vec2(mix(a01 - a00, a11 - a10, f.y), mix(a10 - a00, a11 - a01, f.x));
-        float rp = im - frame_intensity[i];
+        float rp = im - imageLoad(frame_intensity, int(i)).x;
         float iz = 1.0 / p.z;
         vec3 g = vec3(gi.x * k.x * iz, gi.y * k.y * iz, -(gi.x * k.x * p.x + gi.y * k.y * p.y) * iz * iz);
         vec3 pg = cross(p, g);
@@ -175,7 +177,7 @@ void main() {
     for (uint k = 0; k < rounds; ++k) {
         uint e = k * gl_WorkGroupSize.x + gl_LocalInvocationIndex;
         if (e < c.x) {
-            pixel(list[block + e]);
+            pixel(imageLoad(list, int(block + e)).x);
         }
     }
     if (gl_LocalInvocationIndex == 0u) {

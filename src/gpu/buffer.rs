@@ -8,7 +8,7 @@ use bytemuck::Pod;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
-use super::{Bind, Bindable, Context};
+use super::{Bind, Bindable, Context, Texels};
 use crate::error::{Error, Result, VkContext};
 
 /// Where a buffer lives.
@@ -29,6 +29,8 @@ pub struct Buffer<T: Pod> {
     allocation: Option<Allocation>,
     len: usize,
     memory: Memory,
+    /// The storage texel buffer view over the whole buffer, once [`Buffer::with_texels`] made it.
+    texel_view: vk::BufferView,
     _t: PhantomData<T>,
 }
 
@@ -37,6 +39,7 @@ impl<T: Pod> Buffer<T> {
     pub fn new(ctx: &Arc<Context>, name: &str, len: usize, memory: Memory) -> Result<Self> {
         let size = (len.max(1) * std::mem::size_of::<T>()) as u64;
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::STORAGE_TEXEL_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST;
         let info = vk::BufferCreateInfo::default()
@@ -86,8 +89,41 @@ impl<T: Pod> Buffer<T> {
             allocation: Some(allocation),
             len: len.max(1),
             memory,
+            texel_view: vk::BufferView::null(),
             _t: PhantomData,
         })
+    }
+
+    /// The buffer with a storage texel buffer view of `format` over it (one texel per
+    /// element: `format` must be as wide as `T`), so that kernels can read it as an
+    /// `imageBuffer` through [`Buffer::texels`].
+    pub fn with_texels(mut self, format: vk::Format) -> Result<Self> {
+        let texel_bytes = match format {
+            vk::Format::R32_SFLOAT | vk::Format::R32_UINT => 4,
+            vk::Format::R32G32_UINT | vk::Format::R32G32_SFLOAT => 8,
+            _ => 0,
+        };
+        if texel_bytes != std::mem::size_of::<T>() {
+            return Err(Error::Internal(format!(
+                "texel view {format:?} of a buffer of {}-byte elements",
+                std::mem::size_of::<T>()
+            )));
+        }
+        let info = vk::BufferViewCreateInfo::default()
+            .buffer(self.raw)
+            .format(format)
+            .offset(0)
+            .range(vk::WHOLE_SIZE);
+        // SAFETY: the buffer is valid and has STORAGE_TEXEL_BUFFER usage.
+        self.texel_view =
+            unsafe { self.ctx.device.create_buffer_view(&info, None) }.vk("vkCreateBufferView")?;
+        Ok(self)
+    }
+
+    /// The buffer as a storage texel buffer, for a [`super::Binding::Texels`] slot (a null
+    /// view, which a dispatch refuses, without [`Buffer::with_texels`]).
+    pub fn texels(&self) -> Texels {
+        Texels(self.texel_view)
     }
 
     /// A host-visible buffer holding a copy of `data`.
@@ -174,6 +210,11 @@ impl<T: Pod> Drop for Buffer<T> {
             }
         }
         // SAFETY: the submit that used this buffer has completed (every submit waits).
-        unsafe { self.ctx.device.destroy_buffer(self.raw, None) };
+        unsafe {
+            if self.texel_view != vk::BufferView::null() {
+                self.ctx.device.destroy_buffer_view(self.texel_view, None);
+            }
+            self.ctx.device.destroy_buffer(self.raw, None)
+        };
     }
 }

@@ -138,12 +138,17 @@ impl<'a> Recorder<'a> {
         let kinds_match = binds.iter().zip(&kernel.bindings).all(|(b, k)| {
             matches!(
                 (b, k),
-                (Bind::Buffer(..), Binding::Buffer) | (Bind::Image(_), Binding::Image)
+                (Bind::Buffer(..), Binding::Buffer)
+                    | (Bind::Image(_), Binding::Image)
+                    | (Bind::Texels(_), Binding::Texels)
             )
         });
-        if !kinds_match {
+        let views_made = binds
+            .iter()
+            .all(|b| !matches!(b, Bind::Texels(v) if *v == vk::BufferView::null()));
+        if !kinds_match || !views_made {
             self.error.get_or_insert(Error::Internal(format!(
-                "dispatch of {}: a buffer bound where the kernel takes an image, or the reverse",
+                "dispatch of {}: a binding of the wrong kind (buffer, image or texel buffer), or a buffer without its texel view",
                 kernel.name
             )));
             return;
@@ -157,7 +162,7 @@ impl<'a> Recorder<'a> {
                     offset: 0,
                     range: *size,
                 }],
-                Bind::Image(_) => [vk::DescriptorBufferInfo::default()],
+                _ => [vk::DescriptorBufferInfo::default()],
             })
             .collect();
         let image_infos: Vec<[vk::DescriptorImageInfo; 1]> = binds
@@ -168,7 +173,14 @@ impl<'a> Recorder<'a> {
                     image_view: *view,
                     image_layout: vk::ImageLayout::GENERAL,
                 }],
-                Bind::Buffer(..) => [vk::DescriptorImageInfo::default()],
+                _ => [vk::DescriptorImageInfo::default()],
+            })
+            .collect();
+        let texel_views: Vec<[vk::BufferView; 1]> = binds
+            .iter()
+            .map(|b| match b {
+                Bind::Texels(view) => [*view],
+                _ => [vk::BufferView::null()],
             })
             .collect();
         let writes: Vec<vk::WriteDescriptorSet> = binds
@@ -183,6 +195,9 @@ impl<'a> Recorder<'a> {
                     Bind::Buffer(..) => w
                         .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
                         .buffer_info(&buffer_infos[i]),
+                    Bind::Texels(_) => w
+                        .descriptor_type(vk::DescriptorType::STORAGE_TEXEL_BUFFER)
+                        .texel_buffer_view(&texel_views[i]),
                 }
             })
             .collect();

@@ -17,6 +17,10 @@ pub enum Binding {
     Buffer,
     /// A storage image.
     Image,
+    /// A storage texel buffer (`imageBuffer`): a [`super::Texels`] view of a buffer. On
+    /// lavapipe its `imageLoad` is a gather, where a storage buffer's load is a loop over the
+    /// lanes (measured: a quarter of the cost per word read).
+    Texels,
 }
 
 /// A compute pipeline with its push-descriptor set layout.
@@ -55,6 +59,7 @@ impl Kernel {
                 let kind = match b {
                     Binding::Buffer => DescriptorKind::StorageBuffer,
                     Binding::Image => DescriptorKind::StorageImage,
+                    Binding::Texels => DescriptorKind::StorageTexelBuffer,
                 };
                 (0, i as u32, kind)
             })
@@ -81,6 +86,7 @@ impl Kernel {
                     .descriptor_type(match b {
                         Binding::Buffer => vk::DescriptorType::STORAGE_BUFFER,
                         Binding::Image => vk::DescriptorType::STORAGE_IMAGE,
+                        Binding::Texels => vk::DescriptorType::STORAGE_TEXEL_BUFFER,
                     })
                     .descriptor_count(1)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)

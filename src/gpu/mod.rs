@@ -31,11 +31,22 @@ pub enum Bind {
     Buffer(ash::vk::Buffer, u64),
     /// A storage image's view (in the GENERAL layout).
     Image(ash::vk::ImageView),
+    /// A storage texel buffer's view.
+    Texels(ash::vk::BufferView),
 }
 
-/// Anything that can be bound (a [`Buffer`] or an [`Image`]).
+/// Anything that can be bound (a [`Buffer`], its [`Texels`] or an [`Image`]).
 pub trait Bindable {
     fn bind(&self) -> Bind;
+}
+
+/// A buffer's storage texel buffer view ([`Buffer::texels`]).
+pub struct Texels(pub(crate) ash::vk::BufferView);
+
+impl Bindable for Texels {
+    fn bind(&self) -> Bind {
+        Bind::Texels(self.0)
+    }
 }
 
 /// Workgroup count covering `n` items with groups of `local`.

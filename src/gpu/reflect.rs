@@ -8,6 +8,7 @@ use std::collections::HashMap;
 pub enum DescriptorKind {
     StorageBuffer,
     StorageImage,
+    StorageTexelBuffer,
     Other,
 }
 
@@ -49,7 +50,10 @@ enum Type {
     Matrix(u32, u32),
     Array(u32, u32),
     Struct(Vec<u32>),
-    Image,
+    /// An image type; `buffer` when its Dim is Buffer (a texel buffer).
+    Image {
+        buffer: bool,
+    },
     /// A pointer to the type with this id.
     Pointer(u32),
 }
@@ -85,7 +89,8 @@ pub fn interface(words: &[u32]) -> Result<Interface, String> {
                 types.insert(w[1], Type::Matrix(w[2], w[3]));
             }
             OP_TYPE_IMAGE => {
-                types.insert(w[1], Type::Image);
+                // Dim is word 3; 5 = Buffer (a texel buffer).
+                types.insert(w[1], Type::Image { buffer: w[3] == 5 });
             }
             OP_TYPE_ARRAY => {
                 types.insert(w[1], Type::Array(w[2], w[3]));
@@ -141,7 +146,12 @@ pub fn interface(words: &[u32]) -> Result<Interface, String> {
                     (SC_UNIFORM, _) if buffer_block.get(&pointee) == Some(&true) => {
                         DescriptorKind::StorageBuffer
                     }
-                    (SC_UNIFORM_CONSTANT, Some(Type::Image)) => DescriptorKind::StorageImage,
+                    (SC_UNIFORM_CONSTANT, Some(Type::Image { buffer: false })) => {
+                        DescriptorKind::StorageImage
+                    }
+                    (SC_UNIFORM_CONSTANT, Some(Type::Image { buffer: true })) => {
+                        DescriptorKind::StorageTexelBuffer
+                    }
                     _ => DescriptorKind::Other,
                 };
                 out.bindings.push((set, binding, kind));

@@ -6,6 +6,7 @@
 
 use std::sync::Arc;
 
+use ash::vk;
 use bytemuck::{Pod, Zeroable};
 
 use crate::config::MapsConfig;
@@ -79,14 +80,17 @@ impl MapSet {
                 Ok(MapLevel {
                     width: w,
                     height: h,
-                    depth: Buffer::new(ctx, &format!("{name}.{l}.depth"), n, Memory::Device)?,
+                    depth: Buffer::new(ctx, &format!("{name}.{l}.depth"), n, Memory::Device)?
+                        .with_texels(vk::Format::R32_SFLOAT)?,
                     intensity: Buffer::new(
                         ctx,
                         &format!("{name}.{l}.intensity"),
                         n,
                         Memory::Device,
-                    )?,
-                    normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?,
+                    )?
+                    .with_texels(vk::Format::R32_SFLOAT)?,
+                    normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?
+                        .with_texels(vk::Format::R32_UINT)?,
                 })
             })
             .collect::<Result<Vec<_>>>()?;

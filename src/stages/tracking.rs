@@ -372,7 +372,7 @@ pub struct Tracking {
 impl Tracking {
     /// Creates the kernels and buffers for `width` x `height` frames.
     pub fn new(ctx: &Arc<Context>, cfg: &TrackingConfig, width: u32, height: u32) -> Result<Self> {
-        let b = Binding::Buffer;
+        let (b, t) = (Binding::Buffer, Binding::Texels);
         let push = std::mem::size_of::<TrackingPush>();
         let rows = associate_groups(width * height) as usize;
         let block = (PIXELS_PER_THREAD * LOCAL) as usize;
@@ -390,7 +390,7 @@ impl Tracking {
                 ctx,
                 "tracking_associate",
                 spirv!("tracking_associate"),
-                &[b; 9],
+                &[t, t, t, t, t, t, t, b, b],
                 push,
                 &[(0, PIXELS_PER_THREAD)],
             )?,
@@ -402,7 +402,8 @@ impl Tracking {
                 push,
                 &[],
             )?,
-            list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?,
+            list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?
+                .with_texels(ash::vk::Format::R32_UINT)?,
             counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
             partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
             system: Buffer::new(ctx, "tracking.system", TERMS, Memory::Device)?,
@@ -447,13 +448,13 @@ impl Tracking {
         rec.dispatch(
             &self.associate,
             &[
-                &frame.depth,
-                &frame.normal,
-                &frame.intensity,
-                &model.depth,
-                &model.normal,
-                &model.intensity,
-                &self.list,
+                &frame.depth.texels(),
+                &frame.normal.texels(),
+                &frame.intensity.texels(),
+                &model.depth.texels(),
+                &model.normal.texels(),
+                &model.intensity.texels(),
+                &self.list.texels(),
                 &self.counts,
                 &self.partials,
             ],
