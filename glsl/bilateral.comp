@@ -16,19 +16,21 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 layout(constant_id = 0) const int RADIUS = 3;
 
-layout(std430, set = 0, binding = 0) readonly buffer Raw { float raw[]; };
+// Read through a storage texel buffer: on lavapipe an imageLoad is a gather, a storage-buffer
+// load a loop over the lanes.
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer raw;
 layout(std430, set = 0, binding = 1) writeonly buffer Filtered { float filtered[]; };
 
 float fetch(int x, int y) {
     bool inside = x >= 0 && x < int(pc.width) && y >= 0 && y < int(pc.height);
-    return inside ? raw[y * int(pc.width) + x] : 0.0;
+    return inside ? imageLoad(raw, y * int(pc.width) + x).x : 0.0;
 }
 
 // Four consecutive depths from (x, y); missing outside the image.
 vec4 load4(int x, int y, bool interior) {
     if (interior) {
         int i = y * int(pc.width) + x;
-        return vec4(raw[i], raw[i + 1], raw[i + 2], raw[i + 3]);
+        return vec4(imageLoad(raw, i).x, imageLoad(raw, i + 1).x, imageLoad(raw, i + 2).x, imageLoad(raw, i + 3).x);
     }
     return vec4(fetch(x, y), fetch(x + 1, y), fetch(x + 2, y), fetch(x + 3, y));
 }

@@ -12,7 +12,7 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 layout(std430, set = 0, binding = 1) writeonly buffer Normal { uint normal[]; };
 
 vec3 back_project(int x, int y, float z) {
@@ -30,8 +30,9 @@ void main() {
     uint n = 0u;
     int s = pc.normal_step;
     if (p.x >= s && p.y >= s && p.x < w - s && p.y < h - s) {
-        float z = depth[i];
-        float zl = depth[i - s], zr = depth[i + s], zu = depth[i - s * w], zd = depth[i + s * w];
+        float z = imageLoad(depth, i).x;
+        float zl = imageLoad(depth, i - s).x, zr = imageLoad(depth, i + s).x;
+        float zu = imageLoad(depth, i - s * w).x, zd = imageLoad(depth, i + s * w).x;
         if (z > 0.0 && zl > 0.0 && zr > 0.0 && zu > 0.0 && zd > 0.0) {
             vec3 dx = back_project(p.x + s, p.y, zr) - back_project(p.x - s, p.y, zl);
             vec3 dy = back_project(p.x, p.y + s, zd) - back_project(p.x, p.y - s, zu);

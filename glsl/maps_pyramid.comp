@@ -8,8 +8,8 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer SrcDepth { float src_depth[]; };
-layout(std430, set = 0, binding = 1) readonly buffer SrcIntensity { float src_intensity[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer src_depth;
+layout(set = 0, binding = 1, r32f) uniform readonly imageBuffer src_intensity;
 layout(std430, set = 0, binding = 2) writeonly buffer Depth { float depth[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Intensity { float intensity[]; };
 
@@ -18,9 +18,10 @@ void main() {
     if (p.x >= pc.width || p.y >= pc.height) {
         return;
     }
-    uint s = 2u * p.y * pc.src_width + 2u * p.x;
-    vec4 d = vec4(src_depth[s], src_depth[s + 1u], src_depth[s + pc.src_width], src_depth[s + pc.src_width + 1u]);
-    vec4 c = vec4(src_intensity[s], src_intensity[s + 1u], src_intensity[s + pc.src_width], src_intensity[s + pc.src_width + 1u]);
+    int s = int(2u * p.y * pc.src_width + 2u * p.x);
+    int sw = int(pc.src_width);
+    vec4 d = vec4(imageLoad(src_depth, s).x, imageLoad(src_depth, s + 1).x, imageLoad(src_depth, s + sw).x, imageLoad(src_depth, s + sw + 1).x);
+    vec4 c = vec4(imageLoad(src_intensity, s).x, imageLoad(src_intensity, s + 1).x, imageLoad(src_intensity, s + sw).x, imageLoad(src_intensity, s + sw + 1).x);
     vec4 ok = vec4(greaterThan(d, vec4(0.0))) * vec4(lessThanEqual(abs(d - d.x), vec4(pc.range_cutoff)));
     float n = dot(ok, vec4(1.0));
     uint i = p.y * pc.width + p.x;

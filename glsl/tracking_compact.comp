@@ -18,8 +18,8 @@
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 16; // at most 32: the bit mask below
 
-layout(std430, set = 0, binding = 0) readonly buffer FrameDepth { float frame_depth[]; };
-layout(std430, set = 0, binding = 1) readonly buffer FrameNormal { uint frame_normal[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer frame_depth;
+layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer frame_normal;
 layout(std430, set = 0, binding = 2) writeonly buffer List { uint list[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer Counts { uvec2 counts[]; };
 
@@ -35,9 +35,9 @@ void main() {
     for (uint k = 0; k < PIXELS_PER_THREAD; ++k) {
         uint i = first + k;
         if (i < n) {
-            float z = frame_depth[i];
+            float z = imageLoad(frame_depth, int(i)).x;
             if (z > 0.0 && z >= pc.depth_min && z <= pc.depth_max) {
-                if (frame_normal[i] != 0u) {
+                if (imageLoad(frame_normal, int(i)).x != 0u) {
                     usable |= 1u << k;
                 } else {
                     no_normal += 1u;

@@ -33,7 +33,7 @@ impl Bilateral {
             ctx,
             "bilateral",
             spirv!("bilateral"),
-            &[Binding::Buffer, Binding::Buffer],
+            &[Binding::Texels, Binding::Buffer],
             std::mem::size_of::<BilateralPush>(),
             &[(0, cfg.radius)],
         )?;
@@ -63,7 +63,7 @@ impl Bilateral {
         rec.scope("bilateral", |rec| {
             rec.dispatch(
                 &self.kernel,
-                &[raw, filtered],
+                &[&raw.texels(), filtered],
                 &push,
                 [groups(width.div_ceil(4), 8), groups(height, 8), 1],
             );

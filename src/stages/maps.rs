@@ -110,7 +110,7 @@ impl Maps {
     /// Creates the stage's kernels.
     pub fn new(ctx: &Arc<Context>, cfg: &MapsConfig) -> Result<Self> {
         let push = std::mem::size_of::<MapsPush>();
-        let b = Binding::Buffer;
+        let (b, t) = (Binding::Buffer, Binding::Texels);
         Ok(Maps {
             intensity: Kernel::new(
                 ctx,
@@ -124,7 +124,7 @@ impl Maps {
                 ctx,
                 "maps_pyramid",
                 spirv!("maps_pyramid"),
-                &[b, b, b, b],
+                &[t, t, b, b],
                 push,
                 &[],
             )?,
@@ -132,7 +132,7 @@ impl Maps {
                 ctx,
                 "maps_normal",
                 spirv!("maps_normal"),
-                &[b, b],
+                &[t, b],
                 push,
                 &[],
             )?,
@@ -177,7 +177,12 @@ impl Maps {
             );
             rec.dispatch(
                 &self.pyramid,
-                &[&src.depth, &src.intensity, &dst.depth, &dst.intensity],
+                &[
+                    &src.depth.texels(),
+                    &src.intensity.texels(),
+                    &dst.depth,
+                    &dst.intensity,
+                ],
                 &push,
                 [groups(dst.width, 8), groups(dst.height, 8), 1],
             );
@@ -192,7 +197,7 @@ impl Maps {
             );
             rec.dispatch(
                 &self.normal,
-                &[&lv.depth, &lv.normal],
+                &[&lv.depth.texels(), &lv.normal],
                 &push,
                 [groups(lv.width, 8), groups(lv.height, 8), 1],
             );

@@ -382,7 +382,7 @@ impl Tracking {
                 ctx,
                 "tracking_compact",
                 spirv!("tracking_compact"),
-                &[b; 4],
+                &[t, t, b, b],
                 push,
                 &[(0, PIXELS_PER_THREAD)],
             )?,
@@ -425,7 +425,12 @@ impl Tracking {
         let push = TrackingPush::new(&self.cfg, &DMat4::IDENTITY, k, frame.width, frame.height);
         rec.dispatch(
             &self.compact,
-            &[&frame.depth, &frame.normal, &self.list, &self.counts],
+            &[
+                &frame.depth.texels(),
+                &frame.normal.texels(),
+                &self.list,
+                &self.counts,
+            ],
             &push,
             [associate_groups(frame.width * frame.height), 1, 1],
         );
