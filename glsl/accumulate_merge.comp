@@ -11,10 +11,11 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
-layout(std430, set = 0, binding = 1) readonly buffer Intensity { float intensity[]; };
-layout(std430, set = 0, binding = 2) readonly buffer WarpDepth { uint warp_depth[]; };
-layout(std430, set = 0, binding = 3) readonly buffer OldIntensity { float old_intensity[]; };
+// Reads through storage texel buffers (on lavapipe an imageLoad is a gather).
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
+layout(set = 0, binding = 1, r32f) uniform readonly imageBuffer intensity;
+layout(set = 0, binding = 2, r32ui) uniform readonly uimageBuffer warp_depth;
+layout(set = 0, binding = 3, r32f) uniform readonly imageBuffer old_intensity;
 layout(std430, set = 0, binding = 4) writeonly buffer NewDepth { float new_depth[]; };
 layout(std430, set = 0, binding = 5) writeonly buffer NewIntensity { float new_intensity[]; };
 
@@ -24,9 +25,9 @@ void main() {
         return;
     }
     uint i = p.y * pc.width + p.x;
-    float d = depth[i];
-    float c = intensity[i];
-    uint key = warp_depth[i];
+    float d = imageLoad(depth, int(i)).x;
+    float c = imageLoad(intensity, int(i)).x;
+    uint key = imageLoad(warp_depth, int(i)).x;
     bool has_prev = key != 0xffffffffu;
     float dp = has_prev ? uintBitsToFloat(key) : 0.0;
     float cp = 0.0;
@@ -41,8 +42,9 @@ void main() {
         ivec2 a = min(ivec2(floor(uv)), ivec2(lim) - 1);
         vec2 f = uv - vec2(a);
         uint j = uint(a.y) * pc.width + uint(a.x);
-        float i0 = mix(old_intensity[j], old_intensity[j + 1u], f.x);
-        float i1 = mix(old_intensity[j + pc.width], old_intensity[j + pc.width + 1u], f.x);
+        int jw = int(j + pc.width);
+        float i0 = mix(imageLoad(old_intensity, int(j)).x, imageLoad(old_intensity, int(j) + 1).x, f.x);
+        float i1 = mix(imageLoad(old_intensity, jw).x, imageLoad(old_intensity, jw + 1).x, f.x);
         cp = mix(i0, i1, f.y);
     }
     float od = d;

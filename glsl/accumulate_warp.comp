@@ -8,7 +8,7 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer ModelDepth { float model_depth[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer model_depth;
 layout(std430, set = 0, binding = 1) buffer WarpDepth { uint warp_depth[]; };
 
 void main() {
@@ -19,7 +19,7 @@ void main() {
         return;
     }
     uint i = uint(p.y * w + p.x);
-    float z = model_depth[i];
+    float z = imageLoad(model_depth, int(i)).x;
     if (z <= 0.0) {
         return;
     }

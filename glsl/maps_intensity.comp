@@ -9,7 +9,7 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Colour { uint colour[]; };
+layout(set = 0, binding = 0, r32ui) uniform readonly uimageBuffer colour;
 layout(std430, set = 0, binding = 1) writeonly buffer Intensity { float intensity[]; };
 
 void main() {
@@ -18,5 +18,5 @@ void main() {
         return;
     }
     uint i = p.y * pc.width + p.x;
-    intensity[i] = dot(unpack_rgb8(colour[i]), vec3(0.299, 0.587, 0.114));
+    intensity[i] = dot(unpack_rgb8(imageLoad(colour, int(i)).x), vec3(0.299, 0.587, 0.114));
 }

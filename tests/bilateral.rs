@@ -41,7 +41,7 @@ fn run_gpu(depth: &[f32], w: u32, h: u32, cfg: &BilateralConfig) -> Vec<f32> {
     let upload = Buffer::from_slice(&ctx, "raw.upload", depth).unwrap();
     let raw = Buffer::<f32>::new(&ctx, "raw", n, Memory::Device)
         .unwrap()
-        .with_texels(ash::vk::Format::R32_SFLOAT)
+        .with_texels()
         .unwrap();
     let filtered = Buffer::<f32>::new(&ctx, "filtered", n, Memory::Device).unwrap();
     let read = Buffer::<f32>::new(&ctx, "read", n, Memory::Readback).unwrap();

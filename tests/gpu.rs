@@ -13,12 +13,12 @@ fn kernel_interface_is_checked() {
         &ctx,
         "bilateral",
         spv,
-        &[Binding::Buffer, Binding::Buffer],
+        &[Binding::Texels, Binding::Buffer],
         push,
         &[]
     )
     .is_ok());
-    let e = Kernel::new(&ctx, "bilateral", spv, &[Binding::Buffer], push, &[])
+    let e = Kernel::new(&ctx, "bilateral", spv, &[Binding::Texels], push, &[])
         .err()
         .expect("a missing binding is an error");
     assert!(e.to_string().contains("binding table"), "{e}");
@@ -26,7 +26,7 @@ fn kernel_interface_is_checked() {
         &ctx,
         "bilateral",
         spv,
-        &[Binding::Buffer, Binding::Image],
+        &[Binding::Texels, Binding::Image],
         push,
         &[],
     )
@@ -38,6 +38,17 @@ fn kernel_interface_is_checked() {
         "bilateral",
         spv,
         &[Binding::Buffer, Binding::Buffer],
+        push,
+        &[],
+    )
+    .err()
+    .expect("a storage buffer where the shader reads a texel buffer is an error");
+    assert!(e.to_string().contains("binding table"), "{e}");
+    let e = Kernel::new(
+        &ctx,
+        "bilateral",
+        spv,
+        &[Binding::Texels, Binding::Buffer],
         push + 4,
         &[],
     )
@@ -90,7 +101,7 @@ fn a_wrong_dispatch_is_an_error_not_a_gpu_fault() {
         &ctx,
         "bilateral",
         spv,
-        &[Binding::Buffer, Binding::Buffer],
+        &[Binding::Texels, Binding::Buffer],
         std::mem::size_of_val(&push),
         &[],
     )
@@ -102,8 +113,22 @@ fn a_wrong_dispatch_is_an_error_not_a_gpu_fault() {
             rec.dispatch(&kernel, &[&buffer, &image], &push, [1, 1, 1]);
             Ok(())
         })
+        .expect_err("a buffer where a texel buffer is expected");
+    assert!(e.to_string().contains("dispatch of bilateral"), "{e}");
+    let e = ctx
+        .submit(None, |rec| {
+            rec.dispatch(&kernel, &[&buffer.texels(), &image], &push, [1, 1, 1]);
+            Ok(())
+        })
         .expect_err("an image where a buffer is expected");
     assert!(e.to_string().contains("dispatch of bilateral"), "{e}");
+    let e = ctx
+        .submit(None, |rec| {
+            rec.dispatch(&kernel, &[&buffer.texels(), &buffer], &push, [1, 1, 1]);
+            Ok(())
+        })
+        .expect_err("a buffer made without its texel view");
+    assert!(e.to_string().contains("texel view"), "{e}");
     let e = ctx
         .submit(None, |rec| {
             rec.dispatch(&kernel, &[&buffer], &push, [1, 1, 1]);

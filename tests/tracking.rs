@@ -8,7 +8,7 @@ use std::sync::Arc;
 use arlight::config::{AccumulateConfig, Config, MapsConfig, TrackingConfig};
 use arlight::cpu;
 use arlight::frame::Engine;
-use arlight::gpu::{Buffer, Context, Memory};
+use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
 use arlight::io::{Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
@@ -128,9 +128,15 @@ fn pose(angles_deg: [f64; 3], t: [f64; 3]) -> DMat4 {
     )
 }
 
-fn upload<T: bytemuck::Pod>(ctx: &Arc<Context>, data: &[T]) -> (Buffer<T>, Buffer<T>) {
+fn upload<T: bytemuck::Pod + TexelFormat>(
+    ctx: &Arc<Context>,
+    data: &[T],
+) -> (Buffer<T>, Buffer<T>) {
     let up = Buffer::from_slice(ctx, "test.upload", data).unwrap();
-    let dev = Buffer::new(ctx, "test.device", data.len(), Memory::Device).unwrap();
+    let dev = Buffer::new(ctx, "test.device", data.len(), Memory::Device)
+        .unwrap()
+        .with_texels()
+        .unwrap();
     (up, dev)
 }
 

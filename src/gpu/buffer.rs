@@ -22,6 +22,20 @@ pub enum Memory {
     Readback,
 }
 
+/// An element type that a storage texel buffer view can show as one texel.
+pub trait TexelFormat {
+    /// The view's format (`r32f` or `r32ui` in GLSL).
+    const FORMAT: vk::Format;
+}
+
+impl TexelFormat for f32 {
+    const FORMAT: vk::Format = vk::Format::R32_SFLOAT;
+}
+
+impl TexelFormat for u32 {
+    const FORMAT: vk::Format = vk::Format::R32_UINT;
+}
+
 /// A buffer of `len` elements of `T`. It holds its context and destroys itself on drop.
 pub struct Buffer<T: Pod> {
     ctx: Arc<Context>,
@@ -94,24 +108,22 @@ impl<T: Pod> Buffer<T> {
         })
     }
 
-    /// The buffer with a storage texel buffer view of `format` over it (one texel per
-    /// element: `format` must be as wide as `T`), so that kernels can read it as an
-    /// `imageBuffer` through [`Buffer::texels`].
-    pub fn with_texels(mut self, format: vk::Format) -> Result<Self> {
-        let texel_bytes = match format {
-            vk::Format::R32_SFLOAT | vk::Format::R32_UINT => 4,
-            vk::Format::R32G32_UINT | vk::Format::R32G32_SFLOAT => 8,
-            _ => 0,
-        };
-        if texel_bytes != std::mem::size_of::<T>() {
-            return Err(Error::Internal(format!(
-                "texel view {format:?} of a buffer of {}-byte elements",
-                std::mem::size_of::<T>()
+    /// The buffer with a storage texel buffer view over it, one texel of `T`'s format per
+    /// element, so that kernels can read it as an `imageBuffer` through [`Buffer::texels`].
+    pub fn with_texels(mut self) -> Result<Self>
+    where
+        T: TexelFormat,
+    {
+        let limit = self.ctx.info.max_texel_buffer_elements;
+        if self.len as u64 > limit {
+            return Err(Error::Input(format!(
+                "{} texels in one buffer, more than this device's texel buffers hold ({limit})",
+                self.len
             )));
         }
         let info = vk::BufferViewCreateInfo::default()
             .buffer(self.raw)
-            .format(format)
+            .format(T::FORMAT)
             .offset(0)
             .range(vk::WHOLE_SIZE);
         // SAFETY: the buffer is valid and has STORAGE_TEXEL_BUFFER usage.

@@ -52,6 +52,9 @@ pub struct DeviceInfo {
     /// Largest range of one storage-buffer binding, in bytes (128 MiB on lavapipe).
     #[serde(skip)]
     pub max_storage_buffer_range: u64,
+    /// Most texels in one texel buffer view (2^27 on lavapipe; Vulkan's minimum is 65536).
+    #[serde(skip)]
+    pub max_texel_buffer_elements: u64,
     #[serde(skip)]
     pub shader_int64_atomics: bool,
 }
@@ -462,6 +465,7 @@ impl Context {
                 timestamp_valid_bits: family_props.timestamp_valid_bits,
                 subgroup_size: subgroup.subgroup_size,
                 max_storage_buffer_range: props.limits.max_storage_buffer_range as u64,
+                max_texel_buffer_elements: props.limits.max_texel_buffer_elements as u64,
                 shader_int64_atomics: int64_atomics,
             };
 

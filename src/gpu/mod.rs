@@ -10,7 +10,7 @@ mod kernel;
 mod profiler;
 mod reflect;
 
-pub use buffer::{Buffer, Memory};
+pub use buffer::{Buffer, Memory, TexelFormat};
 pub use command::Recorder;
 pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceListing};
 pub use image::Image;

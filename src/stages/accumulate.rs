@@ -52,16 +52,16 @@ impl Accumulate {
         width: u32,
         height: u32,
     ) -> Result<Self> {
-        let b = Binding::Buffer;
+        let (b, t) = (Binding::Buffer, Binding::Texels);
         let push = std::mem::size_of::<AccumulatePush>();
         let n = (width * height) as usize;
-        let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device);
+        let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device)?.with_texels();
         Ok(Accumulate {
             warp: Kernel::new(
                 ctx,
                 "accumulate_warp",
                 spirv!("accumulate_warp"),
-                &[b, b],
+                &[t, b],
                 push,
                 &[],
             )?,
@@ -69,7 +69,7 @@ impl Accumulate {
                 ctx,
                 "accumulate_merge",
                 spirv!("accumulate_merge"),
-                &[b, b, b, b, b, b],
+                &[t, t, t, t, b, b],
                 push,
                 &[],
             )?,
@@ -82,7 +82,8 @@ impl Accumulate {
                 buf("accumulate.intensity.1")?,
             ],
             current: 0,
-            warp_depth: Buffer::new(ctx, "accumulate.warp_depth", n, Memory::Device)?,
+            warp_depth: Buffer::new(ctx, "accumulate.warp_depth", n, Memory::Device)?
+                .with_texels()?,
         })
     }
 
@@ -127,7 +128,7 @@ impl Accumulate {
             if t_cm.is_some() {
                 rec.dispatch(
                     &self.warp,
-                    &[&self.depth[old], &self.warp_depth],
+                    &[&self.depth[old].texels(), &self.warp_depth],
                     &push,
                     grid,
                 );
@@ -135,10 +136,10 @@ impl Accumulate {
             rec.dispatch(
                 &self.merge,
                 &[
-                    depth,
-                    intensity,
-                    &self.warp_depth,
-                    &self.intensity[old],
+                    &depth.texels(),
+                    &intensity.texels(),
+                    &self.warp_depth.texels(),
+                    &self.intensity[old].texels(),
                     &self.depth[new],
                     &self.intensity[new],
                 ],

@@ -6,7 +6,6 @@
 
 use std::sync::Arc;
 
-use ash::vk;
 use bytemuck::{Pod, Zeroable};
 
 use crate::config::MapsConfig;
@@ -81,16 +80,16 @@ impl MapSet {
                     width: w,
                     height: h,
                     depth: Buffer::new(ctx, &format!("{name}.{l}.depth"), n, Memory::Device)?
-                        .with_texels(vk::Format::R32_SFLOAT)?,
+                        .with_texels()?,
                     intensity: Buffer::new(
                         ctx,
                         &format!("{name}.{l}.intensity"),
                         n,
                         Memory::Device,
                     )?
-                    .with_texels(vk::Format::R32_SFLOAT)?,
+                    .with_texels()?,
                     normal: Buffer::new(ctx, &format!("{name}.{l}.normal"), n, Memory::Device)?
-                        .with_texels(vk::Format::R32_UINT)?,
+                        .with_texels()?,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -116,7 +115,7 @@ impl Maps {
                 ctx,
                 "maps_intensity",
                 spirv!("maps_intensity"),
-                &[b, b],
+                &[t, b],
                 push,
                 &[],
             )?,
@@ -157,7 +156,7 @@ impl Maps {
         );
         rec.dispatch(
             &self.intensity,
-            &[colour, &l0.intensity],
+            &[&colour.texels(), &l0.intensity],
             &push,
             [groups(l0.width, 8), groups(l0.height, 8), 1],
         );

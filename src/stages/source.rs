@@ -27,9 +27,8 @@ impl Source {
             height,
             depth_upload: Buffer::new(ctx, "source.depth.upload", n, Memory::Upload)?,
             colour_upload: Buffer::new(ctx, "source.colour.upload", n, Memory::Upload)?,
-            depth: Buffer::new(ctx, "source.depth", n, Memory::Device)?
-                .with_texels(ash::vk::Format::R32_SFLOAT)?,
-            colour: Buffer::new(ctx, "source.colour", n, Memory::Device)?,
+            depth: Buffer::new(ctx, "source.depth", n, Memory::Device)?.with_texels()?,
+            colour: Buffer::new(ctx, "source.colour", n, Memory::Device)?.with_texels()?,
         })
     }
 

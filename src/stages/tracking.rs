@@ -402,8 +402,7 @@ impl Tracking {
                 push,
                 &[],
             )?,
-            list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?
-                .with_texels(ash::vk::Format::R32_UINT)?,
+            list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?.with_texels()?,
             counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
             partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
             system: Buffer::new(ctx, "tracking.system", TERMS, Memory::Device)?,
