@@ -13,7 +13,7 @@
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Depth { float depth[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 layout(std430, set = 0, binding = 1) buffer Keys { uint64_t keys[]; };
 // [0]: how many texels were touched; [1 + k]: the k-th touched texel (in no fixed order).
 layout(std430, set = 0, binding = 2) buffer Touched { uint touched[]; };
@@ -24,7 +24,7 @@ void main() {
         return;
     }
     uint idx = px.y * pc.width + px.x;
-    float z = depth[idx];
+    float z = imageLoad(depth, int(idx)).x;
     if (z <= 0.0) {
         return;
     }

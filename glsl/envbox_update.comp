@@ -13,7 +13,7 @@
 
 layout(local_size_x = 64) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Colour { uint colour[]; };
+layout(set = 0, binding = 0, r32ui) uniform readonly uimageBuffer colour;
 layout(std430, set = 0, binding = 1) buffer Keys { uint64_t keys[]; };
 layout(std430, set = 0, binding = 2) readonly buffer Touched { uint touched[]; };
 layout(std430, set = 0, binding = 3) buffer Texels { vec4 texels[]; };  // rgb linear, a = d (m)
@@ -30,7 +30,7 @@ void main() {
     uint64_t key = keys[t];
     keys[t] = EMPTY;
     float d_in = uintBitsToFloat(uint(key >> 32));
-    vec3 c_in = srgb_to_linear(unpack_rgb8(colour[uint(key & 0xffffffffUL)]));
+    vec3 c_in = srgb_to_linear(unpack_rgb8(imageLoad(colour, int(key & 0xffffffffUL)).x));
     vec4 texel = texels[t];
     uint count = counts[t];
     float diff = abs(d_in - texel.a);

@@ -13,8 +13,9 @@
 
 layout(local_size_x = 64) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Texels { vec4 texels[]; };
-layout(std430, set = 0, binding = 1) readonly buffer Counts { uint counts[]; };
+// The box is read through storage texel buffers (on lavapipe an imageLoad is a gather).
+layout(set = 0, binding = 0, rgba32f) uniform readonly imageBuffer texels;
+layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer counts;
 layout(std430, set = 0, binding = 2) buffer Cells { CellSums cells[]; };
 layout(std430, set = 0, binding = 3) buffer Dirty { uint dirty[]; };
 
@@ -41,11 +42,11 @@ void main() {
     for (uint j = cv * pc.cell; j < (cv + 1u) * pc.cell; ++j) {
         for (uint i = cu * pc.cell; i < (cu + 1u) * pc.cell; ++i) {
             uint t = (face * pc.face_size + j) * pc.face_size + i;
-            if (counts[t] == 0u) {
+            if (imageLoad(counts, int(t)).x == 0u) {
                 continue;
             }
             s.observed += 1u;
-            vec4 texel = texels[t];
+            vec4 texel = imageLoad(texels, int(t));
             // Most texels are far from over-exposed: reject them before the sRGB conversion.
             if (max(texel.r, max(texel.g, texel.b)) < pc.reject_linear) {
                 continue;

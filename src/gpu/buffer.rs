@@ -36,6 +36,10 @@ impl TexelFormat for u32 {
     const FORMAT: vk::Format = vk::Format::R32_UINT;
 }
 
+impl TexelFormat for [f32; 4] {
+    const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+}
+
 /// A buffer of `len` elements of `T`. It holds its context and destroys itself on drop.
 pub struct Buffer<T: Pod> {
     ctx: Arc<Context>,

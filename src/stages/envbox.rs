@@ -165,7 +165,7 @@ impl Envbox {
             ctx,
             "envbox_scatter",
             spirv!("envbox_scatter"),
-            &[Binding::Buffer; 3],
+            &[Binding::Texels, Binding::Buffer, Binding::Buffer],
             std::mem::size_of::<EnvboxPush>(),
             &[],
         )?;
@@ -173,7 +173,13 @@ impl Envbox {
             ctx,
             "envbox_update",
             spirv!("envbox_update"),
-            &[Binding::Buffer; 5],
+            &[
+                Binding::Texels,
+                Binding::Buffer,
+                Binding::Buffer,
+                Binding::Buffer,
+                Binding::Buffer,
+            ],
             std::mem::size_of::<EnvboxPush>(),
             &[],
         )?;
@@ -195,13 +201,15 @@ impl Envbox {
                     &format!("envbox.{name}.texels"),
                     texels,
                     Memory::Device,
-                )?,
+                )?
+                .with_texels()?,
                 counts: Buffer::new(
                     ctx,
                     &format!("envbox.{name}.counts"),
                     texels,
                     Memory::Device,
-                )?,
+                )?
+                .with_texels()?,
                 name,
             });
         }
@@ -256,13 +264,13 @@ impl Envbox {
                 rec.fill_range(&b.touched, 0..1, 0);
                 rec.dispatch(
                     &self.scatter,
-                    &[depth, &b.keys, &b.touched],
+                    &[&depth.texels(), &b.keys, &b.touched],
                     &push,
                     [groups(size.0, 8), groups(size.1, 8), 1],
                 );
                 rec.dispatch(
                     &self.update,
-                    &[colour, &b.keys, &b.touched, &b.texels, &b.counts],
+                    &[&colour.texels(), &b.keys, &b.touched, &b.texels, &b.counts],
                     &push,
                     [touched, 1, 1],
                 );

@@ -112,7 +112,12 @@ impl Lights {
             ctx,
             "lights_cells",
             spirv!("lights_cells"),
-            &[Binding::Buffer; 4],
+            &[
+                Binding::Texels,
+                Binding::Texels,
+                Binding::Buffer,
+                Binding::Buffer,
+            ],
             std::mem::size_of::<LightsPush>(),
             &[],
         )?;
@@ -173,7 +178,7 @@ impl Lights {
                 );
                 rec.dispatch(
                     &self.kernel,
-                    &[&b.texels, &b.counts, cells, dirty],
+                    &[&b.texels.texels(), &b.counts.texels(), cells, dirty],
                     &push,
                     [groups(cells.len() as u32, 64), 1, 1],
                 );
