@@ -24,7 +24,7 @@ pub enum Memory {
 
 /// An element type that a storage texel buffer view can show as one texel.
 pub trait TexelFormat {
-    /// The view's format (`r32f` or `r32ui` in GLSL).
+    /// The view's format (`r32f`, `r32ui` or `rgba32f` in GLSL).
     const FORMAT: vk::Format;
 }
 
