@@ -8,6 +8,7 @@
 // texture by up to half a pixel per frame.
 #extension GL_GOOGLE_include_directive : require
 #include "accumulate.glsl"
+#include "camera.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -33,7 +34,7 @@ void main() {
     float cp = 0.0;
     if (has_prev) {
         vec4 k = pc.intrinsics;
-        vec3 x = vec3((float(p.x) - k.z) / k.x * dp, (float(p.y) - k.w) / k.y * dp, dp);
+        vec3 x = back_project(k, vec2(p), dp);
         mat3 r = mat3(pc.t_cm);
         vec3 y = transpose(r) * (x - pc.t_cm[3].xyz);
         vec2 uv = vec2(k.x * y.x / y.z + k.z, k.y * y.y / y.z + k.w);

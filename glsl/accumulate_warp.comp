@@ -5,6 +5,7 @@
 // not depend on the order. The merge resamples the intensity at the winning depth.
 #extension GL_GOOGLE_include_directive : require
 #include "accumulate.glsl"
+#include "camera.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -24,7 +25,7 @@ void main() {
         return;
     }
     vec4 k = pc.intrinsics;
-    vec3 v = vec3((float(p.x) - k.z) / k.x * z, (float(p.y) - k.w) / k.y * z, z);
+    vec3 v = back_project(k, vec2(p), z);
     vec3 c = (pc.t_cm * vec4(v, 1.0)).xyz;
     if (c.z <= 0.0) {
         return;

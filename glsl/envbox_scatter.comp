@@ -10,6 +10,7 @@
 #extension GL_EXT_shader_atomic_int64 : require
 #include "envbox_params.glsl"
 #include "envbox.glsl"
+#include "camera.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -28,8 +29,7 @@ void main() {
     if (z <= 0.0) {
         return;
     }
-    vec3 p_c = vec3((float(px.x) - pc.intrinsics.z) / pc.intrinsics.x * z,
-                    (float(px.y) - pc.intrinsics.w) / pc.intrinsics.y * z, z);
+    vec3 p_c = back_project(pc.intrinsics, vec2(px), z);
     vec3 r = (pc.t_wc * vec4(p_c, 1.0)).xyz - pc.centre.xyz;
     vec3 a = abs(r);
     if (max(a.x, max(a.y, a.z)) <= pc.centre.w) {

@@ -9,6 +9,7 @@
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "packing.glsl"
+#include "camera.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -16,7 +17,7 @@ layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 layout(std430, set = 0, binding = 1) writeonly buffer Normal { uint normal[]; };
 
 vec3 back_project(int x, int y, float z) {
-    return vec3((float(x) - pc.intrinsics.z) / pc.intrinsics.x * z, (float(y) - pc.intrinsics.w) / pc.intrinsics.y * z, z);
+    return back_project(pc.intrinsics, vec2(x, y), z);
 }
 
 void main() {

@@ -27,6 +27,7 @@
 #extension GL_KHR_shader_subgroup_arithmetic : require
 #include "tracking.glsl"
 #include "packing.glsl"
+#include "camera.glsl"
 
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
@@ -74,11 +75,6 @@ float huber(float r, float k) {
     return a <= k ? 1.0 : k / a;
 }
 
-vec3 back_project(vec2 xy, float z) {
-    vec4 k = pc.intrinsics;
-    return vec3((xy - k.zw) / k.xy * z, z);
-}
-
 // Pixel i of tracking_compact's list: its depth is in range and it has a normal.
 void pixel(uint i) {
     float zc = imageLoad(frame_depth, int(i)).x;
@@ -89,7 +85,7 @@ void pixel(uint i) {
     // Row and column without an integer division: (i + 0.5) / w is at least 0.5 / w from an
     // integer, far more than its rounding error for any image that fits in memory.
     float row = floor((float(i) + 0.5) / float(w));
-    vec3 p = (pc.t_mc * vec4(back_project(vec2(float(i) - row * float(w), row), zc), 1.0)).xyz;
+    vec3 p = (pc.t_mc * vec4(back_project(pc.intrinsics, vec2(float(i) - row * float(w), row), zc), 1.0)).xyz;
     if (p.z <= 0.0) {
         rej_invalid += 1.0;
         return;
@@ -108,7 +104,7 @@ void pixel(uint i) {
         rej_invalid += 1.0;
         return;
     }
-    vec3 d = p - back_project(vec2(q), zm);
+    vec3 d = p - back_project(pc.intrinsics, vec2(q), zm);
     if (dot(d, d) > pc.dist_max * pc.dist_max) {
         rej_dist += 1.0;
         return;

@@ -1,8 +1,9 @@
 //! Reference of `glsl/accumulate_warp.comp` and `glsl/accumulate_merge.comp`: eq. 1, in f32.
 
-use glam::{Mat4, Vec3, Vec4Swizzles};
+use glam::{Mat4, Vec4Swizzles};
 
 use crate::config::AccumulateConfig;
+use crate::cpu::maps::back_project;
 use crate::io::Intrinsics;
 
 /// Warps the accumulated `model_depth` (at the model camera) by `t_cm` (model camera ->
@@ -33,7 +34,7 @@ pub fn accumulate(
                 if z <= 0.0 {
                     continue;
                 }
-                let v = Vec3::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z);
+                let v = back_project(k, x as f32, y as f32, z);
                 let c = (*t * v.extend(1.0)).xyz();
                 if c.z <= 0.0 {
                     continue;
@@ -59,7 +60,7 @@ pub fn accumulate(
         let (x, y) = ((i % width) as f32, (i / width) as f32);
         let prev = warp[i].map(|bits| {
             let dp = f32::from_bits(bits);
-            let v = Vec3::new((x - cx) / fx * dp, (y - cy) / fy * dp, dp);
+            let v = back_project(k, x, y, dp);
             let m = (t_mc * v.extend(1.0)).xyz();
             let u = (fx * m.x / m.z + cx).clamp(0.0, (width - 1) as f32);
             let w = (fy * m.y / m.z + cy).clamp(0.0, (height - 1) as f32);

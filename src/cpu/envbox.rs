@@ -1,10 +1,11 @@
 //! Reference of `glsl/envbox_scatter.comp` + `glsl/envbox_update.comp`: one frame's update of
 //! an environment box by eq. 2, with the nearest point per texel as the input.
 
-use glam::{DMat4, Vec3, Vec4};
+use glam::{DMat4, Vec3};
 
 use super::colour::srgb_to_linear;
 use crate::config::EnvboxConfig;
+use crate::cpu::maps::back_project;
 use crate::io::Intrinsics;
 use crate::stages::envbox::{cube_face, cube_texel};
 
@@ -42,7 +43,6 @@ pub fn update(
 ) {
     let n = cfg.face_size;
     let m = t_wc.as_mat4();
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     let mut keys = vec![u64::MAX; state.counts.len()];
     for y in 0..h {
         for x in 0..w {
@@ -51,7 +51,7 @@ pub fn update(
             if z <= 0.0 {
                 continue;
             }
-            let p = Vec4::new((x as f32 - cx) / fx * z, (y as f32 - cy) / fy * z, z, 1.0);
+            let p = back_project(k, x as f32, y as f32, z).extend(1.0);
             let r = (m * p).truncate() - centre;
             if r.abs().max_element() <= half {
                 continue;
