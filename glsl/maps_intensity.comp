@@ -2,7 +2,8 @@
 // Stage 3, `maps`: the intensity of level 0, from the registered sRGB colour. We use the luma
 // Y' = 0.299 R' + 0.587 G' + 0.114 B' of the sRGB-encoded values (Rec. 601, as OpenCV's
 // cvtColor and Open3D's RGBD odometry), in 0..1: no linearisation, so that dark texture keeps
-// its contrast for the photometric term. maps_warp.comp then moves it to the depth's time.
+// its contrast for the photometric term. It stays at the colour's time (tracking_associate.comp
+// and maps_warp.comp move the points to it).
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "colour.glsl"

@@ -1,18 +1,17 @@
 #version 460
-// Stage 3, `maps`: level 0's intensity at the depth's time. The colour image can be taken at
-// another time than the depth (a Kinect's streams are not synchronised: TUM fr1's colour is
-// 12-17 ms off). With warp_colour, each pixel with depth is back-projected, moved by
-// colour_from_depth (the camera's motion over that interval) into the colour camera and
-// projected there, and its intensity is maps_intensity's luma sampled bilinearly at that
-// point. Pixels without depth, whose point leaves the colour image, or all of them without
-// warp_colour, keep the luma of their own pixel.
+// Stage 3, `maps`: level 0's intensity at the depth's time, for the model. The colour image can
+// be taken at another time than the depth (a Kinect's streams are not synchronised: TUM fr1's
+// colour is 12-17 ms off). Each pixel with depth is back-projected, moved by colour_from_depth
+// (the camera's motion over that interval) into the colour camera and projected there, and its
+// intensity is the colour-time intensity sampled bilinearly at that point. Pixels without
+// depth, or whose point leaves the colour image, keep the intensity of their own pixel.
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "camera.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer luma;
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer luma; // at the colour's time
 layout(set = 0, binding = 1, r32f) uniform readonly imageBuffer depth;
 layout(std430, set = 0, binding = 2) writeonly buffer Intensity { float intensity[]; };
 
@@ -23,10 +22,10 @@ void main() {
     }
     int w = int(pc.width);
     int i = int(p.y * pc.width + p.x);
-    // Where the pixel's point was at the colour's time (the pixel itself without a warp or a
-    // depth); one store at the end (on lavapipe both sides of a branch run anyway).
+    // Where the pixel's point was at the colour's time (the pixel itself without a depth); one
+    // store at the end (on lavapipe both sides of a branch run anyway).
     vec2 uv = vec2(p);
-    float z = pc.warp_colour != 0u ? imageLoad(depth, i).x : 0.0;
+    float z = imageLoad(depth, i).x;
     if (z > 0.0) {
         vec4 k = pc.intrinsics;
         vec3 q = (pc.colour_from_depth * vec4(back_project(k, vec2(p), z), 1.0)).xyz;

@@ -5,16 +5,21 @@
 //
 // Each current pixel with depth in range is back-projected, moved by t_mc into the model camera
 // and projected (nearest pixel). The pair is rejected as invalid (no normal here, outside the
-// model image, no model depth or normal, model depth out of range), by distance (> dist_max)
-// or by normal
-// angle (> acos(cos_angle)). An inlier adds
+// model image, no model depth or normal, model depth out of range), by distance (> DIST_MAX)
+// or by normal angle (> acos(COS_ANGLE)). An inlier adds
 // - the point-to-plane residual r = n_m . (p - q) (Chen & Medioni 1991; KinectFusion), with a
 //   Huber weight, and J = [p x n_m, n_m] for the left update p <- p + w x p + t;
-// - with photo_weight > 0, the photometric residual r = I_m(pi(p)) - I_c (Steinbruecker et
+// - with PHOTO_WEIGHT > 0, the photometric residual r = I_m(pi(p)) - I_c (Steinbruecker et
 //   al. 2011; Kerl et al. 2013), bilinear in the model intensity, with J = [p x g, g],
 //   g = d pi/dp^T grad I_m where grad I_m is the bilinear patch's own gradient (the exact
 //   derivative of the sampled residual, from the same 4 loads), and a Huber weight times
-//   photo_weight.
+//   PHOTO_WEIGHT. I_c is the frame's intensity where the current point was when the colour
+//   was taken: with warp_colour, the point moved by the depth -> colour camera transform C
+//   (the camera's motion over the depth-colour interval at this iteration's estimate, set by
+//   the host) to q = C p_c and projected, sampled bilinearly; a point that leaves the colour
+//   image gives no photometric residual. C is the estimated motion scaled by s =
+//   colour_scale, inverted, so an update x of the pose moves q by -s (w x q + t) to first
+//   order, and J gains s [q x g_c, g_c], g_c = d pi/dq^T grad I_c (the frame patch's gradient).
 //
 // Reduction (deterministic): each invocation sums its (at most PIXELS_PER_THREAD) pixels of
 // the workgroup's block of tracking_compact's list in order, then
@@ -70,6 +75,24 @@ void add_row(vec3 jr, vec3 jt, float r, float w) {
     bt += wt * r;
 }
 
+// Whether the point uv (pixels) can be sampled bilinearly in a w x h image.
+bool inside(vec2 uv, int w, int h) {
+    return uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= float(w - 1) && uv.y <= float(h - 1);
+}
+
+// v rotated by the unit quaternion q = (x, y, z, w).
+vec3 rotate(vec4 q, vec3 v) {
+    vec3 t = 2.0 * cross(q.xyz, v);
+    return v + q.w * t + cross(q.xyz, t);
+}
+
+// The image gradient gi (per pixel) of the intensity seen at the point p (iz = 1 / p.z) as a
+// gradient in space: d pi/dp^T gi for the pinhole pi with intrinsics k.
+vec3 projected_gradient(vec2 gi, vec4 k, vec3 p, float iz) {
+    vec2 s = gi * k.xy * iz;
+    return vec3(s, -(s.x * p.x + s.y * p.y) * iz);
+}
+
 float huber(float r, float k) {
     float a = abs(r);
     return a <= k ? 1.0 : k / a;
@@ -85,7 +108,8 @@ void pixel(uint i) {
     // Row and column without an integer division: (i + 0.5) / w is at least 0.5 / w from an
     // integer, far more than its rounding error for any image that fits in memory.
     float row = floor((float(i) + 0.5) / float(w));
-    vec3 p = (pc.t_mc * vec4(back_project(pc.intrinsics, vec2(float(i) - row * float(w), row), zc), 1.0)).xyz;
+    vec3 pcur = back_project(pc.intrinsics, vec2(float(i) - row * float(w), row), zc);
+    vec3 p = (pc.t_mc * vec4(pcur, 1.0)).xyz;
     if (p.z <= 0.0) {
         rej_invalid += 1.0;
         return;
@@ -100,29 +124,55 @@ void pixel(uint i) {
     uint j = uint(q.y * w + q.x);
     float zm = imageLoad(model_depth, int(j)).x;
     uint nm_bits = imageLoad(model_normal, int(j)).x;
-    if (zm <= 0.0 || nm_bits == 0u || zm < pc.depth_min || zm > pc.depth_max) {
+    if (zm <= 0.0 || nm_bits == 0u || zm < DEPTH_MIN || zm > DEPTH_MAX) {
         rej_invalid += 1.0;
         return;
     }
     vec3 d = p - back_project(pc.intrinsics, vec2(q), zm);
-    if (dot(d, d) > pc.dist_max * pc.dist_max) {
+    if (dot(d, d) > DIST_MAX * DIST_MAX) {
         rej_dist += 1.0;
         return;
     }
     vec3 nm = unpack_normal(nm_bits);
     vec3 n = mat3(pc.t_mc) * unpack_normal(nc_bits);
-    if (dot(n, nm) < pc.cos_angle) {
+    if (dot(n, nm) < COS_ANGLE) {
         rej_angle += 1.0;
         return;
     }
     inliers += 1.0;
     depth_sum += p.z;
     float r = dot(nm, d);
-    float wd = huber(r, pc.huber_k);
+    float wd = huber(r, HUBER_K);
     vec3 pn = cross(p, nm);
     add_row(pn, nm, r, wd);
     res_depth += wd * r * r;
-    if (pc.photo_weight > 0.0 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= float(w - 1) && uv.y <= float(h - 1)) {
+    if (PHOTO_WEIGHT > 0.0 && inside(uv, w, h)) {
+        // The frame's intensity: its own pixel, or where the point was at the colour's time
+        // (with its part of the Jacobian).
+        float ic;
+        vec3 jr_c = vec3(0.0);
+        vec3 jt_c = vec3(0.0);
+        if (pc.warp_colour != 0u) {
+            vec3 qc = rotate(pc.colour_rot, pcur) + pc.colour_t;
+            vec2 m = k.xy * qc.xy / qc.z + k.zw;
+            if (qc.z <= 0.0 || !inside(m, w, h)) {
+                return;
+            }
+            ivec2 b = min(ivec2(floor(m)), ivec2(w - 2, h - 2));
+            vec2 fb = m - vec2(b);
+            int c00 = b.y * w + b.x;
+            float b00 = imageLoad(frame_intensity, c00).x;
+            float b01 = imageLoad(frame_intensity, c00 + 1).x;
+            float b10 = imageLoad(frame_intensity, c00 + w).x;
+            float b11 = imageLoad(frame_intensity, c00 + w + 1).x;
+            ic = mix(mix(b00, b01, fb.x), mix(b10, b11, fb.x), fb.y);
+            vec2 gb = vec2(mix(b01 - b00, b11 - b10, fb.y), mix(b10 - b00, b11 - b01, fb.x));
+            float izc = 1.0 / qc.z;
+            jt_c = pc.colour_scale * projected_gradient(gb, k, qc, izc);
+            jr_c = cross(qc, jt_c);
+        } else {
+            ic = imageLoad(frame_intensity, int(i)).x;
+        }
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
         uint j00 = uint(a.y * w + a.x);
@@ -133,13 +183,10 @@ void pixel(uint i) {
         float im = mix(mix(a00, a01, f.x), mix(a10, a11, f.x), f.y);
         // The gradient of that bilinear patch: the exact derivative of the residual as sampled.
         vec2 gi = vec2(mix(a01 - a00, a11 - a10, f.y), mix(a10 - a00, a11 - a01, f.x));
-        float rp = im - imageLoad(frame_intensity, int(i)).x;
-        float iz = 1.0 / p.z;
-        vec3 g = vec3(gi.x * k.x * iz, gi.y * k.y * iz, -(gi.x * k.x * p.x + gi.y * k.y * p.y) * iz * iz);
-        vec3 pg = cross(p, g);
-
-        float wp = pc.photo_weight * huber(rp, pc.photo_huber);
-        add_row(pg, g, rp, wp);
+        float rp = im - ic;
+        vec3 g = projected_gradient(gi, k, p, 1.0 / p.z);
+        float wp = PHOTO_WEIGHT * huber(rp, PHOTO_HUBER);
+        add_row(cross(p, g) + jr_c, g + jt_c, rp, wp);
         res_photo += wp * rp * rp;
         photo_pairs += 1.0;
     }

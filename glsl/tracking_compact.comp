@@ -36,7 +36,7 @@ void main() {
         uint i = first + k;
         if (i < n) {
             float z = imageLoad(frame_depth, int(i)).x;
-            if (z > 0.0 && z >= pc.depth_min && z <= pc.depth_max) {
+            if (z > 0.0 && z >= DEPTH_MIN && z <= DEPTH_MAX) {
                 if (imageLoad(frame_normal, int(i)).x != 0u) {
                     usable |= 1u << k;
                 } else {

@@ -10,7 +10,7 @@ use glam::DMat4;
 
 use crate::config::{Config, VirtualObject};
 use crate::error::Result;
-use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler, Recorder};
+use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler};
 use crate::io::Frame;
 use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
@@ -18,7 +18,7 @@ use crate::stages::envbox::Envbox;
 use crate::stages::lights::{Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
 use crate::stages::source::Source;
-use crate::stages::tracking::{Rewarp, Tracking, TrackingResult, TrackingState};
+use crate::stages::tracking::{Tracking, TrackingResult, TrackingState};
 
 /// Most profiler scopes in one frame.
 const MAX_SCOPES: u32 = 256;
@@ -127,13 +127,9 @@ impl Engine {
         let k = frame.intrinsics;
         let track = given.is_none();
         let has_model = track && self.tracking.has_model();
-        let warp_colour = self.config.maps.colour_time_warp;
+        // The colour's time against the depth's, when tracking is to correct for it.
         let colour_dt = frame.colour_timestamp - frame.timestamp;
-        let colour_from_depth = if has_model && warp_colour {
-            self.tracking.colour_motion(colour_dt)
-        } else {
-            None
-        };
+        let colour_dt = (self.config.maps.colour_time_warp && colour_dt != 0.0).then_some(colour_dt);
         let Engine {
             ctx,
             profiler,
@@ -152,13 +148,7 @@ impl Engine {
             bilateral.record(rec, &source.depth, filtered, w, h);
             if track {
                 rec.scope("maps", |rec| {
-                    maps.record_intensity(
-                        rec,
-                        &source.colour,
-                        frame_maps,
-                        &k,
-                        colour_from_depth.as_ref(),
-                    );
+                    maps.record_intensity(rec, &source.colour, frame_maps, &k);
                     maps.record(rec, frame_maps, &k);
                     if has_model {
                         rec.copy(accumulate.depth(), &model_maps.levels[0].depth);
@@ -185,24 +175,17 @@ impl Engine {
                 let Engine {
                     tracking,
                     profiler,
-                    maps,
                     frame_maps,
                     model_maps,
                     ..
                 } = self;
-                let rewarp = |rec: &mut Recorder, m: &DMat4, level: usize| {
-                    maps.record_warp(rec, frame_maps, &k, Some(m));
-                    maps.record_pyramid(rec, frame_maps, &k, level + 1);
-                };
-                let colour =
-                    (warp_colour && colour_dt != 0.0).then_some((colour_dt, &rewarp as Rewarp));
                 tracking.track(
                     profiler,
                     frame_maps,
                     model_maps,
                     &k,
                     frame.timestamp,
-                    colour,
+                    colour_dt,
                 )?
             }
         };
@@ -228,13 +211,15 @@ impl Engine {
             let l0 = &frame_maps.levels[0];
             ctx.submit(Some(profiler), |rec| {
                 if let Some(t_cm) = merge {
-                    if let Some(m) = result.colour_from_depth {
-                        // The model takes the intensity at the tracked motion.
-                        rec.scope("maps", |rec| {
-                            maps.record_warp(rec, frame_maps, &k, Some(&m));
-                        });
-                    }
-                    accumulate.record(rec, &l0.depth, &l0.intensity, t_cm.as_ref(), &k);
+                    // The model takes the intensity at the depth's time, by the tracked motion.
+                    let intensity = match result.colour_from_depth {
+                        Some(m) => rec.scope("maps", |rec| {
+                            maps.record_warp(rec, frame_maps, &k, &m);
+                            maps.warped()
+                        }),
+                        None => &l0.intensity,
+                    };
+                    accumulate.record(rec, &l0.depth, intensity, t_cm.as_ref(), &k);
                 }
                 if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
                     envbox.record(rec, &l0.depth, &source.colour, &result.pose, &k, (w, h));

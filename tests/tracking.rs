@@ -12,7 +12,7 @@ use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
 use arlight::io::{Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
-use arlight::stages::tracking::{System, Tracking, TrackingState, TERMS};
+use arlight::stages::tracking::{ColourWarp, System, Tracking, TrackingState, TERMS};
 use glam::{DMat3, DMat4, DVec3};
 
 // ---------------------------------------------------------------------------------------------
@@ -222,7 +222,7 @@ fn maps_match_cpu_reference() {
     ctx.submit(None, |rec| {
         rec.copy(&cu, &cd);
         rec.copy(&du, &set.levels[0].depth);
-        maps.record_intensity(rec, &cd, &set, &k, None);
+        maps.record_intensity(rec, &cd, &set, &k);
         maps.record(rec, &set, &k);
         Ok(())
     })
@@ -271,8 +271,8 @@ fn pack_rgb(rgb: &[u8]) -> Vec<u32> {
         .collect()
 }
 
-/// maps_intensity's output for the colour `rgb` and level 0 depth `depth`, optionally warped
-/// by `colour_from_depth`.
+/// maps_intensity's output for the colour `rgb` and level 0 depth `depth`, warped by
+/// maps_warp with `colour_from_depth`.
 fn gpu_intensity(
     ctx: &Arc<Context>,
     rgb: &[u8],
@@ -288,11 +288,17 @@ fn gpu_intensity(
     ctx.submit(None, |rec| {
         rec.copy(&cu, &cd);
         rec.copy(&du, &set.levels[0].depth);
-        maps.record_intensity(rec, &cd, &set, k, colour_from_depth);
+        maps.record_intensity(rec, &cd, &set, k);
+        if let Some(m) = colour_from_depth {
+            maps.record_warp(rec, &set, k, m);
+        }
         Ok(())
     })
     .unwrap();
-    read_back(ctx, &set.levels[0].intensity)
+    match colour_from_depth {
+        Some(_) => read_back(ctx, maps.warped()),
+        None => read_back(ctx, &set.levels[0].intensity),
+    }
 }
 
 #[test]
@@ -420,7 +426,14 @@ fn tracking_system_matches_cpu_reference() {
     let (fg, mg) = (upload_level(&ctx, &fm), upload_level(&ctx, &mm));
     // An estimate off the truth, so that the residuals and b are not near zero.
     let t_mc = pose([0.3, 0.2, -0.2], [0.005, 0.0, -0.004]) * model_pose.inverse() * frame_pose;
-    for weight in [0.0f32, 0.1] {
+    // Depth only; with the photometric term; and with it through a colour taken at another
+    // time (the frame's intensity sampled where a depth -> colour camera transform moves the
+    // points).
+    let colour = ColourWarp {
+        from_depth: pose([0.2, -0.3, 0.1], [0.004, -0.002, 0.003]),
+        scale: -0.45,
+    };
+    for (weight, colour) in [(0.0f32, None), (0.1, None), (0.1, Some(colour))] {
         let cfg = TrackingConfig {
             photometric_weight: weight,
             ..TrackingConfig::default()
@@ -429,7 +442,8 @@ fn tracking_system_matches_cpu_reference() {
         let run = || {
             ctx.submit(None, |rec| {
                 tracking.record_compact(rec, &fg.levels[0], &k);
-                tracking.record_system(rec, &fg.levels[0], &mg.levels[0], &t_mc, &k);
+                let (f, m) = (&fg.levels[0], &mg.levels[0]);
+                tracking.record_system(rec, f, m, &t_mc, colour.as_ref(), &k);
                 Ok(())
             })
             .unwrap();
@@ -442,9 +456,12 @@ fn tracking_system_matches_cpu_reference() {
             bits_a, bits_b,
             "the reduction must give the same bits for the same input"
         );
-        let cpu_terms = cpu::tracking::system(&level(&fm), &level(&mm), &t_mc.as_mat4(), &k, &cfg);
+        let c32 = colour.map(|c| (c.from_depth.as_mat4(), c.scale as f32));
+        let c32 = c32.as_ref().map(|(m, s)| (m, *s));
+        let (f, m) = (level(&fm), level(&mm));
+        let cpu_terms = cpu::tracking::system(&f, &m, &t_mc.as_mat4(), c32, &k, &cfg);
         let cpu = System::from_terms(&cpu_terms);
-        println!("weight {weight}: gpu {gpu:?}\ncpu {cpu:?}");
+        println!("weight {weight}, colour {colour:?}: gpu {gpu:?}\ncpu {cpu:?}");
         // Counts: a pixel whose projection lands within rounding of a pixel boundary may pair
         // differently; allow 0.1 % of the source pixels.
         let slack = 1e-3 * cpu.source + 2.0;

@@ -1,19 +1,25 @@
-// Push constants of tracking_associate.comp and tracking_reduce.comp; twin of
-// `stages::tracking::TrackingPush` in Rust.
+// Push constants of tracking_compact.comp, tracking_associate.comp and tracking_reduce.comp;
+// twin of `stages::tracking::TrackingPush` in Rust. The configuration (thresholds, weights) is
+// in specialization constants below: it is fixed for a run.
 layout(push_constant, std430) uniform TrackingPush {
     mat4 t_mc;          // current camera -> model camera (the pose being estimated)
     vec4 intrinsics;    // fx, fy, cx, cy of the level, in its pixels
+    vec4 colour_rot;    // with warp_colour: the depth camera -> colour camera rotation (unit quaternion x, y, z, w)
+    vec3 colour_t;      // and its translation, m
+    uint warp_colour;   // 1: the frame's colour was taken at another time than its depth
     uint width;         // pixels of the level
     uint height;        // pixels of the level
-    float dist_max;     // m: pairs further apart are rejected (distance)
-    float cos_angle;    // cos of the largest normal angle: pairs below are rejected (angle)
-    float huber_k;      // m: Huber threshold of the point-to-plane residual
-    float photo_weight; // weight of the photometric residual (per intensity^2, against m^2); 0 = ICP only
-    float photo_huber;  // Huber threshold of the photometric residual, in intensity (0..1)
-    float depth_min;    // m: depths outside [depth_min, depth_max] are not used
-    float depth_max;    // m
     uint rows;          // tracking_reduce: workgroup partial rows to sum
+    float colour_scale; // with warp_colour: the colour's interval over the estimated motion's (how the transform follows the pose)
 } pc;
+
+layout(constant_id = 1) const float DIST_MAX = 0.1;      // m: pairs further apart are rejected (distance)
+layout(constant_id = 2) const float COS_ANGLE = 0.9397;   // cos of the largest normal angle: pairs below are rejected (angle)
+layout(constant_id = 3) const float HUBER_K = 0.02;      // m: Huber threshold of the point-to-plane residual
+layout(constant_id = 4) const float PHOTO_WEIGHT = 0.05; // weight of the photometric residual (per intensity^2, against m^2); 0 = ICP only
+layout(constant_id = 5) const float PHOTO_HUBER = 0.1;   // Huber threshold of the photometric residual, in intensity (0..1)
+layout(constant_id = 6) const float DEPTH_MIN = 0.3;     // m: depths outside [DEPTH_MIN, DEPTH_MAX] are not used
+layout(constant_id = 7) const float DEPTH_MAX = 4.0;     // m
 
 // The reduced system: TERMS floats. 0..20 the upper triangle of H (row-major), 21..26 b =
 // sum w J r, then the sums below.

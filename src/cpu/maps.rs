@@ -1,7 +1,7 @@
-//! References of `glsl/maps_intensity.comp` (with and without the colour warp), `glsl/maps_pyramid.comp` and
-//! `glsl/maps_normal.comp`, in f32, and the twins of `glsl/common/packing.glsl`.
+//! References of `glsl/maps_intensity.comp`, `glsl/maps_warp.comp`, `glsl/maps_pyramid.comp`
+//! and `glsl/maps_normal.comp`, in f32, and the twins of `glsl/common/packing.glsl`.
 
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec2, Vec3};
 
 use crate::io::Intrinsics;
 
@@ -15,7 +15,7 @@ pub fn intensity(rgb: &[u8]) -> Vec<f32> {
         .collect()
 }
 
-/// The intensity of `rgb` at the depth's time (`maps_intensity.comp` with `warp_colour`): each
+/// The intensity of `rgb` at the depth's time (`maps_intensity.comp`, then `maps_warp.comp`): each
 /// pixel with depth is back-projected with `k`, moved by `colour_from_depth` into the colour
 /// camera, projected, and the luma sampled bilinearly there; other pixels, and points that
 /// leave the image, keep their own pixel's luma.
@@ -37,20 +37,26 @@ pub fn intensity_warped(
                 let q = colour_from_depth.transform_point3(p);
                 let (u, v) = (fx * q.x / q.z + cx, fy * q.y / q.z + cy);
                 if q.z > 0.0 && u >= 0.0 && v >= 0.0 && u <= (w - 1) as f32 && v <= (h - 1) as f32 {
-                    let (ax, ay) = ((u as usize).min(w - 2), (v as usize).min(h - 2));
-                    let (fu, fv) = (u - ax as f32, v - ay as f32);
-                    let j = ay * w + ax;
-                    let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-                    return lerp(
-                        lerp(luma[j], luma[j + 1], fu),
-                        lerp(luma[j + w], luma[j + w + 1], fu),
-                        fv,
-                    );
+                    return bilinear(&luma, w, h, Vec2::new(u, v));
                 }
             }
             luma[i]
         })
         .collect()
+}
+
+/// `image` (`width` wide) sampled bilinearly at `uv` (pixels, within the image).
+pub fn bilinear(image: &[f32], width: usize, height: usize, uv: Vec2) -> f32 {
+    let ax = (uv.x.floor() as usize).min(width - 2);
+    let ay = (uv.y.floor() as usize).min(height - 2);
+    let f = uv - Vec2::new(ax as f32, ay as f32);
+    let j = ay * width + ax;
+    let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+    lerp(
+        lerp(image[j], image[j + 1], f.x),
+        lerp(image[j + width], image[j + width + 1], f.x),
+        f.y,
+    )
 }
 
 /// One pyramid level down: `(depth, intensity, width, height)` of the coarser level

@@ -39,12 +39,40 @@ fn add_row(acc: &mut [f64; TERMS], j: [f32; 6], r: f32, w: f32) {
     }
 }
 
+/// A level's intensity sampled bilinearly at `uv` (within the image), with the bilinear
+/// patch's own gradient (per pixel).
+fn bilinear_with_gradient(level: &LevelMaps, uv: Vec2) -> (f32, Vec2) {
+    let w = level.width;
+    let ax = (uv.x.floor() as usize).min(w - 2);
+    let ay = (uv.y.floor() as usize).min(level.height - 2);
+    let f = uv - Vec2::new(ax as f32, ay as f32);
+    let j = ay * w + ax;
+    let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+    let (a00, a01) = (level.intensity[j], level.intensity[j + 1]);
+    let (a10, a11) = (level.intensity[j + w], level.intensity[j + w + 1]);
+    let value = lerp(lerp(a00, a01, f.x), lerp(a10, a11, f.x), f.y);
+    let g = Vec2::new(lerp(a01 - a00, a11 - a10, f.y), lerp(a10 - a00, a11 - a01, f.x));
+    (value, g)
+}
+
+/// The image gradient `g` (per pixel) of the intensity seen at the point `p` as a gradient in
+/// space: d pi/dp^T g for the pinhole pi with intrinsics `k`.
+fn projected_gradient(g: Vec2, k: &Intrinsics, p: Vec3) -> Vec3 {
+    let iz = 1.0 / p.z;
+    let s = Vec2::new(g.x * k.fx as f32 * iz, g.y * k.fy as f32 * iz);
+    Vec3::new(s.x, s.y, -(s.x * p.x + s.y * p.y) * iz)
+}
+
 /// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the
-/// level's intrinsics `k`.
+/// level's intrinsics `k`. With `colour` = (depth -> colour camera transform, its scale as in
+/// `stages::tracking::ColourWarp`), the frame's intensity is sampled where the transform moves
+/// each current point (no photometric residual where it leaves the image), and the Jacobian
+/// follows the transform.
 pub fn system(
     frame: &LevelMaps,
     model: &LevelMaps,
     t_mc: &Mat4,
+    colour: Option<(&Mat4, f32)>,
     k: &Intrinsics,
     cfg: &TrackingConfig,
 ) -> [f64; TERMS] {
@@ -61,7 +89,8 @@ pub fn system(
         acc[33] += 1.0;
         let nc = frame.normal[i];
         let (x, y) = ((i % frame.width) as f32, (i / frame.width) as f32);
-        let p = (*t_mc * back_project(k, x, y, zc).extend(1.0)).xyz();
+        let pcur = back_project(k, x, y, zc);
+        let p = (*t_mc * pcur.extend(1.0)).xyz();
         if nc == 0 || p.z <= 0.0 {
             acc[32] += 1.0;
             continue;
@@ -96,34 +125,29 @@ pub fn system(
         let pn = p.cross(nmv);
         add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wd);
         acc[27] += (wd * r * r) as f64;
-        if cfg.photometric_weight > 0.0
-            && uv.x >= 0.0
-            && uv.y >= 0.0
-            && uv.x <= (w - 1) as f32
-            && uv.y <= (h - 1) as f32
-        {
-            let ax = (uv.x.floor() as i64).min(w - 2);
-            let ay = (uv.y.floor() as i64).min(h - 2);
-            let f = uv - Vec2::new(ax as f32, ay as f32);
-            let j00 = (ay * w + ax) as usize;
-            let wu = model.width;
-            let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-            let (a00, a01) = (model.intensity[j00], model.intensity[j00 + 1]);
-            let (a10, a11) = (model.intensity[j00 + wu], model.intensity[j00 + wu + 1]);
-            let im = lerp(lerp(a00, a01, f.x), lerp(a10, a11, f.x), f.y);
-            // The bilinear patch's own gradient.
-            let gx = lerp(a01 - a00, a11 - a10, f.y);
-            let gy = lerp(a10 - a00, a11 - a01, f.x);
-            let rp = im - frame.intensity[i];
-            let iz = 1.0 / p.z;
-            let gv = Vec3::new(
-                gx * fx * iz,
-                gy * fy * iz,
-                -(gx * fx * p.x + gy * fy * p.y) * iz * iz,
-            );
-            let pg = p.cross(gv);
+        let inside = |uv: Vec2| {
+            uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= (w - 1) as f32 && uv.y <= (h - 1) as f32
+        };
+        if cfg.photometric_weight > 0.0 && inside(uv) {
+            let (ic, jr_c, jt_c) = match colour {
+                Some((c, s)) => {
+                    let q = c.transform_point3(pcur);
+                    let m = Vec2::new(fx * q.x / q.z + cx, fy * q.y / q.z + cy);
+                    if q.z <= 0.0 || !inside(m) {
+                        continue;
+                    }
+                    let (ic, g) = bilinear_with_gradient(frame, m);
+                    let gc = s * projected_gradient(g, k, q);
+                    (ic, q.cross(gc), gc)
+                }
+                None => (frame.intensity[i], Vec3::ZERO, Vec3::ZERO),
+            };
+            let (im, g) = bilinear_with_gradient(model, uv);
+            let rp = im - ic;
+            let gv = projected_gradient(g, k, p);
+            let (jr, jt) = (p.cross(gv) + jr_c, gv + jt_c);
             let wp = cfg.photometric_weight * huber(rp, cfg.photometric_huber);
-            add_row(&mut acc, [pg.x, pg.y, pg.z, gv.x, gv.y, gv.z], rp, wp);
+            add_row(&mut acc, [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z], rp, wp);
             acc[28] += (wp * rp * rp) as f64;
             acc[35] += 1.0;
         }

@@ -1,9 +1,12 @@
-//! Stage 3, `maps`: the intensity of the registered colour (sampled at the depth's time when
-//! the two streams' timestamps differ), a pyramid of depth and intensity
+//! Stage 3, `maps`: the intensity of the registered colour, a pyramid of depth and intensity
 //! (2x2 blocks), and per level the normal map (camera frame), packed in one word per pixel
 //! (`glsl/maps_*.comp`, `glsl/common/packing.glsl`). Tracking uses two sets: the current
 //! frame's and the model's; it back-projects the depth and differentiates the intensity
 //! itself, so there are no vertex or gradient maps.
+//!
+//! A frame's intensity stays at its colour's time: when that differs from the depth's,
+//! tracking samples it through the camera's motion over the interval, and
+//! [`Maps::record_warp`] moves level 0 to the depth's time for the model.
 
 use std::sync::Arc;
 
@@ -28,7 +31,7 @@ pub struct MapsPush {
     pub src_height: u32,
     pub range_cutoff: f32,
     pub normal_step: i32,
-    pub warp_colour: u32,
+    pub pad: u32,
 }
 
 /// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
@@ -101,14 +104,13 @@ impl MapSet {
     }
 }
 
-/// The maps stage's kernels, and the luma of the frame's colour (before it is moved to the
-/// depth's time).
+/// The maps stage's kernels, and the frame's level 0 intensity moved to the depth's time.
 pub struct Maps {
     intensity: Kernel,
     warp: Kernel,
     pyramid: Kernel,
     normal: Kernel,
-    luma: Buffer<f32>,
+    warped: Buffer<f32>,
     cfg: MapsConfig,
 }
 
@@ -125,57 +127,57 @@ impl Maps {
             warp: kernel("maps_warp", spirv!("maps_warp"), &[t, t, b])?,
             pyramid: kernel("maps_pyramid", spirv!("maps_pyramid"), &[t, t, b, b])?,
             normal: kernel("maps_normal", spirv!("maps_normal"), &[t, b])?,
-            luma: Buffer::new(ctx, "maps.luma", (width * height) as usize, Memory::Device)?
+            warped: Buffer::new(ctx, "maps.warped", (width * height) as usize, Memory::Device)?
                 .with_texels()?,
             cfg: cfg.clone(),
         })
     }
 
-    /// Records the intensity of `colour` (sRGB RGBA8) into level 0 of `set`, whose level 0
-    /// depth is filled: its luma, then [`Maps::record_warp`] with `colour_from_depth`. `k` is
-    /// the camera's full-size intrinsics.
+    /// Records the intensity (luma) of `colour` (sRGB RGBA8) into level 0 of `set`, pixel for
+    /// pixel: at the colour's time.
     pub fn record_intensity(
         &self,
         rec: &mut Recorder,
         colour: &Buffer<u32>,
         set: &MapSet,
         k: &Intrinsics,
-        colour_from_depth: Option<&DMat4>,
     ) {
         let l0 = &set.levels[0];
         let push = self.push(k, l0.width, l0.height, l0.width, l0.height);
         rec.dispatch(
             &self.intensity,
-            &[&colour.texels(), &self.luma],
+            &[&colour.texels(), &l0.intensity],
             &push,
             [groups(l0.width, 8), groups(l0.height, 8), 1],
         );
-        self.record_warp(rec, set, k, colour_from_depth);
     }
 
-    /// Records level 0's intensity of `set` from the luma of the last
-    /// [`Maps::record_intensity`]: with `colour_from_depth` (the depth camera -> colour camera
-    /// motion over the interval between the two images' timestamps), sampled where each point
-    /// with depth was at the colour's time; without, pixel for pixel.
+    /// Records level 0's intensity of `set` (whose depth and intensity are filled) at the
+    /// depth's time into [`Maps::warped`]: each point with depth is moved by
+    /// `colour_from_depth` (the depth camera -> colour camera motion over the interval between
+    /// the two images' timestamps) and the intensity sampled where it was at the colour's
+    /// time.
     pub fn record_warp(
         &self,
         rec: &mut Recorder,
         set: &MapSet,
         k: &Intrinsics,
-        colour_from_depth: Option<&DMat4>,
+        colour_from_depth: &DMat4,
     ) {
         let l0 = &set.levels[0];
         let mut push = self.push(k, l0.width, l0.height, l0.width, l0.height);
-        if let Some(m) = colour_from_depth {
-            push.colour_from_depth = m.as_mat4().to_cols_array();
-            push.warp_colour = 1;
-        }
+        push.colour_from_depth = colour_from_depth.as_mat4().to_cols_array();
         rec.dispatch(
             &self.warp,
-            &[&self.luma.texels(), &l0.depth.texels(), &l0.intensity],
+            &[&l0.intensity.texels(), &l0.depth.texels(), &self.warped],
             &push,
             [groups(l0.width, 8), groups(l0.height, 8), 1],
         );
+    }
+
+    /// The output of [`Maps::record_warp`].
+    pub fn warped(&self) -> &Buffer<f32> {
+        &self.warped
     }
 
     /// Records the pyramid and every level's normal map of `set`, whose
@@ -242,7 +244,7 @@ impl Maps {
             src_height,
             range_cutoff: 3.0 * self.cfg.sigma_range,
             normal_step: self.cfg.normal_step as i32,
-            warp_colour: 0,
+            pad: 0,
         }
     }
 }

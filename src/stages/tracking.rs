@@ -8,7 +8,7 @@
 use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
-use glam::{DMat3, DMat4, DVec3};
+use glam::{DMat3, DMat4, DQuat, DVec3};
 
 use crate::config::TrackingConfig;
 use crate::error::Result;
@@ -23,16 +23,38 @@ use crate::stages::maps::{level_intrinsics, MapLevel, MapSet};
 pub struct TrackingPush {
     pub t_mc: [f32; 16],
     pub intrinsics: [f32; 4],
+    /// The depth camera -> colour camera rotation, a unit quaternion (x, y, z, w).
+    pub colour_rot: [f32; 4],
+    pub colour_t: [f32; 3],
+    /// 1: sample the frame's intensity through `colour_rot`, `colour_t`.
+    pub warp_colour: u32,
     pub width: u32,
     pub height: u32,
-    pub dist_max: f32,
-    pub cos_angle: f32,
-    pub huber_k: f32,
-    pub photo_weight: f32,
-    pub photo_huber: f32,
-    pub depth_min: f32,
-    pub depth_max: f32,
     pub rows: u32,
+    /// [`ColourWarp::scale`].
+    pub colour_scale: f32,
+}
+
+/// How tracking samples a frame whose colour was taken at another time than its depth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ColourWarp {
+    /// The depth camera -> colour camera transform: the estimated motion (model camera ->
+    /// current camera) scaled by `scale`, inverted ([`colour_from_depth`]).
+    pub from_depth: DMat4,
+    /// The colour's interval over the estimated motion's (signed): how the transform follows
+    /// an update of the pose, for the Jacobian.
+    pub scale: f64,
+}
+
+impl ColourWarp {
+    /// The warp of a colour taken `colour_dt` seconds after the depth, when the estimated
+    /// motion `t_mc` took `motion_dt` seconds; `None` when there is nothing to correct.
+    pub fn new(t_mc: &DMat4, motion_dt: f64, colour_dt: f64) -> Option<Self> {
+        Some(ColourWarp {
+            from_depth: colour_from_depth(t_mc, motion_dt, colour_dt)?,
+            scale: colour_dt / motion_dt,
+        })
+    }
 }
 
 /// Floats in one reduced system (`TERMS` in `glsl/common/tracking.glsl`).
@@ -46,35 +68,53 @@ pub const PIXELS_PER_THREAD: u32 = 32;
 const LOCAL: u32 = 64;
 
 impl TrackingPush {
-    /// The push constants for level `k`, `width` x `height`, at `t_mc` (current -> model camera).
+    /// The push constants for level `k`, `width` x `height`, at `t_mc` (current -> model
+    /// camera), with the frame's colour warp when its colour was taken at another time.
     pub fn new(
-        cfg: &TrackingConfig,
         t_mc: &DMat4,
+        colour: Option<&ColourWarp>,
         k: &Intrinsics,
         width: u32,
         height: u32,
     ) -> Self {
+        let (rot, t, scale) = match colour {
+            Some(c) => (
+                DQuat::from_mat4(&c.from_depth).normalize().as_quat().to_array(),
+                c.from_depth.w_axis.truncate().as_vec3().to_array(),
+                c.scale as f32,
+            ),
+            None => ([0.0, 0.0, 0.0, 1.0], [0.0; 3], 0.0),
+        };
         TrackingPush {
             t_mc: t_mc.as_mat4().to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            colour_rot: rot,
+            colour_t: t,
+            warp_colour: u32::from(colour.is_some()),
             width,
             height,
-            dist_max: cfg.max_distance,
-            cos_angle: cfg.max_angle_deg.to_radians().cos(),
-            huber_k: cfg.huber_k,
-            photo_weight: cfg.photometric_weight,
-            photo_huber: cfg.photometric_huber,
-            depth_min: cfg.depth_min,
-            depth_max: cfg.depth_max,
             rows: 0,
+            colour_scale: scale,
         }
     }
 }
 
-/// Records a frame's intensity again for a depth -> colour camera transform, at level 0 and
-/// down the pyramid to the given level (the next one tracked): [`Tracking::track`]'s
-/// re-sampling of a colour taken at another time.
-pub type Rewarp<'a> = &'a dyn Fn(&mut Recorder, &DMat4, usize);
+/// The specialization constants of the tracking kernels (`glsl/common/tracking.glsl`): the
+/// pixels per invocation, then the configuration, fixed for a run.
+fn specialization(cfg: &TrackingConfig) -> Vec<(u32, u32)> {
+    let floats = [
+        cfg.max_distance,
+        cfg.max_angle_deg.to_radians().cos(),
+        cfg.huber_k,
+        cfg.photometric_weight,
+        cfg.photometric_huber,
+        cfg.depth_min,
+        cfg.depth_max,
+    ];
+    let mut s = vec![(0, PIXELS_PER_THREAD)];
+    s.extend((1..).zip(floats.map(f32::to_bits)));
+    s
+}
 
 /// The pyramid levels tracking runs: those that the frame, the model and the iteration
 /// counts all have.
@@ -405,6 +445,7 @@ impl Tracking {
     pub fn new(ctx: &Arc<Context>, cfg: &TrackingConfig, width: u32, height: u32) -> Result<Self> {
         let (b, t) = (Binding::Buffer, Binding::Texels);
         let push = std::mem::size_of::<TrackingPush>();
+        let spec = specialization(cfg);
         let rows = associate_groups(width * height) as usize;
         let block = (PIXELS_PER_THREAD * LOCAL) as usize;
         Ok(Tracking {
@@ -415,7 +456,7 @@ impl Tracking {
                 spirv!("tracking_compact"),
                 &[t, t, b, b],
                 push,
-                &[(0, PIXELS_PER_THREAD)],
+                &spec,
             )?,
             associate: Kernel::new(
                 ctx,
@@ -423,7 +464,7 @@ impl Tracking {
                 spirv!("tracking_associate"),
                 &[t, t, t, t, t, t, t, b, b],
                 push,
-                &[(0, PIXELS_PER_THREAD)],
+                &spec,
             )?,
             reduce: Kernel::new(
                 ctx,
@@ -431,7 +472,7 @@ impl Tracking {
                 spirv!("tracking_reduce"),
                 &[b, b],
                 push,
-                &[],
+                &spec,
             )?,
             list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?.with_texels()?,
             counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
@@ -453,7 +494,7 @@ impl Tracking {
     /// Records the list of `frame`'s usable pixels that the following
     /// [`Tracking::record_system`]s of this level read. `k` is the level's intrinsics.
     pub fn record_compact(&self, rec: &mut Recorder, frame: &MapLevel, k: &Intrinsics) {
-        let push = TrackingPush::new(&self.cfg, &DMat4::IDENTITY, k, frame.width, frame.height);
+        let push = TrackingPush::new(&DMat4::IDENTITY, None, k, frame.width, frame.height);
         rec.dispatch(
             &self.compact,
             &[
@@ -468,17 +509,19 @@ impl Tracking {
     }
 
     /// Records one associate + reduce of `frame` against `model` at `t_mc` into the system
-    /// buffer, and its copy to the host. The level's [`Tracking::record_compact`] must come
-    /// first.
+    /// buffer, and its copy to the host. With `colour`, the frame's intensity (its colour's,
+    /// taken at another time) is sampled where that warp moves each point. The level's
+    /// [`Tracking::record_compact`] must come first.
     pub fn record_system(
         &self,
         rec: &mut Recorder,
         frame: &MapLevel,
         model: &MapLevel,
         t_mc: &DMat4,
+        colour: Option<&ColourWarp>,
         k: &Intrinsics,
     ) {
-        let mut push = TrackingPush::new(&self.cfg, t_mc, k, frame.width, frame.height);
+        let mut push = TrackingPush::new(t_mc, colour, k, frame.width, frame.height);
         let groups = associate_groups(frame.width * frame.height);
         push.rows = groups;
         rec.dispatch(
@@ -512,13 +555,6 @@ impl Tracking {
         Ok(System::from_terms(&t))
     }
 
-    /// The depth camera -> colour camera transform, at the constant-velocity prediction, of the
-    /// next frame, whose colour was taken `colour_dt` seconds after its depth
-    /// ([`colour_from_depth`]).
-    pub fn colour_motion(&self, colour_dt: f64) -> Option<DMat4> {
-        colour_from_depth(&self.velocity, self.velocity_dt, colour_dt)
-    }
-
     /// Whether a model exists to track against.
     pub fn has_model(&self) -> bool {
         self.has_model
@@ -534,11 +570,10 @@ impl Tracking {
     /// advances the pose state. The caller then merges the frame into the model when the
     /// result is ok or reinitialised.
     ///
-    /// With `colour` = (`colour_dt`, `rewarp`): the frame's colour was taken `colour_dt`
-    /// seconds after its depth, and `rewarp` records the frame's intensity again (level 0 and
-    /// the pyramid down to the next level) for a depth -> colour camera transform. Each level after the coarsest
-    /// starts from the intensity re-sampled at the motion estimated so far (the maps stage
-    /// could only use the prediction).
+    /// With `colour_dt`: the frame's colour (its intensity pyramid) was taken `colour_dt`
+    /// seconds after its depth. Each iteration samples it where the points were at that time,
+    /// by the camera's motion over the interval at the iteration's estimate
+    /// ([`colour_from_depth`]).
     pub fn track(
         &mut self,
         profiler: &mut Profiler,
@@ -546,7 +581,7 @@ impl Tracking {
         model: &MapSet,
         k: &Intrinsics,
         timestamp: f64,
-        colour: Option<(f64, Rewarp)>,
+        colour_dt: Option<f64>,
     ) -> Result<TrackingResult> {
         let dt = self.last_time.map_or(0.0, |t| timestamp - t);
         self.last_time = Some(timestamp);
@@ -578,13 +613,8 @@ impl Tracking {
             let kl = level_intrinsics(k, level as u32);
             for iteration in 0..self.cfg.iterations[level] {
                 let t_push = t_mc;
-                let rewarp = colour
-                    .filter(|_| level + 1 < levels && iteration == 0)
-                    .and_then(|(dt, f)| Some((colour_from_depth(&t_push, model_dt, dt)?, f)));
+                let colour = colour_dt.and_then(|dt| ColourWarp::new(&t_push, model_dt, dt));
                 self.ctx.submit(Some(profiler), |rec| {
-                    if let Some((m, f)) = rewarp {
-                        rec.scope("maps", |rec| f(rec, &m, level));
-                    }
                     rec.scope("tracking", |rec| {
                         if iteration == 0 {
                             self.record_compact(rec, &frame.levels[level], &kl);
@@ -594,6 +624,7 @@ impl Tracking {
                             &frame.levels[level],
                             &model.levels[level],
                             &t_push,
+                            colour.as_ref(),
                             &kl,
                         )
                     });
@@ -643,8 +674,7 @@ impl Tracking {
                 state: TrackingState::Ok,
                 health: Some(health),
                 reinitialised: false,
-                colour_from_depth: colour
-                    .and_then(|(dt, _)| colour_from_depth(&t_mc, model_dt, dt)),
+                colour_from_depth: colour_dt.and_then(|dt| colour_from_depth(&t_mc, model_dt, dt)),
             });
         }
         // Lost: hold the pose and forget the velocity; after `reinit_after` lost frames in a
