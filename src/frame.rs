@@ -129,7 +129,8 @@ impl Engine {
         let has_model = track && self.tracking.has_model();
         // The colour's time against the depth's, when tracking is to correct for it.
         let colour_dt = frame.colour_timestamp - frame.timestamp;
-        let colour_dt = (self.config.maps.colour_time_warp && colour_dt != 0.0).then_some(colour_dt);
+        let colour_dt =
+            (self.config.maps.colour_time_warp && colour_dt != 0.0).then_some(colour_dt);
         let Engine {
             ctx,
             profiler,
@@ -202,6 +203,7 @@ impl Engine {
             profiler,
             accumulate,
             frame_maps,
+            model_maps,
             source,
             boxes,
             maps,
@@ -219,7 +221,8 @@ impl Engine {
                         }),
                         None => &l0.intensity,
                     };
-                    accumulate.record(rec, &l0.depth, intensity, t_cm.as_ref(), &k);
+                    let motion = t_cm.as_ref().map(|t| (t, &model_maps.levels[0].normal));
+                    accumulate.record(rec, &l0.depth, intensity, motion, &k);
                 }
                 if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
                     envbox.record(rec, &l0.depth, &source.colour, &result.pose, &k, (w, h));

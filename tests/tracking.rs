@@ -13,7 +13,7 @@ use arlight::io::{Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
 use arlight::stages::tracking::{ColourWarp, System, Tracking, TrackingState, TERMS};
-use glam::{DMat3, DMat4, DVec3};
+use glam::{DMat3, DMat4, DQuat, DVec3};
 
 // ---------------------------------------------------------------------------------------------
 // A ray-cast test scene: a room corner (floor, back wall, left wall), a sphere and a box, with
@@ -573,9 +573,13 @@ fn accumulate_matches_cpu_reference() {
         })
         .collect();
     let t_cm = frame_pose.inverse();
+    let step = MapsConfig::default().normal_step as usize;
+    let normal = cpu::maps::normals(&model.depth, w as usize, h as usize, &k, step);
+    let (nu, nd) = upload(&ctx, &normal);
     ctx.submit(None, |rec| {
+        rec.copy(&nu, &nd);
         acc.record(rec, &bufs[0], &bufs[1], None, &k);
-        acc.record(rec, &bufs[2], &bufs[3], Some(&t_cm), &k);
+        acc.record(rec, &bufs[2], &bufs[3], Some((&t_cm, &nd)), &k);
         Ok(())
     })
     .unwrap();
@@ -588,7 +592,7 @@ fn accumulate_matches_cpu_reference() {
         &mi,
         &new.depth,
         &ni,
-        Some(&t_cm.as_mat4()),
+        Some((&t_cm.as_mat4(), &normal)),
         w as usize,
         h as usize,
         &k,
@@ -621,11 +625,76 @@ fn accumulate_matches_cpu_reference() {
     let mut acc2 = Accumulate::new(&ctx, &cfg, w, h).unwrap();
     ctx.submit(None, |rec| {
         acc2.record(rec, &bufs[0], &bufs[1], None, &k);
-        acc2.record(rec, &bufs[2], &bufs[3], Some(&t_cm), &k);
+        acc2.record(rec, &bufs[2], &bufs[3], Some((&t_cm, &nd)), &k);
         Ok(())
     })
     .unwrap();
     assert!(read_back(&ctx, acc2.depth()) == gd && read_back(&ctx, acc2.intensity()) == gi);
+    common::assert_no_validation_messages(&ctx);
+}
+
+#[test]
+fn accumulate_warp_keeps_the_surfaces_in_place() {
+    // The exact depth of the scene at pose a, warped into pose b and kept (the new frame has no
+    // depth), must be the scene's exact depth at b, by ray-casting: each pixel's depth where its
+    // own ray meets the surface, also on the floor and walls seen at a slant, to far less than
+    // the half-pixel offsets of the splat (about 2 mm of depth on the floor here).
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let a = pose([1.0, -2.0, 0.5], [0.02, -0.01, 0.0]);
+    let b = a * pose([0.6, -0.9, 0.3], [0.012, -0.006, 0.01]);
+    let (fa, fb) = (
+        render(Scene::Corner, &a, w, h, &k, 0),
+        render(Scene::Corner, &b, w, h, &k, 1),
+    );
+    let step = MapsConfig::default().normal_step as usize;
+    let normal = cpu::maps::normals(&fa.depth, w as usize, h as usize, &k, step);
+    let n = (w * h) as usize;
+    let (zero, grey) = (vec![0.0f32; n], vec![0.5f32; n]);
+    let ups: Vec<_> = [&fa.depth, &grey, &zero].map(|d| upload(&ctx, d)).into();
+    let (nu, nd) = upload(&ctx, &normal);
+    let mut acc = Accumulate::new(&ctx, &AccumulateConfig::default(), w, h).unwrap();
+    let t_cm = b.inverse() * a;
+    ctx.submit(None, |rec| {
+        rec.copy(&nu, &nd);
+        for (up, dev) in &ups {
+            rec.copy(up, dev);
+        }
+        let [(_, depth_a), (_, intensity), (_, none)] = &ups[..] else {
+            unreachable!()
+        };
+        acc.record(rec, depth_a, intensity, None, &k);
+        acc.record(rec, none, intensity, Some((&t_cm, &nd)), &k);
+        Ok(())
+    })
+    .unwrap();
+    let warped = read_back(&ctx, acc.depth());
+    // Pixels on the same surface in both (not at occlusion edges, where the warp leaves holes
+    // or the nearer surface's points win).
+    let mut e: Vec<f32> = (0..n)
+        .filter(|&i| warped[i] > 0.0 && fb.depth[i] > 0.0 && (warped[i] - fb.depth[i]).abs() < 0.01)
+        .map(|i| (warped[i] - fb.depth[i]).abs())
+        .collect();
+    e.sort_by(f32::total_cmp);
+    let (median, p90) = (e[e.len() / 2], e[e.len() * 9 / 10]);
+    let over_1mm = e.iter().filter(|&&x| x > 1e-3).count() as f64 / e.len() as f64;
+    println!(
+        "warped depth against the ray-cast at b, {} pixels: median {:.1} um, 90th percentile \
+         {:.1} um, {:.1} % over 1 mm",
+        e.len(),
+        median * 1e6,
+        p90 * 1e6,
+        over_1mm * 100.0
+    );
+    // Taking each point's own z instead gave median 255 um, 90th percentile 6.4 mm, 25.6 % over
+    // 1 mm. What stays over 1 mm is mostly the image's 2-pixel border, which has no normals.
+    assert!(e.len() > n * 3 / 4, "{} pixels compared", e.len());
+    assert!(
+        median < 1e-5 && p90 < 1e-4,
+        "median {median} m, p90 {p90} m"
+    );
+    assert!(over_1mm < 0.05, "{over_1mm} over 1 mm");
     common::assert_no_validation_messages(&ctx);
 }
 
@@ -671,6 +740,60 @@ fn recovers_a_known_rigid_motion() {
         );
         assert!(dt < 1e-3 && dr < 0.1, "weight {weight}: {dt} m, {dr} deg");
     }
+    common::assert_no_validation_messages(&ctx);
+}
+
+#[test]
+fn tracks_a_colour_taken_at_another_time() {
+    // A camera moving at a constant 0.37 m/s and 27 deg/s (12 mm and 0.9 deg per 33 ms frame,
+    // as fr1 at its fastest), whose colour is taken 15 ms before its depth from frame 1 on:
+    // each colour is ray-cast at the camera's true pose at its own time. Tracked with the
+    // colours' timestamps, the poses at the depth's times must be recovered; taking each colour
+    // as if it were at its depth's time must do worse.
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let axis = DVec3::new(0.3, -1.0, 0.2).normalize();
+    let (omega, v) = (27f64.to_radians(), DVec3::new(0.2, -0.1, 0.3));
+    let at =
+        |t: f64| DMat4::from_rotation_translation(DQuat::from_axis_angle(axis, omega * t), v * t);
+    let colour_dt = -0.015;
+    let frames: Vec<Frame> = (0..6)
+        .map(|i| {
+            let t = i as f64 / 30.0;
+            let tc = if i == 0 { t } else { t + colour_dt };
+            let mut f = render(Scene::Corner, &at(t), w, h, &k, i);
+            f.colour = render(Scene::Corner, &at(tc), w, h, &k, i).colour;
+            f.colour_timestamp = tc;
+            f
+        })
+        .collect();
+    let mut worst = Vec::new();
+    for warp in [true, false] {
+        let mut config = Config::default();
+        config.maps.colour_time_warp = warp;
+        let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+        let mut e_max = (0.0f64, 0.0f64);
+        for f in &frames {
+            let o = engine.process(f, None, false).unwrap();
+            assert_eq!(o.tracking.state, TrackingState::Ok, "frame {}", f.index);
+            let e = at(f.timestamp).inverse() * o.pose();
+            e_max.0 = e_max.0.max(e.w_axis.truncate().length());
+            e_max.1 = e_max.1.max(rotation_deg(&e));
+        }
+        println!(
+            "colour time warp {warp}: worst pose error {:.3} mm, {:.4} deg",
+            e_max.0 * 1e3,
+            e_max.1
+        );
+        worst.push(e_max);
+    }
+    let (with, without) = (worst[0], worst[1]);
+    assert!(with.0 < 1e-3 && with.1 < 0.1, "with the warp: {with:?}");
+    assert!(
+        with.0 < 0.5 * without.0,
+        "with {with:?}, without {without:?}"
+    );
     common::assert_no_validation_messages(&ctx);
 }
 

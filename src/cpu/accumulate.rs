@@ -1,22 +1,23 @@
 //! Reference of `glsl/accumulate_warp.comp` and `glsl/accumulate_merge.comp`: eq. 1, in f32.
 
-use glam::{Mat4, Vec4Swizzles};
+use glam::{Mat3, Mat4, Vec4Swizzles};
 
 use crate::config::AccumulateConfig;
-use crate::cpu::maps::back_project;
+use crate::cpu::maps::{back_project, unpack_normal};
 use crate::io::Intrinsics;
 
-/// Warps the accumulated `model_depth` (at the model camera) by `t_cm` (model camera ->
-/// current camera) with a depth test (nearest wins), samples `model_intensity` bilinearly
-/// where each pixel's ray meets the warped depth, then merges the new `depth` / `intensity`
-/// per eq. 1. Returns the new map.
+/// Warps the accumulated `model_depth` (at the model camera) by `motion` = (`t_cm`, model
+/// camera -> current camera; the map's packed normals) with a depth test (nearest wins), each
+/// point's depth taken where its pixel's ray meets the point's tangent plane, samples
+/// `model_intensity` bilinearly where each pixel's ray meets the warped depth, then merges the
+/// new `depth` / `intensity` per eq. 1. Returns the new map.
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate(
     model_depth: &[f32],
     model_intensity: &[f32],
     depth: &[f32],
     intensity: &[f32],
-    t_cm: Option<&Mat4>,
+    motion: Option<(&Mat4, &[u32])>,
     width: usize,
     height: usize,
     k: &Intrinsics,
@@ -26,7 +27,8 @@ pub fn accumulate(
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     // Depth bits of the winner per pixel.
     let mut warp: Vec<Option<u32>> = vec![None; n];
-    if let Some(t) = t_cm {
+    if let Some((t, normal)) = motion {
+        let rot = Mat3::from_mat4(*t);
         for y in 0..height {
             for x in 0..width {
                 let i = y * width + x;
@@ -44,8 +46,17 @@ pub fn accumulate(
                 if qx < 0.0 || qy < 0.0 || qx >= width as f32 || qy >= height as f32 {
                     continue;
                 }
+                let mut zq = c.z;
+                if normal[i] != 0 {
+                    let n = rot * unpack_normal(normal[i]);
+                    let ray = back_project(k, qx, qy, 1.0);
+                    let dn = n.dot(ray);
+                    if dn.abs() >= 0.1 * ray.length() {
+                        zq = n.dot(c) / dn;
+                    }
+                }
                 let j = qy as usize * width + qx as usize;
-                let key = c.z.to_bits();
+                let key = zq.to_bits();
                 if warp[j].is_none_or(|w| key < w) {
                     warp[j] = Some(key);
                 }
@@ -54,7 +65,7 @@ pub fn accumulate(
     }
     let mut out_d = vec![0.0f32; n];
     let mut out_c = vec![0.0f32; n];
-    let t_mc = t_cm.map(|t| t.inverse()).unwrap_or(Mat4::IDENTITY);
+    let t_mc = motion.map(|m| m.0.inverse()).unwrap_or(Mat4::IDENTITY);
     for i in 0..n {
         let (d, c) = (depth[i], intensity[i]);
         let (x, y) = ((i % width) as f32, (i / width) as f32);

@@ -51,7 +51,10 @@ fn bilinear_with_gradient(level: &LevelMaps, uv: Vec2) -> (f32, Vec2) {
     let (a00, a01) = (level.intensity[j], level.intensity[j + 1]);
     let (a10, a11) = (level.intensity[j + w], level.intensity[j + w + 1]);
     let value = lerp(lerp(a00, a01, f.x), lerp(a10, a11, f.x), f.y);
-    let g = Vec2::new(lerp(a01 - a00, a11 - a10, f.y), lerp(a10 - a00, a11 - a01, f.x));
+    let g = Vec2::new(
+        lerp(a01 - a00, a11 - a10, f.y),
+        lerp(a10 - a00, a11 - a01, f.x),
+    );
     (value, g)
 }
 

@@ -61,7 +61,7 @@ impl Accumulate {
                 ctx,
                 "accumulate_warp",
                 spirv!("accumulate_warp"),
-                &[t, b],
+                &[t, t, b],
                 push,
                 &[],
             )?,
@@ -97,17 +97,20 @@ impl Accumulate {
         &self.intensity[self.current]
     }
 
-    /// Records eq. 1: warps the map by `t_cm` (model camera -> current camera) and merges the
-    /// new filtered `depth` and `intensity` into it. With `t_cm` `None`, the map starts anew
-    /// from the new frame (the first frame, or a re-initialisation).
+    /// Records eq. 1: warps the map by `motion` = (`t_cm`, `normal`): `t_cm` the model camera
+    /// -> current camera transform, `normal` the map's normals (`maps`' packed normals of
+    /// [`Accumulate::depth`]), and merges the new filtered `depth` and `intensity` into it.
+    /// With `motion` `None`, the map starts anew from the new frame (the first frame, or a
+    /// re-initialisation).
     pub fn record(
         &mut self,
         rec: &mut Recorder,
         depth: &Buffer<f32>,
         intensity: &Buffer<f32>,
-        t_cm: Option<&DMat4>,
+        motion: Option<(&DMat4, &Buffer<u32>)>,
         k: &Intrinsics,
     ) {
+        let t_cm = motion.map(|m| m.0);
         let (w, h) = (self.width, self.height);
         let push = AccumulatePush {
             t_cm: t_cm
@@ -125,10 +128,14 @@ impl Accumulate {
         let (old, new) = (self.current, 1 - self.current);
         rec.scope("accumulate", |rec| {
             rec.fill(&self.warp_depth, EMPTY);
-            if t_cm.is_some() {
+            if let Some((_, normal)) = motion {
                 rec.dispatch(
                     &self.warp,
-                    &[&self.depth[old].texels(), &self.warp_depth],
+                    &[
+                        &self.depth[old].texels(),
+                        &normal.texels(),
+                        &self.warp_depth,
+                    ],
                     &push,
                     grid,
                 );

@@ -127,8 +127,13 @@ impl Maps {
             warp: kernel("maps_warp", spirv!("maps_warp"), &[t, t, b])?,
             pyramid: kernel("maps_pyramid", spirv!("maps_pyramid"), &[t, t, b, b])?,
             normal: kernel("maps_normal", spirv!("maps_normal"), &[t, b])?,
-            warped: Buffer::new(ctx, "maps.warped", (width * height) as usize, Memory::Device)?
-                .with_texels()?,
+            warped: Buffer::new(
+                ctx,
+                "maps.warped",
+                (width * height) as usize,
+                Memory::Device,
+            )?
+            .with_texels()?,
             cfg: cfg.clone(),
         })
     }

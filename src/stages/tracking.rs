@@ -79,7 +79,10 @@ impl TrackingPush {
     ) -> Self {
         let (rot, t, scale) = match colour {
             Some(c) => (
-                DQuat::from_mat4(&c.from_depth).normalize().as_quat().to_array(),
+                DQuat::from_mat4(&c.from_depth)
+                    .normalize()
+                    .as_quat()
+                    .to_array(),
                 c.from_depth.w_axis.truncate().as_vec3().to_array(),
                 c.scale as f32,
             ),
