@@ -978,11 +978,11 @@ fn synthetic_room_trajectory_ate() {
 }
 
 // The bounds the tests hold the tracker to, in metres. Issue 11's targets are 0.004 (fr1),
-// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.0061 m with the default
-// photometric weight 0.05 and the colour sampled at the depth's time (0.0066 m without;
-// 0.0053 m depth-only, which loses fr3 at 0.046 m); the bound here is a regression guard at
-// the measured value plus margin, not the target.
-const ATE_FR1: f64 = 0.007;
+// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.00575 m with the default
+// photometric weight 0.05 and the colour sampled at the depth's time in the tracking kernel
+// (0.0066 m without; 0.0053 m depth-only, which loses fr3 at 0.046 m); the bound here is a
+// regression guard at the measured value plus margin, not the target.
+const ATE_FR1: f64 = 0.0065;
 const ATE_FR3: f64 = 0.010;
 const ATE_SYNTHETIC: f64 = 0.01;
 

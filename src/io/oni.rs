@@ -14,7 +14,8 @@
 //! - **Pairing** is TUM's `associate.py`: one-to-one, greedy on the smallest |dt|, |dt| < 20 ms.
 //!   A recording is scanned once for its timestamps and paired up front; if fewer than half the
 //!   frames pair, its streams are taken to be offset by a constant, which is estimated (the
-//!   median of the in-sequence differences) and removed before pairing again (logged). A live
+//!   median of the in-sequence differences) and removed before pairing again (logged); the
+//!   frames' colour timestamps are then given on the depth's clock, with that offset removed. A live
 //!   sensor is paired on the fly: each depth frame takes the nearest colour frame within 20 ms
 //!   once a colour frame at or after it has arrived.
 //! - **Intrinsics** (DESIGN.md, Interface): `--intrinsics`; for a live sensor, the colour
@@ -89,8 +90,13 @@ impl OniSource {
             return Err(Error::file(path, "is a folder, expected an .oni recording"));
         }
         let lease = FileLease::take(path)?;
-        let scan = scan_file(path)?;
-        let (plan, mut pairing) = plan_pairs(&scan.depth_us, scan.colour_us.as_deref());
+        let mut scan = scan_file(path)?;
+        let (plan, mut pairing, offset_us) = plan_pairs(&scan.depth_us, scan.colour_us.as_deref());
+        // The colour timestamps on the depth's clock: a frame's colour-depth interval is then
+        // only what remains after the streams' offset (tracking samples the colour by it).
+        for t in scan.colour_us.iter_mut().flatten() {
+            *t = t.saturating_add_signed(offset_us);
+        }
         pairing.depth = scan.depth_us.len();
         let capture = open_file_capture(path)?;
         let (width, height) = (capture.depth_mode.width, capture.depth_mode.height);
@@ -630,11 +636,12 @@ fn scan_file(path: &Path) -> Result<Scan> {
 }
 
 /// Pairs depth and colour frames (stream sequence numbers): see the module comment. Returns
-/// the pairs in depth order and the counts (`depth` left for the caller).
+/// the pairs in depth order, the counts (`depth` left for the caller) and the offset removed
+/// from the colour timestamps to pair them (microseconds, 0 when none was).
 fn plan_pairs(
     depth_us: &[u64],
     colour_us: Option<&[u64]>,
-) -> (Vec<(usize, Option<usize>)>, PairingStats) {
+) -> (Vec<(usize, Option<usize>)>, PairingStats, i64) {
     let d: Vec<f64> = depth_us.iter().map(|&t| t as f64 * 1e-6).collect();
     let colour = match colour_us {
         Some(c) if !c.is_empty() => c,
@@ -647,11 +654,12 @@ fn plan_pairs(
                 unpaired_depth: d.len(),
                 unpaired_colour: 0,
             };
-            return ((0..d.len()).map(|i| (i, None)).collect(), stats);
+            return ((0..d.len()).map(|i| (i, None)).collect(), stats, 0);
         }
     };
     let c: Vec<f64> = colour.iter().map(|&t| t as f64 * 1e-6).collect();
     let mut pairs = associate(&d, &c, 0.0, MAX_PAIR_DT);
+    let mut offset_us = 0;
     let n = d.len().min(c.len());
     if pairs.len() * 2 < n {
         let mut offsets: Vec<f64> = (0..n).map(|i| d[i] - c[i]).collect();
@@ -668,6 +676,7 @@ fn plan_pairs(
         );
         if shifted.len() > pairs.len() {
             pairs = shifted;
+            offset_us = (offset * 1e6).round() as i64;
         }
     }
     let stats = PairingStats {
@@ -680,6 +689,7 @@ fn plan_pairs(
     (
         pairs.into_iter().map(|(i, j)| (i, Some(j))).collect(),
         stats,
+        offset_us,
     )
 }
 
@@ -992,11 +1002,15 @@ mod tests {
     fn plan_falls_back_to_offset_pairing() {
         let d: Vec<u64> = (0..10).map(|i| 50_000 + i * 100_000).collect();
         let c: Vec<u64> = (0..10).map(|i| i * 100_000).collect();
-        let (plan, stats) = plan_pairs(&d, Some(&c));
+        let (plan, stats, offset_us) = plan_pairs(&d, Some(&c));
         assert_eq!(plan.len(), 10);
         assert_eq!(stats.paired, 10);
         assert_eq!(stats.unpaired_depth + stats.unpaired_colour, 0);
-        let (plan, stats) = plan_pairs(&d, None);
+        // The offset that moves the colour onto the depth's clock.
+        assert_eq!(offset_us, 50_000);
+        // Streams that pair as they are keep their timestamps.
+        assert_eq!(plan_pairs(&d, Some(&d)).2, 0);
+        let (plan, stats, _) = plan_pairs(&d, None);
         assert_eq!(plan.len(), 10);
         assert_eq!(
             (stats.paired, stats.unpaired_depth, stats.colour),
