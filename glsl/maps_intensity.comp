@@ -3,7 +3,7 @@
 // Y' = 0.299 R' + 0.587 G' + 0.114 B' of the sRGB-encoded values (Rec. 601, as OpenCV's
 // cvtColor and Open3D's RGBD odometry), in 0..1: no linearisation, so that dark texture keeps
 // its contrast for the photometric term. It stays at the colour's time (tracking_associate.comp
-// and maps_warp.comp move the points to it).
+// and accumulate_merge.comp move the points to it).
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "colour.glsl"

@@ -80,12 +80,6 @@ bool inside(vec2 uv, int w, int h) {
     return uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= float(w - 1) && uv.y <= float(h - 1);
 }
 
-// v rotated by the unit quaternion q = (x, y, z, w).
-vec3 rotate(vec4 q, vec3 v) {
-    vec3 t = 2.0 * cross(q.xyz, v);
-    return v + q.w * t + cross(q.xyz, t);
-}
-
 // The image gradient gi (per pixel) of the intensity seen at the point p (iz = 1 / p.z) as a
 // gradient in space: d pi/dp^T gi for the pinhole pi with intrinsics k.
 vec3 projected_gradient(vec2 gi, vec4 k, vec3 p, float iz) {

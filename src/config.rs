@@ -244,8 +244,9 @@ pub struct MapsConfig {
     /// Half-span of the normals' central differences, in pixels of each level.
     pub normal_step: u32,
     /// Sample the colour where each point was at the colour image's own timestamp (the
-    /// constant-velocity motion over the depth-colour interval), so that the intensity is
-    /// the depth's; false takes the colour pixel for pixel.
+    /// camera's motion over the depth-colour interval: tracking's estimate at each
+    /// iteration, the tracked motion for the model), so that the intensity is the depth's;
+    /// false takes the colour pixel for pixel.
     pub colour_time_warp: bool,
 }
 

@@ -81,7 +81,7 @@ impl Engine {
             height,
             source: Source::new(ctx, width, height)?,
             bilateral: Bilateral::new(ctx, &config.bilateral)?,
-            maps: Maps::new(ctx, &config.maps, width, height)?,
+            maps: Maps::new(ctx, &config.maps)?,
             tracking: Tracking::new(ctx, &config.tracking, width, height)?,
             accumulate: Accumulate::new(ctx, &config.accumulate, width, height)?,
             frame_maps: MapSet::new(ctx, "maps.frame", width, height, levels)?,
@@ -206,7 +206,6 @@ impl Engine {
             model_maps,
             source,
             boxes,
-            maps,
             ..
         } = self;
         if merge.is_some() || (update_boxes && boxes.is_some()) {
@@ -214,15 +213,9 @@ impl Engine {
             ctx.submit(Some(profiler), |rec| {
                 if let Some(t_cm) = merge {
                     // The model takes the intensity at the depth's time, by the tracked motion.
-                    let intensity = match result.colour_from_depth {
-                        Some(m) => rec.scope("maps", |rec| {
-                            maps.record_warp(rec, frame_maps, &k, &m);
-                            maps.warped()
-                        }),
-                        None => &l0.intensity,
-                    };
                     let motion = t_cm.as_ref().map(|t| (t, &model_maps.levels[0].normal));
-                    accumulate.record(rec, &l0.depth, intensity, motion, &k);
+                    let colour = result.colour_from_depth.as_ref();
+                    accumulate.record(rec, &l0.depth, &l0.intensity, motion, colour, &k);
                 }
                 if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
                     envbox.record(rec, &l0.depth, &source.colour, &result.pose, &k, (w, h));

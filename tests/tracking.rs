@@ -215,7 +215,7 @@ fn maps_match_cpu_reference() {
     let (w, h) = (322u32, 242u32);
     let f = rough_frame(w, h, &DMat4::IDENTITY);
     let k = f.intrinsics;
-    let maps = Maps::new(&ctx, &cfg, w, h).unwrap();
+    let maps = Maps::new(&ctx, &cfg).unwrap();
     let set = MapSet::new(&ctx, "test", w, h, cfg.levels).unwrap();
     let (cu, cd) = upload(&ctx, &pack_rgb(&f.colour));
     let du = Buffer::from_slice(&ctx, "depth.upload", &f.depth).unwrap();
@@ -271,8 +271,8 @@ fn pack_rgb(rgb: &[u8]) -> Vec<u32> {
         .collect()
 }
 
-/// maps_intensity's output for the colour `rgb` and level 0 depth `depth`, warped by
-/// maps_warp with `colour_from_depth`.
+/// The intensity a new map takes from the colour `rgb` and the depth `depth`: maps_intensity,
+/// then accumulate_merge (starting the map anew) with `colour_from_depth`.
 fn gpu_intensity(
     ctx: &Arc<Context>,
     rgb: &[u8],
@@ -281,7 +281,8 @@ fn gpu_intensity(
     k: &Intrinsics,
     colour_from_depth: Option<&DMat4>,
 ) -> Vec<f32> {
-    let maps = Maps::new(ctx, &MapsConfig::default(), w, h).unwrap();
+    let maps = Maps::new(ctx, &MapsConfig::default()).unwrap();
+    let mut acc = Accumulate::new(ctx, &AccumulateConfig::default(), w, h).unwrap();
     let set = MapSet::new(ctx, "test", w, h, 1).unwrap();
     let (cu, cd) = upload(ctx, &pack_rgb(rgb));
     let du = Buffer::from_slice(ctx, "depth.upload", depth).unwrap();
@@ -289,16 +290,12 @@ fn gpu_intensity(
         rec.copy(&cu, &cd);
         rec.copy(&du, &set.levels[0].depth);
         maps.record_intensity(rec, &cd, &set, k);
-        if let Some(m) = colour_from_depth {
-            maps.record_warp(rec, &set, k, m);
-        }
+        let l0 = &set.levels[0];
+        acc.record(rec, &l0.depth, &l0.intensity, None, colour_from_depth, k);
         Ok(())
     })
     .unwrap();
-    match colour_from_depth {
-        Some(_) => read_back(ctx, maps.warped()),
-        None => read_back(ctx, &set.levels[0].intensity),
-    }
+    read_back(ctx, acc.intensity())
 }
 
 #[test]
@@ -308,8 +305,8 @@ fn colour_warp_matches_cpu_reference() {
     let f = rough_frame(w, h, &DMat4::IDENTITY);
     let m = pose([0.4, -0.7, 0.2], [0.012, -0.006, 0.02]);
     let gpu = gpu_intensity(&ctx, &f.colour, &f.depth, (w, h), &f.intrinsics, Some(&m));
-    let cpu = cpu::maps::intensity_warped(
-        &f.colour,
+    let cpu = cpu::maps::intensity_at_depth_time(
+        &cpu::maps::intensity(&f.colour),
         &f.depth,
         w as usize,
         h as usize,
@@ -573,13 +570,23 @@ fn accumulate_matches_cpu_reference() {
         })
         .collect();
     let t_cm = frame_pose.inverse();
+    // The new colour taken at another time than its depth: the new intensity is sampled through
+    // this depth -> colour camera transform.
+    let colour = pose([0.2, -0.3, 0.1], [0.004, -0.002, 0.003]);
     let step = MapsConfig::default().normal_step as usize;
     let normal = cpu::maps::normals(&model.depth, w as usize, h as usize, &k, step);
     let (nu, nd) = upload(&ctx, &normal);
     ctx.submit(None, |rec| {
         rec.copy(&nu, &nd);
-        acc.record(rec, &bufs[0], &bufs[1], None, &k);
-        acc.record(rec, &bufs[2], &bufs[3], Some((&t_cm, &nd)), &k);
+        acc.record(rec, &bufs[0], &bufs[1], None, None, &k);
+        acc.record(
+            rec,
+            &bufs[2],
+            &bufs[3],
+            Some((&t_cm, &nd)),
+            Some(&colour),
+            &k,
+        );
         Ok(())
     })
     .unwrap();
@@ -593,6 +600,7 @@ fn accumulate_matches_cpu_reference() {
         &new.depth,
         &ni,
         Some((&t_cm.as_mat4(), &normal)),
+        Some(&colour.as_mat4()),
         w as usize,
         h as usize,
         &k,
@@ -624,8 +632,15 @@ fn accumulate_matches_cpu_reference() {
     // Same input, same bits.
     let mut acc2 = Accumulate::new(&ctx, &cfg, w, h).unwrap();
     ctx.submit(None, |rec| {
-        acc2.record(rec, &bufs[0], &bufs[1], None, &k);
-        acc2.record(rec, &bufs[2], &bufs[3], Some((&t_cm, &nd)), &k);
+        acc2.record(rec, &bufs[0], &bufs[1], None, None, &k);
+        acc2.record(
+            rec,
+            &bufs[2],
+            &bufs[3],
+            Some((&t_cm, &nd)),
+            Some(&colour),
+            &k,
+        );
         Ok(())
     })
     .unwrap();
@@ -664,8 +679,8 @@ fn accumulate_warp_keeps_the_surfaces_in_place() {
         let [(_, depth_a), (_, intensity), (_, none)] = &ups[..] else {
             unreachable!()
         };
-        acc.record(rec, depth_a, intensity, None, &k);
-        acc.record(rec, none, intensity, Some((&t_cm, &nd)), &k);
+        acc.record(rec, depth_a, intensity, None, None, &k);
+        acc.record(rec, none, intensity, Some((&t_cm, &nd)), None, &k);
         Ok(())
     })
     .unwrap();

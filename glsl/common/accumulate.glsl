@@ -7,4 +7,7 @@ layout(push_constant, std430) uniform AccumulatePush {
     uint height;        // pixels
     float delta;        // m: eq. 1's |D - Dprev| above which D is taken
     float blend;        // eq. 1's weight of the new D (0.2)
+    vec4 colour_rot;    // with warp_colour: the depth camera -> colour camera rotation (unit quaternion x, y, z, w)
+    vec3 colour_t;      // and its translation, m
+    uint warp_colour;   // 1: the new intensity is at its colour's time, another than the depth's
 } pc;

@@ -1,7 +1,6 @@
-// Push constants of maps_intensity.comp, maps_warp.comp, maps_pyramid.comp and maps_normal.comp; twin of
+// Push constants of maps_intensity.comp, maps_pyramid.comp and maps_normal.comp; twin of
 // `stages::maps::MapsPush` in Rust.
 layout(push_constant, std430) uniform MapsPush {
-    mat4 colour_from_depth; // maps_warp: depth camera -> colour camera
     vec4 intrinsics;    // fx, fy, cx, cy of the level written, in its pixels
     uint width;         // pixels of the level written
     uint height;        // pixels of the level written
@@ -9,5 +8,4 @@ layout(push_constant, std430) uniform MapsPush {
     uint src_height;    // pixels of the level read
     float range_cutoff; // 3 sigma_range, m: maps_pyramid averages depths this close to the top-left one
     int normal_step;    // pixels: maps_normal's central differences span +-normal_step
-    uint pad;
 } pc;

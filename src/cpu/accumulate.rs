@@ -1,16 +1,17 @@
 //! Reference of `glsl/accumulate_warp.comp` and `glsl/accumulate_merge.comp`: eq. 1, in f32.
 
-use glam::{Mat3, Mat4, Vec4Swizzles};
+use glam::{Mat3, Mat4, Vec2, Vec4Swizzles};
 
 use crate::config::AccumulateConfig;
-use crate::cpu::maps::{back_project, unpack_normal};
+use crate::cpu::maps::{back_project, bilinear, intensity_at_depth_time, unpack_normal};
 use crate::io::Intrinsics;
 
 /// Warps the accumulated `model_depth` (at the model camera) by `motion` = (`t_cm`, model
 /// camera -> current camera; the map's packed normals) with a depth test (nearest wins), each
 /// point's depth taken where its pixel's ray meets the point's tangent plane, samples
 /// `model_intensity` bilinearly where each pixel's ray meets the warped depth, then merges the
-/// new `depth` / `intensity` per eq. 1. Returns the new map.
+/// new `depth` / `intensity` per eq. 1, the new intensity moved to the depth's time by
+/// `colour_from_depth` when given (`cpu::maps::intensity_at_depth_time`). Returns the new map.
 #[allow(clippy::too_many_arguments)]
 pub fn accumulate(
     model_depth: &[f32],
@@ -18,12 +19,16 @@ pub fn accumulate(
     depth: &[f32],
     intensity: &[f32],
     motion: Option<(&Mat4, &[u32])>,
+    colour_from_depth: Option<&Mat4>,
     width: usize,
     height: usize,
     k: &Intrinsics,
     cfg: &AccumulateConfig,
 ) -> (Vec<f32>, Vec<f32>) {
     let n = width * height;
+    let warped =
+        colour_from_depth.map(|c| intensity_at_depth_time(intensity, depth, width, height, k, c));
+    let intensity = warped.as_deref().unwrap_or(intensity);
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     // Depth bits of the winner per pixel.
     let mut warp: Vec<Option<u32>> = vec![None; n];
@@ -75,7 +80,10 @@ pub fn accumulate(
             let m = (t_mc * v.extend(1.0)).xyz();
             let u = (fx * m.x / m.z + cx).clamp(0.0, (width - 1) as f32);
             let w = (fy * m.y / m.z + cy).clamp(0.0, (height - 1) as f32);
-            (dp, bilinear(model_intensity, width, u, w))
+            (
+                dp,
+                bilinear(model_intensity, width, height, Vec2::new(u, w)),
+            )
         });
         let (od, oc) = match prev {
             Some((dp, cp)) if d <= 0.0 => (dp, cp),
@@ -89,19 +97,4 @@ pub fn accumulate(
         out_c[i] = oc;
     }
     (out_d, out_c)
-}
-
-/// `image` (`width` wide, at least 2x2) at (u, v), bilinear; (u, v) within the image.
-fn bilinear(image: &[f32], width: usize, u: f32, v: f32) -> f32 {
-    let height = image.len() / width;
-    let (a, b) = (
-        (u.floor() as usize).min(width - 2),
-        (v.floor() as usize).min(height - 2),
-    );
-    let (fu, fv) = (u - a as f32, v - b as f32);
-    let j = b * width + a;
-    let lerp = |p: f32, q: f32, f: f32| p + (q - p) * f;
-    let i0 = lerp(image[j], image[j + 1], fu);
-    let i1 = lerp(image[j + width], image[j + width + 1], fu);
-    lerp(i0, i1, fv)
 }

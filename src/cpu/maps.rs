@@ -1,5 +1,6 @@
-//! References of `glsl/maps_intensity.comp`, `glsl/maps_warp.comp`, `glsl/maps_pyramid.comp`
-//! and `glsl/maps_normal.comp`, in f32, and the twins of `glsl/common/packing.glsl`.
+//! References of `glsl/maps_intensity.comp`, `glsl/maps_pyramid.comp` and
+//! `glsl/maps_normal.comp`, in f32, of the colour warp of `glsl/accumulate_merge.comp`, and the
+//! twins of `glsl/common/packing.glsl`.
 
 use glam::{Mat4, Vec2, Vec3};
 
@@ -15,19 +16,18 @@ pub fn intensity(rgb: &[u8]) -> Vec<f32> {
         .collect()
 }
 
-/// The intensity of `rgb` at the depth's time (`maps_intensity.comp`, then `maps_warp.comp`): each
-/// pixel with depth is back-projected with `k`, moved by `colour_from_depth` into the colour
-/// camera, projected, and the luma sampled bilinearly there; other pixels, and points that
-/// leave the image, keep their own pixel's luma.
-pub fn intensity_warped(
-    rgb: &[u8],
+/// The intensity `luma` (at its colour's time) at the depth's time, as `accumulate_merge.comp`
+/// takes it: each pixel with depth is back-projected with `k`, moved by `colour_from_depth`
+/// into the colour camera, projected, and `luma` sampled bilinearly there; other pixels, and
+/// points that leave the image, keep their own pixel's.
+pub fn intensity_at_depth_time(
+    luma: &[f32],
     depth: &[f32],
     w: usize,
     h: usize,
     k: &Intrinsics,
     colour_from_depth: &Mat4,
 ) -> Vec<f32> {
-    let luma = intensity(rgb);
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     (0..w * h)
         .map(|i| {
@@ -37,7 +37,7 @@ pub fn intensity_warped(
                 let q = colour_from_depth.transform_point3(p);
                 let (u, v) = (fx * q.x / q.z + cx, fy * q.y / q.z + cy);
                 if q.z > 0.0 && u >= 0.0 && v >= 0.0 && u <= (w - 1) as f32 && v <= (h - 1) as f32 {
-                    return bilinear(&luma, w, h, Vec2::new(u, v));
+                    return bilinear(luma, w, h, Vec2::new(u, v));
                 }
             }
             luma[i]

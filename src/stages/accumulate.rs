@@ -1,8 +1,8 @@
 //! Stage 5, `accumulate`: eq. 1, the temporal depth (and intensity) map. The accumulated map
 //! of the last frame is forward-warped into the current camera with a depth test
 //! (`glsl/accumulate_warp.comp`) and merged per pixel with the new filtered depth
-//! (`glsl/accumulate_merge.comp`). The map is the tracking's model. Its buffers are made once:
-//! memory stays constant over a run.
+//! (`glsl/accumulate_merge.comp`), which takes the new intensity at the depth's time. The map
+//! is the tracking's model. Its buffers are made once: memory stays constant over a run.
 
 use std::sync::Arc;
 
@@ -14,6 +14,7 @@ use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
+use crate::stages::tracking::rotation_translation;
 
 /// Twin of `AccumulatePush` in `glsl/common/accumulate.glsl`.
 #[repr(C)]
@@ -25,6 +26,11 @@ pub struct AccumulatePush {
     pub height: u32,
     pub delta: f32,
     pub blend: f32,
+    /// The depth camera -> colour camera rotation, a unit quaternion (x, y, z, w).
+    pub colour_rot: [f32; 4],
+    pub colour_t: [f32; 3],
+    /// 1: sample the new intensity through `colour_rot`, `colour_t`.
+    pub warp_colour: u32,
 }
 
 /// An empty slot of the warp's depth test (no point landed there).
@@ -101,15 +107,19 @@ impl Accumulate {
     /// -> current camera transform, `normal` the map's normals (`maps`' packed normals of
     /// [`Accumulate::depth`]), and merges the new filtered `depth` and `intensity` into it.
     /// With `motion` `None`, the map starts anew from the new frame (the first frame, or a
-    /// re-initialisation).
+    /// re-initialisation). With `colour_from_depth` (the new intensity's colour was taken at
+    /// another time than its depth), the new intensity is sampled where that depth camera ->
+    /// colour camera transform moves each point with depth.
     pub fn record(
         &mut self,
         rec: &mut Recorder,
         depth: &Buffer<f32>,
         intensity: &Buffer<f32>,
         motion: Option<(&DMat4, &Buffer<u32>)>,
+        colour_from_depth: Option<&DMat4>,
         k: &Intrinsics,
     ) {
+        let (colour_rot, colour_t) = rotation_translation(colour_from_depth);
         let t_cm = motion.map(|m| m.0);
         let (w, h) = (self.width, self.height);
         let push = AccumulatePush {
@@ -123,6 +133,9 @@ impl Accumulate {
             height: h,
             delta: self.cfg.delta,
             blend: self.cfg.blend,
+            colour_rot,
+            colour_t,
+            warp_colour: u32::from(colour_from_depth.is_some()),
         };
         let grid = [groups(w, 8), groups(h, 8), 1];
         let (old, new) = (self.current, 1 - self.current);

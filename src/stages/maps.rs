@@ -5,13 +5,12 @@
 //! itself, so there are no vertex or gradient maps.
 //!
 //! A frame's intensity stays at its colour's time: when that differs from the depth's,
-//! tracking samples it through the camera's motion over the interval, and
-//! [`Maps::record_warp`] moves level 0 to the depth's time for the model.
+//! tracking samples it through the camera's motion over the interval, and so does
+//! `accumulate` when it merges it into the model.
 
 use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
-use glam::DMat4;
 
 use crate::config::MapsConfig;
 use crate::error::Result;
@@ -23,7 +22,6 @@ use crate::spirv;
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub struct MapsPush {
-    pub colour_from_depth: [f32; 16],
     pub intrinsics: [f32; 4],
     pub width: u32,
     pub height: u32,
@@ -31,7 +29,6 @@ pub struct MapsPush {
     pub src_height: u32,
     pub range_cutoff: f32,
     pub normal_step: i32,
-    pub pad: u32,
 }
 
 /// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
@@ -104,19 +101,17 @@ impl MapSet {
     }
 }
 
-/// The maps stage's kernels, and the frame's level 0 intensity moved to the depth's time.
+/// The maps stage's kernels.
 pub struct Maps {
     intensity: Kernel,
-    warp: Kernel,
     pyramid: Kernel,
     normal: Kernel,
-    warped: Buffer<f32>,
     cfg: MapsConfig,
 }
 
 impl Maps {
-    /// Creates the stage's kernels for `width` x `height` frames.
-    pub fn new(ctx: &Arc<Context>, cfg: &MapsConfig, width: u32, height: u32) -> Result<Self> {
+    /// Creates the stage's kernels.
+    pub fn new(ctx: &Arc<Context>, cfg: &MapsConfig) -> Result<Self> {
         let push = std::mem::size_of::<MapsPush>();
         let (b, t) = (Binding::Buffer, Binding::Texels);
         let kernel = |name: &'static str, spirv: &[u8], bindings: &[Binding]| {
@@ -124,16 +119,8 @@ impl Maps {
         };
         Ok(Maps {
             intensity: kernel("maps_intensity", spirv!("maps_intensity"), &[t, b])?,
-            warp: kernel("maps_warp", spirv!("maps_warp"), &[t, t, b])?,
             pyramid: kernel("maps_pyramid", spirv!("maps_pyramid"), &[t, t, b, b])?,
             normal: kernel("maps_normal", spirv!("maps_normal"), &[t, b])?,
-            warped: Buffer::new(
-                ctx,
-                "maps.warped",
-                (width * height) as usize,
-                Memory::Device,
-            )?
-            .with_texels()?,
             cfg: cfg.clone(),
         })
     }
@@ -155,34 +142,6 @@ impl Maps {
             &push,
             [groups(l0.width, 8), groups(l0.height, 8), 1],
         );
-    }
-
-    /// Records level 0's intensity of `set` (whose depth and intensity are filled) at the
-    /// depth's time into [`Maps::warped`]: each point with depth is moved by
-    /// `colour_from_depth` (the depth camera -> colour camera motion over the interval between
-    /// the two images' timestamps) and the intensity sampled where it was at the colour's
-    /// time.
-    pub fn record_warp(
-        &self,
-        rec: &mut Recorder,
-        set: &MapSet,
-        k: &Intrinsics,
-        colour_from_depth: &DMat4,
-    ) {
-        let l0 = &set.levels[0];
-        let mut push = self.push(k, l0.width, l0.height, l0.width, l0.height);
-        push.colour_from_depth = colour_from_depth.as_mat4().to_cols_array();
-        rec.dispatch(
-            &self.warp,
-            &[&l0.intensity.texels(), &l0.depth.texels(), &self.warped],
-            &push,
-            [groups(l0.width, 8), groups(l0.height, 8), 1],
-        );
-    }
-
-    /// The output of [`Maps::record_warp`].
-    pub fn warped(&self) -> &Buffer<f32> {
-        &self.warped
     }
 
     /// Records the pyramid and every level's normal map of `set`, whose
@@ -241,7 +200,6 @@ impl Maps {
         src_height: u32,
     ) -> MapsPush {
         MapsPush {
-            colour_from_depth: glam::Mat4::IDENTITY.to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
             width,
             height,
@@ -249,7 +207,6 @@ impl Maps {
             src_height,
             range_cutoff: 3.0 * self.cfg.sigma_range,
             normal_step: self.cfg.normal_step as i32,
-            pad: 0,
         }
     }
 }

@@ -77,17 +77,7 @@ impl TrackingPush {
         width: u32,
         height: u32,
     ) -> Self {
-        let (rot, t, scale) = match colour {
-            Some(c) => (
-                DQuat::from_mat4(&c.from_depth)
-                    .normalize()
-                    .as_quat()
-                    .to_array(),
-                c.from_depth.w_axis.truncate().as_vec3().to_array(),
-                c.scale as f32,
-            ),
-            None => ([0.0, 0.0, 0.0, 1.0], [0.0; 3], 0.0),
-        };
+        let (rot, t) = rotation_translation(colour.map(|c| &c.from_depth));
         TrackingPush {
             t_mc: t_mc.as_mat4().to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
@@ -97,8 +87,20 @@ impl TrackingPush {
             width,
             height,
             rows: 0,
-            colour_scale: scale,
+            colour_scale: colour.map_or(0.0, |c| c.scale as f32),
         }
+    }
+}
+
+/// A rigid transform as push constants: its rotation as a unit quaternion (x, y, z, w) and its
+/// translation; the identity for `None`.
+pub fn rotation_translation(m: Option<&DMat4>) -> ([f32; 4], [f32; 3]) {
+    match m {
+        Some(m) => (
+            DQuat::from_mat4(m).normalize().as_quat().to_array(),
+            m.w_axis.truncate().as_vec3().to_array(),
+        ),
+        None => ([0.0, 0.0, 0.0, 1.0], [0.0; 3]),
     }
 }
 
