@@ -37,7 +37,8 @@
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
 
-// Every map is one 32-bit word per pixel (packing.glsl): at most 9 words read per pixel.
+// Every map is one 32-bit word per pixel (packing.glsl): at most 12 words read per pixel (9
+// without a colour warp).
 // The per-pixel reads go through storage texel buffers: on lavapipe an imageLoad is a gather,
 // a storage buffer's load a loop over the lanes.
 layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer frame_depth;

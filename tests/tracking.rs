@@ -12,7 +12,9 @@ use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
 use arlight::io::{Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
-use arlight::stages::tracking::{ColourWarp, System, Tracking, TrackingState, TERMS};
+use arlight::stages::tracking::{
+    update_matrix, ColourWarp, System, Tracking, TrackingState, TERMS,
+};
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
 // ---------------------------------------------------------------------------------------------
@@ -506,6 +508,85 @@ fn tracking_system_matches_cpu_reference() {
         assert!((gpu.depth_sum - cpu.depth_sum).abs() <= 5e-3 * cpu.depth_sum);
     }
     common::assert_no_validation_messages(&ctx);
+}
+
+#[test]
+fn photometric_jacobian_matches_finite_differences() {
+    // The photometric row's Jacobian against central differences of the residual itself, the
+    // colour warp recomputed from each perturbed pose as tracking does: an independent check
+    // of the derivation (the GPU kernel is checked against this reference above). The colour
+    // is 15 ms before the depth of a 33 ms motion (s = -0.45).
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let frame_pose = pose([1.0, -1.5, 0.5], [0.02, -0.01, 0.03]);
+    let maps_cfg = MapsConfig {
+        levels: 1,
+        ..Default::default()
+    };
+    let mk = |t: &DMat4| {
+        let f = render(Scene::Corner, t, w, h, &k, 0);
+        let intensity = cpu::maps::intensity(&f.colour);
+        let c = cpu_maps(&f.depth, &intensity, w as usize, h as usize, &k, &maps_cfg);
+        c.into_iter().next().unwrap()
+    };
+    let (fm, mm) = (mk(&frame_pose), mk(&DMat4::IDENTITY));
+    let (frame, model) = (level(&fm), level(&mm));
+    let t_mc = pose([0.3, 0.2, -0.2], [0.005, 0.0, -0.004]) * frame_pose;
+    let (model_dt, colour_dt) = (0.033, -0.015);
+    let row = |t: &DMat4, i: usize, keep_scale: bool| {
+        let c = ColourWarp::new(t, model_dt, colour_dt).unwrap();
+        let (m, s) = (
+            c.from_depth.as_mat4(),
+            if keep_scale { c.scale as f32 } else { 0.0 },
+        );
+        cpu::tracking::photometric(&frame, &model, i, &t.as_mat4(), Some((&m, s)), &k)
+    };
+    let eps = [1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4];
+    let (mut with, mut without) = (Vec::new(), Vec::new());
+    for i in (0..(w * h) as usize)
+        .step_by(29)
+        .filter(|&i| frame.depth[i] > 0.0)
+    {
+        let (Some((_, j)), Some((_, j0))) = (row(&t_mc, i, true), row(&t_mc, i, false)) else {
+            continue;
+        };
+        let mut fd = [0.0f64; 6];
+        let mut ok = true;
+        for a in 0..6 {
+            let mut x = [0.0f64; 6];
+            x[a] = eps[a];
+            let plus = row(&(update_matrix(&x) * t_mc), i, true);
+            x[a] = -eps[a];
+            let minus = row(&(update_matrix(&x) * t_mc), i, true);
+            match (plus, minus) {
+                (Some((rp, _)), Some((rm, _))) => fd[a] = (rp - rm) as f64 / (2.0 * eps[a]),
+                _ => ok = false,
+            }
+        }
+        let norm = fd.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !ok || norm < 1e-3 {
+            continue; // leaves an image, or no texture to differentiate
+        }
+        let err = |j: &[f32; 6]| {
+            let e: f64 = (0..6).map(|a| (j[a] as f64 - fd[a]).powi(2)).sum();
+            e.sqrt() / norm
+        };
+        with.push(err(&j));
+        without.push(err(&j0));
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let n = with.len();
+    let (mw, mo) = (median(&mut with), median(&mut without));
+    println!(
+        "photometric Jacobian against finite differences, {n} pixels: median relative error \
+         {mw:.4}, {mo:.4} without the colour warp's term"
+    );
+    assert!(n > 500, "{n} pixels compared");
+    assert!(mw < 0.02, "median relative error {mw}");
+    assert!(mo > 10.0 * mw, "without the colour term: {mo}, with: {mw}");
 }
 
 fn level(c: &CpuLevel) -> cpu::tracking::LevelMaps<'_> {
@@ -1021,7 +1102,7 @@ fn constant_velocity_scales_with_the_frame_interval() {
 }
 
 #[test]
-fn colour_motion_is_the_velocity_over_the_colour_interval() {
+fn colour_from_depth_is_the_velocity_over_the_colour_interval() {
     use arlight::stages::tracking::colour_from_depth;
     // 30 mm along x in 33 ms; the colour 16.5 ms after the depth: the camera has moved 15 mm
     // further, so a point 1 m ahead is 15 mm further left in the colour camera.

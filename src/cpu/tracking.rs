@@ -66,6 +66,50 @@ fn projected_gradient(g: Vec2, k: &Intrinsics, p: Vec3) -> Vec3 {
     Vec3::new(s.x, s.y, -(s.x * p.x + s.y * p.y) * iz)
 }
 
+/// The photometric residual r = I_m(pi(p)) - I_c of the current pixel `i` (with depth), whose
+/// point is `pcur` in the current camera and p = `t_mc` `pcur` in the model's, and its Jacobian
+/// [rotation, translation] for the left update of `t_mc`; `None` where p or the colour's point
+/// leaves its image. I_c is the frame's intensity at pixel `i`, or with `colour` = (C, s)
+/// where C moves `pcur` (then J gains s [q x g_c, g_c]: C follows the update to first order,
+/// q -> q - s (w x q + t)).
+pub fn photometric(
+    frame: &LevelMaps,
+    model: &LevelMaps,
+    i: usize,
+    t_mc: &Mat4,
+    colour: Option<(&Mat4, f32)>,
+    k: &Intrinsics,
+) -> Option<(f32, [f32; 6])> {
+    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+    let (w, h) = (model.width as f32, model.height as f32);
+    let project = |q: Vec3| Vec2::new(fx * q.x / q.z + cx, fy * q.y / q.z + cy);
+    let inside = |uv: Vec2| uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= w - 1.0 && uv.y <= h - 1.0;
+    let (x, y) = ((i % frame.width) as f32, (i / frame.width) as f32);
+    let pcur = back_project(k, x, y, frame.depth[i]);
+    let p = (*t_mc * pcur.extend(1.0)).xyz();
+    let uv = project(p);
+    if p.z <= 0.0 || !inside(uv) {
+        return None;
+    }
+    let (ic, jr_c, jt_c) = match colour {
+        Some((c, s)) => {
+            let q = c.transform_point3(pcur);
+            let m = project(q);
+            if q.z <= 0.0 || !inside(m) {
+                return None;
+            }
+            let (ic, g) = bilinear_with_gradient(frame, m);
+            let gc = s * projected_gradient(g, k, q);
+            (ic, q.cross(gc), gc)
+        }
+        None => (frame.intensity[i], Vec3::ZERO, Vec3::ZERO),
+    };
+    let (im, g) = bilinear_with_gradient(model, uv);
+    let gv = projected_gradient(g, k, p);
+    let (jr, jt) = (p.cross(gv) + jr_c, gv + jt_c);
+    Some((im - ic, [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z]))
+}
+
 /// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the
 /// level's intrinsics `k`. With `colour` = (depth -> colour camera transform, its scale as in
 /// `stages::tracking::ColourWarp`), the frame's intensity is sampled where the transform moves
@@ -128,29 +172,12 @@ pub fn system(
         let pn = p.cross(nmv);
         add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wd);
         acc[27] += (wd * r * r) as f64;
-        let inside = |uv: Vec2| {
-            uv.x >= 0.0 && uv.y >= 0.0 && uv.x <= (w - 1) as f32 && uv.y <= (h - 1) as f32
-        };
-        if cfg.photometric_weight > 0.0 && inside(uv) {
-            let (ic, jr_c, jt_c) = match colour {
-                Some((c, s)) => {
-                    let q = c.transform_point3(pcur);
-                    let m = Vec2::new(fx * q.x / q.z + cx, fy * q.y / q.z + cy);
-                    if q.z <= 0.0 || !inside(m) {
-                        continue;
-                    }
-                    let (ic, g) = bilinear_with_gradient(frame, m);
-                    let gc = s * projected_gradient(g, k, q);
-                    (ic, q.cross(gc), gc)
-                }
-                None => (frame.intensity[i], Vec3::ZERO, Vec3::ZERO),
+        if cfg.photometric_weight > 0.0 {
+            let Some((rp, j)) = photometric(frame, model, i, t_mc, colour, k) else {
+                continue;
             };
-            let (im, g) = bilinear_with_gradient(model, uv);
-            let rp = im - ic;
-            let gv = projected_gradient(g, k, p);
-            let (jr, jt) = (p.cross(gv) + jr_c, gv + jt_c);
             let wp = cfg.photometric_weight * huber(rp, cfg.photometric_huber);
-            add_row(&mut acc, [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z], rp, wp);
+            add_row(&mut acc, j, rp, wp);
             acc[28] += (wp * rp * rp) as f64;
             acc[35] += 1.0;
         }

@@ -90,13 +90,8 @@ impl OniSource {
             return Err(Error::file(path, "is a folder, expected an .oni recording"));
         }
         let lease = FileLease::take(path)?;
-        let mut scan = scan_file(path)?;
+        let scan = scan_file(path)?;
         let (plan, mut pairing, offset_us) = plan_pairs(&scan.depth_us, scan.colour_us.as_deref());
-        // The colour timestamps on the depth's clock: a frame's colour-depth interval is then
-        // only what remains after the streams' offset (tracking samples the colour by it).
-        for t in scan.colour_us.iter_mut().flatten() {
-            *t = t.saturating_add_signed(offset_us);
-        }
         pairing.depth = scan.depth_us.len();
         let capture = open_file_capture(path)?;
         let (width, height) = (capture.depth_mode.width, capture.depth_mode.height);
@@ -144,7 +139,7 @@ impl OniSource {
             len: Some(plan.len()),
             next_index: 0,
             mode: Mode::File(Box::new(FilePlayback::new(
-                path, capture, lease, scan, plan,
+                path, capture, lease, scan, plan, offset_us,
             ))),
         })
     }
@@ -741,6 +736,9 @@ struct FilePlayback {
     /// Colour sequence number -> whether a pair uses it.
     colour_needed: Vec<bool>,
     depth_needed: Vec<bool>,
+    /// Added to the colour timestamps (the scan's, as played) to give them on the depth's
+    /// clock: the offset removed to pair the streams, 0 when none was.
+    colour_offset_us: i64,
     next_pair: usize,
     depth_read: usize,
     colour_read: usize,
@@ -755,6 +753,7 @@ impl FilePlayback {
         lease: FileLease,
         scan: Scan,
         plan: Vec<(usize, Option<usize>)>,
+        colour_offset_us: i64,
     ) -> FilePlayback {
         let mut depth_needed = vec![false; scan.depth_us.len()];
         let mut colour_needed = vec![false; scan.colour_us.as_ref().map_or(0, Vec::len)];
@@ -771,6 +770,7 @@ impl FilePlayback {
             scan,
             plan,
             colour_needed,
+            colour_offset_us,
             depth_needed,
             next_pair: 0,
             depth_read: 0,
@@ -801,7 +801,11 @@ impl FilePlayback {
         let depth_us = self.scan.depth_us[di];
         let (colour_us, colour) = match cj {
             Some(j) => (
-                self.scan.colour_us.as_ref().map_or(depth_us, |c| c[j]),
+                // On the depth's clock: the colour-depth interval is then only what remains
+                // after the streams' offset (tracking samples the colour by it).
+                self.scan.colour_us.as_ref().map_or(depth_us, |c| {
+                    c[j].saturating_add_signed(self.colour_offset_us)
+                }),
                 self.colour.remove(&j).unwrap_or_default(),
             ),
             None => (depth_us, vec![MID_GREY; depth.len() * 3]),

@@ -48,11 +48,17 @@ pub struct ColourWarp {
 
 impl ColourWarp {
     /// The warp of a colour taken `colour_dt` seconds after the depth, when the estimated
-    /// motion `t_mc` took `motion_dt` seconds; `None` when there is nothing to correct.
+    /// motion `t_mc` took `motion_dt` seconds; `None` when either interval is unknown or zero.
+    /// A motion that is exactly none still gives a warp (the identity transform): the
+    /// Jacobian's colour term does not vanish with the motion.
     pub fn new(t_mc: &DMat4, motion_dt: f64, colour_dt: f64) -> Option<Self> {
-        Some(ColourWarp {
-            from_depth: colour_from_depth(t_mc, motion_dt, colour_dt)?,
-            scale: colour_dt / motion_dt,
+        let known = motion_dt > 0.0 && colour_dt.is_finite() && colour_dt != 0.0;
+        known.then(|| {
+            let scale = colour_dt / motion_dt;
+            ColourWarp {
+                from_depth: scale_motion(t_mc, scale).inverse(),
+                scale,
+            }
         })
     }
 }
@@ -354,8 +360,10 @@ pub fn scale_motion(m: &DMat4, s: f64) -> DMat4 {
 /// `colour_dt`, and a point's coordinates move by its inverse. `None` when there is nothing
 /// to correct (no interval, no known motion).
 pub fn colour_from_depth(velocity: &DMat4, velocity_dt: f64, colour_dt: f64) -> Option<DMat4> {
-    let known = velocity_dt > 0.0 && colour_dt.is_finite() && *velocity != DMat4::IDENTITY;
-    (known && colour_dt != 0.0).then(|| scale_motion(velocity, colour_dt / velocity_dt).inverse())
+    let moved = *velocity != DMat4::IDENTITY;
+    ColourWarp::new(velocity, velocity_dt, colour_dt)
+        .filter(|_| moved)
+        .map(|c| c.from_depth)
 }
 
 /// Whether a frame was tracked.
