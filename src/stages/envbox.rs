@@ -114,7 +114,7 @@ pub struct ObjectBox {
     /// Half-extent of the box (the object's bounding radius), metres.
     pub half: f64,
     keys: Buffer<u64>,
-    /// [0]: texels touched this frame; then their indices.
+    /// Element 0: texels touched this frame; then their indices.
     pub touched: Buffer<u32>,
     /// rgb: linear colour; a: distance from the centre (m). Face-major, then row, then column.
     pub texels: Buffer<[f32; 4]>,
