@@ -218,7 +218,9 @@ impl Engine {
                     accumulate.record(rec, &l0.depth, &l0.intensity, motion, colour, &k);
                 }
                 if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
-                    envbox.record(rec, &l0.depth, &source.colour, &result.pose, &k, (w, h));
+                    let colour = result.colour_from_depth.as_ref();
+                    let (depth, pose) = (&l0.depth, &result.pose);
+                    envbox.record(rec, depth, &source.colour, colour, pose, &k, (w, h));
                     lights.record(rec, envbox);
                 }
                 Ok(())

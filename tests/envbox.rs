@@ -63,6 +63,7 @@ fn run_small() -> Small {
                 rec,
                 &source.depth,
                 &source.colour,
+                None,
                 &pose,
                 &f.intrinsics,
                 (96, 72),

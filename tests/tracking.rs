@@ -5,12 +5,13 @@ mod common;
 
 use std::sync::Arc;
 
-use arlight::config::{AccumulateConfig, Config, MapsConfig, TrackingConfig};
+use arlight::config::{AccumulateConfig, Config, EnvboxConfig, MapsConfig, TrackingConfig};
 use arlight::cpu;
 use arlight::frame::Engine;
 use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
 use arlight::io::{Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
+use arlight::stages::envbox::Envbox;
 use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
 use arlight::stages::tracking::{
     update_matrix, ColourWarp, System, Tracking, TrackingState, TERMS,
@@ -300,6 +301,34 @@ fn gpu_intensity(
     read_back(ctx, acc.intensity())
 }
 
+/// envbox_colour's output (RGB8) for the colour `rgb` and the depth `depth`, warped by
+/// `colour_from_depth`.
+fn gpu_colour(
+    ctx: &Arc<Context>,
+    rgb: &[u8],
+    depth: &[f32],
+    (w, h): (u32, u32),
+    k: &Intrinsics,
+    colour_from_depth: &DMat4,
+) -> Vec<u8> {
+    let n = (w * h) as usize;
+    let envbox = Envbox::new(ctx, &EnvboxConfig::default(), &[], n).unwrap();
+    let (cu, cd) = upload(ctx, &pack_rgb(rgb));
+    let (du, dd) = upload(ctx, depth);
+    ctx.submit(None, |rec| {
+        rec.copy(&cu, &cd);
+        rec.copy(&du, &dd);
+        envbox.record_colour_at_depth_time(rec, &dd, &cd, colour_from_depth, k, (w, h));
+        Ok(())
+    })
+    .unwrap();
+    let packed = read_back(ctx, envbox.colour_at_depth());
+    packed
+        .iter()
+        .flat_map(|&c| [c as u8, (c >> 8) as u8, (c >> 16) as u8])
+        .collect()
+}
+
 #[test]
 fn colour_warp_matches_cpu_reference() {
     let ctx = common::context();
@@ -329,11 +358,38 @@ fn colour_warp_matches_cpu_reference() {
     // Float rounding only (the projection, the bilinear weights).
     assert!(e < 1e-4, "max difference {e}");
     assert!(moved > cpu.len() / 4, "the warp should move most pixels");
+    // The boxes' colour (envbox_colour.comp): the same warp per channel, to 8 bits. A value
+    // within float rounding of a half step may round either way.
+    let gpu = gpu_colour(&ctx, &f.colour, &f.depth, (w, h), &f.intrinsics, &m);
+    let k = &f.intrinsics;
+    let cpu = cpu::envbox::colour_at_depth_time(
+        &f.colour,
+        &f.depth,
+        w as usize,
+        h as usize,
+        k,
+        &m.as_mat4(),
+    );
+    let worst = gpu
+        .iter()
+        .zip(&cpu)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    let off = gpu.iter().zip(&cpu).filter(|(a, b)| a != b).count();
+    println!(
+        "warped colour: {off} of {} channels differ, by at most {worst}",
+        cpu.len()
+    );
+    assert!(
+        worst <= 1 && off <= cpu.len() / 1000,
+        "{off} channels differ, by up to {worst}"
+    );
     common::assert_no_validation_messages(&ctx);
 }
 
 #[test]
-fn colour_warp_restores_the_intensity_at_the_depth_time() {
+fn colour_warp_restores_the_image_at_the_depth_time() {
     // The camera moves between the depth image (pose a) and the colour image (pose b): the
     // colour taken at b, warped with a's depth and the true motion, must look like the colour
     // taken at a, by the scene's own geometry (ray-cast twice), far closer than unwarped.
@@ -376,6 +432,20 @@ fn colour_warp_restores_the_intensity_at_the_depth_time() {
         "the motion should change the colour image ({ep})"
     );
     assert!(ew < 0.2 * ep, "warped {ew} against unwarped {ep}");
+    // The boxes' colour likewise, per channel (0..255).
+    let rgb = gpu_colour(&ctx, &fb.colour, &fa.depth, (w, h), &k, &colour_from_depth);
+    let mean_err_rgb = |v: &[u8]| {
+        let e: Vec<f64> = (0..fa.depth.len())
+            .filter(|&i| fa.depth[i] > 0.0)
+            .flat_map(|i| (0..3).map(move |c| 3 * i + c))
+            .map(|j| (v[j] as f64 - fa.colour[j] as f64).abs())
+            .collect();
+        e.iter().sum::<f64>() / e.len() as f64
+    };
+    let (cw, cp) = (mean_err_rgb(&rgb), mean_err_rgb(&fb.colour));
+    println!("mean |colour - colour at the depth time|: warped {cw:.2}, unwarped {cp:.2}");
+    assert!(cp > 2.0, "the motion should change the colour image ({cp})");
+    assert!(cw < 0.2 * cp, "warped {cw} against unwarped {cp}");
     common::assert_no_validation_messages(&ctx);
 }
 

@@ -1,13 +1,46 @@
 //! Reference of `glsl/envbox_scatter.comp` + `glsl/envbox_update.comp`: one frame's update of
-//! an environment box by eq. 2, with the nearest point per texel as the input.
+//! an environment box by eq. 2, with the nearest point per texel as the input; and of
+//! `glsl/envbox_colour.comp`, the colour at the depth's time.
 
-use glam::{DMat4, Vec3};
+use glam::{DMat4, Mat4, Vec3};
 
 use super::colour::srgb_to_linear;
 use crate::config::EnvboxConfig;
-use crate::cpu::maps::back_project;
+use crate::cpu::maps::{back_project, bilinear, colour_position};
 use crate::io::Intrinsics;
 use crate::stages::envbox::{cube_face, cube_texel};
+
+/// The colour `rgb` (RGB8, at its own time) at the depth's time, as `envbox_colour.comp` makes
+/// it: each channel sampled bilinearly at each pixel's `cpu::maps::colour_position` and
+/// rounded to 8 bits, or the pixel's own colour where there is none.
+pub fn colour_at_depth_time(
+    rgb: &[u8],
+    depth: &[f32],
+    w: usize,
+    h: usize,
+    k: &Intrinsics,
+    colour_from_depth: &Mat4,
+) -> Vec<u8> {
+    let channels: Vec<Vec<f32>> = (0..3)
+        .map(|c| {
+            rgb.iter()
+                .skip(c)
+                .step_by(3)
+                .map(|&v| v as f32 / 255.0)
+                .collect()
+        })
+        .collect();
+    let mut out = rgb.to_vec();
+    for i in 0..w * h {
+        if let Some(uv) = colour_position(i, depth, w, h, k, colour_from_depth) {
+            for (c, channel) in channels.iter().enumerate() {
+                let v = bilinear(channel, w, h, uv);
+                out[3 * i + c] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+    }
+    out
+}
 
 /// A box's texels: rgb linear colour + distance (m), and observation counts (face-major).
 #[derive(Clone, Debug, PartialEq)]

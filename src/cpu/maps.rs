@@ -17,9 +17,8 @@ pub fn intensity(rgb: &[u8]) -> Vec<f32> {
 }
 
 /// The intensity `luma` (at its colour's time) at the depth's time, as `accumulate_merge.comp`
-/// takes it: each pixel with depth is back-projected with `k`, moved by `colour_from_depth`
-/// into the colour camera, projected, and `luma` sampled bilinearly there; other pixels, and
-/// points that leave the image, keep their own pixel's.
+/// takes it: `luma` sampled bilinearly at each pixel's [`colour_position`], or at its own pixel
+/// where there is none.
 pub fn intensity_at_depth_time(
     luma: &[f32],
     depth: &[f32],
@@ -28,21 +27,40 @@ pub fn intensity_at_depth_time(
     k: &Intrinsics,
     colour_from_depth: &Mat4,
 ) -> Vec<f32> {
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     (0..w * h)
-        .map(|i| {
-            let z = depth[i];
-            if z > 0.0 {
-                let p = back_project(k, (i % w) as f32, (i / w) as f32, z);
-                let q = colour_from_depth.transform_point3(p);
-                let (u, v) = (fx * q.x / q.z + cx, fy * q.y / q.z + cy);
-                if q.z > 0.0 && u >= 0.0 && v >= 0.0 && u <= (w - 1) as f32 && v <= (h - 1) as f32 {
-                    return bilinear(luma, w, h, Vec2::new(u, v));
-                }
-            }
-            luma[i]
-        })
+        .map(
+            |i| match colour_position(i, depth, w, h, k, colour_from_depth) {
+                Some(uv) => bilinear(luma, w, h, uv),
+                None => luma[i],
+            },
+        )
         .collect()
+}
+
+/// Where pixel `i`'s point was in a colour image taken at another time (`w` x `h`, the depth's
+/// intrinsics `k`): back-projected at its `depth`, moved by `colour_from_depth` (the depth
+/// camera -> colour camera transform) and projected. `None` without depth, or when the point
+/// leaves the image.
+pub fn colour_position(
+    i: usize,
+    depth: &[f32],
+    w: usize,
+    h: usize,
+    k: &Intrinsics,
+    colour_from_depth: &Mat4,
+) -> Option<Vec2> {
+    let z = depth[i];
+    if z <= 0.0 {
+        return None;
+    }
+    let p = back_project(k, (i % w) as f32, (i / w) as f32, z);
+    let q = colour_from_depth.transform_point3(p);
+    let (u, v) = (
+        k.fx as f32 * q.x / q.z + k.cx as f32,
+        k.fy as f32 * q.y / q.z + k.cy as f32,
+    );
+    let inside = u >= 0.0 && v >= 0.0 && u <= (w - 1) as f32 && v <= (h - 1) as f32;
+    (q.z > 0.0 && inside).then_some(Vec2::new(u, v))
 }
 
 /// `image` (`width` wide) sampled bilinearly at `uv` (pixels, within the image).
