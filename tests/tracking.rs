@@ -5,7 +5,10 @@ mod common;
 
 use std::sync::Arc;
 
-use arlight::config::{AccumulateConfig, Config, EnvboxConfig, MapsConfig, TrackingConfig};
+use arlight::config::{
+    AccumulateConfig, Config, EnvboxConfig, MapsConfig, Material, ObjectKind, TrackingConfig,
+    VirtualObject,
+};
 use arlight::cpu;
 use arlight::frame::Engine;
 use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
@@ -301,34 +304,6 @@ fn gpu_intensity(
     read_back(ctx, acc.intensity())
 }
 
-/// envbox_colour's output (RGB8) for the colour `rgb` and the depth `depth`, warped by
-/// `colour_from_depth`.
-fn gpu_colour(
-    ctx: &Arc<Context>,
-    rgb: &[u8],
-    depth: &[f32],
-    (w, h): (u32, u32),
-    k: &Intrinsics,
-    colour_from_depth: &DMat4,
-) -> Vec<u8> {
-    let n = (w * h) as usize;
-    let envbox = Envbox::new(ctx, &EnvboxConfig::default(), &[], n).unwrap();
-    let (cu, cd) = upload(ctx, &pack_rgb(rgb));
-    let (du, dd) = upload(ctx, depth);
-    ctx.submit(None, |rec| {
-        rec.copy(&cu, &cd);
-        rec.copy(&du, &dd);
-        envbox.record_colour_at_depth_time(rec, &dd, &cd, colour_from_depth, k, (w, h));
-        Ok(())
-    })
-    .unwrap();
-    let packed = read_back(ctx, envbox.colour_at_depth());
-    packed
-        .iter()
-        .flat_map(|&c| [c as u8, (c >> 8) as u8, (c >> 16) as u8])
-        .collect()
-}
-
 #[test]
 fn colour_warp_matches_cpu_reference() {
     let ctx = common::context();
@@ -358,38 +333,11 @@ fn colour_warp_matches_cpu_reference() {
     // Float rounding only (the projection, the bilinear weights).
     assert!(e < 1e-4, "max difference {e}");
     assert!(moved > cpu.len() / 4, "the warp should move most pixels");
-    // The boxes' colour (envbox_colour.comp): the same warp per channel, to 8 bits. A value
-    // within float rounding of a half step may round either way.
-    let gpu = gpu_colour(&ctx, &f.colour, &f.depth, (w, h), &f.intrinsics, &m);
-    let k = &f.intrinsics;
-    let cpu = cpu::envbox::colour_at_depth_time(
-        &f.colour,
-        &f.depth,
-        w as usize,
-        h as usize,
-        k,
-        &m.as_mat4(),
-    );
-    let worst = gpu
-        .iter()
-        .zip(&cpu)
-        .map(|(a, b)| a.abs_diff(*b))
-        .max()
-        .unwrap();
-    let off = gpu.iter().zip(&cpu).filter(|(a, b)| a != b).count();
-    println!(
-        "warped colour: {off} of {} channels differ, by at most {worst}",
-        cpu.len()
-    );
-    assert!(
-        worst <= 1 && off <= cpu.len() / 1000,
-        "{off} channels differ, by up to {worst}"
-    );
     common::assert_no_validation_messages(&ctx);
 }
 
 #[test]
-fn colour_warp_restores_the_image_at_the_depth_time() {
+fn colour_warp_restores_the_intensity_at_the_depth_time() {
     // The camera moves between the depth image (pose a) and the colour image (pose b): the
     // colour taken at b, warped with a's depth and the true motion, must look like the colour
     // taken at a, by the scene's own geometry (ray-cast twice), far closer than unwarped.
@@ -432,20 +380,115 @@ fn colour_warp_restores_the_image_at_the_depth_time() {
         "the motion should change the colour image ({ep})"
     );
     assert!(ew < 0.2 * ep, "warped {ew} against unwarped {ep}");
-    // The boxes' colour likewise, per channel (0..255).
-    let rgb = gpu_colour(&ctx, &fb.colour, &fa.depth, (w, h), &k, &colour_from_depth);
-    let mean_err_rgb = |v: &[u8]| {
-        let e: Vec<f64> = (0..fa.depth.len())
-            .filter(|&i| fa.depth[i] > 0.0)
-            .flat_map(|i| (0..3).map(move |c| 3 * i + c))
-            .map(|j| (v[j] as f64 - fa.colour[j] as f64).abs())
-            .collect();
-        e.iter().sum::<f64>() / e.len() as f64
+    common::assert_no_validation_messages(&ctx);
+}
+
+#[test]
+fn envbox_takes_the_colour_at_the_depth_time() {
+    // As above, for the environment box: the depth at pose a, the colour taken at pose b. With
+    // the true depth -> colour transform, the box's colours must match those the colour taken
+    // at a gives, far closer than the colour at b taken pixel for pixel; and the GPU box must
+    // match the CPU reference fed the CPU's colour at the depth's time.
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let a = pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]);
+    let b = a * pose([0.3, -0.4, 0.1], [0.006, -0.003, 0.004]);
+    let (fa, fb) = (
+        render(Scene::Corner, &a, w, h, &k, 0),
+        render(Scene::Corner, &b, w, h, &k, 1),
+    );
+    let colour_from_depth = b.inverse() * a;
+    let cfg = EnvboxConfig {
+        face_size: 96,
+        ..Default::default()
     };
-    let (cw, cp) = (mean_err_rgb(&rgb), mean_err_rgb(&fb.colour));
-    println!("mean |colour - colour at the depth time|: warped {cw:.2}, unwarped {cp:.2}");
-    assert!(cp > 2.0, "the motion should change the colour image ({cp})");
-    assert!(cw < 0.2 * cp, "warped {cw} against unwarped {cp}");
+    let object = VirtualObject {
+        kind: ObjectKind::Sphere,
+        centre: [0.1, 0.2, 1.2],
+        radius: 0.15,
+        material: Material::Phong,
+    };
+    let boxed = |rgb: &[u8], warp: Option<&DMat4>| {
+        let envbox =
+            Envbox::new(&ctx, &cfg, std::slice::from_ref(&object), (w * h) as usize).unwrap();
+        let (cu, cd) = upload(&ctx, &pack_rgb(rgb));
+        let (du, dd) = upload(&ctx, &fa.depth);
+        ctx.submit(None, |rec| {
+            rec.copy(&cu, &cd);
+            rec.copy(&du, &dd);
+            envbox.record(rec, &dd, &cd, warp, &a, &k, (w, h));
+            Ok(())
+        })
+        .unwrap();
+        envbox.read(0).unwrap()
+    };
+    let truth = boxed(&fa.colour, None);
+    let warped = boxed(&fb.colour, Some(&colour_from_depth));
+    let plain = boxed(&fb.colour, None);
+    let observed: Vec<usize> = (0..truth.counts.len())
+        .filter(|&t| truth.counts[t] > 0)
+        .collect();
+    let mean_err = |v: &[[f32; 4]]| {
+        let e: f32 = observed
+            .iter()
+            .map(|&t| {
+                (0..3)
+                    .map(|c| (v[t][c] - truth.texels[t][c]).abs())
+                    .sum::<f32>()
+            })
+            .sum();
+        e / (3 * observed.len()) as f32
+    };
+    let (ew, ep) = (mean_err(&warped.texels), mean_err(&plain.texels));
+    println!(
+        "box colours, {} texels: mean |colour - colour at the depth time| warped {ew:.4}, \
+         unwarped {ep:.4} (linear 0..1)",
+        observed.len()
+    );
+    assert!(observed.len() > 1000, "{} texels observed", observed.len());
+    assert!(ep > 0.005, "the motion should change the colours ({ep})");
+    assert!(ew < 0.2 * ep, "warped {ew} against unwarped {ep}");
+    // Against the CPU reference: the colour at the depth's time, then eq. 2.
+    let rgb = cpu::envbox::colour_at_depth_time(
+        &fb.colour,
+        &fa.depth,
+        w as usize,
+        h as usize,
+        &k,
+        &colour_from_depth.as_mat4(),
+    );
+    let mut cpu_box = cpu::envbox::BoxState::new(cfg.face_size);
+    let centre = glam::Vec3::from(object.centre.map(|x| x as f32));
+    let half = object.radius as f32;
+    cpu::envbox::update(
+        &mut cpu_box,
+        &fa.depth,
+        &rgb,
+        (w, h),
+        &k,
+        &a,
+        centre,
+        half,
+        &cfg,
+    );
+    assert_eq!(cpu_box.counts, warped.counts);
+    // pow()'s rounding, and an 8-bit rounding that float rounding may tip (a few texels).
+    let diffs: Vec<f32> = observed
+        .iter()
+        .map(|&t| {
+            (0..3)
+                .map(|c| (cpu_box.texels[t][c] - warped.texels[t][c]).abs())
+                .fold(0.0, f32::max)
+        })
+        .collect();
+    let off = diffs.iter().filter(|&&d| d > 1e-5).count();
+    let worst = diffs.iter().copied().fold(0.0, f32::max);
+    println!("against the CPU reference: {off} texels differ by over 1e-5, at most {worst:e}");
+    assert!(
+        off <= observed.len() / 1000 && worst < 0.02,
+        "{off} texels, up to {worst}"
+    );
     common::assert_no_validation_messages(&ctx);
 }
 

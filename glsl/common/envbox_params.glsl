@@ -1,5 +1,5 @@
-// Push constants of envbox_scatter.comp and envbox_update.comp; twin of
-// `stages::envbox::EnvboxPush` in Rust.
+// Push constants of envbox_scatter.comp; twin of `stages::envbox::EnvboxPush` in Rust.
+// (envbox_update.comp has its own block.)
 layout(push_constant, std430) uniform EnvboxPush {
     mat4 t_wc;          // camera-to-world pose of the frame
     vec4 intrinsics;    // fx, fy, cx, cy in pixels

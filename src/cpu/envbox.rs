@@ -1,6 +1,5 @@
 //! Reference of `glsl/envbox_scatter.comp` + `glsl/envbox_update.comp`: one frame's update of
-//! an environment box by eq. 2, with the nearest point per texel as the input; and of
-//! `glsl/envbox_colour.comp`, the colour at the depth's time.
+//! an environment box by eq. 2, with the nearest point per texel as the input.
 
 use glam::{DMat4, Mat4, Vec3};
 
@@ -10,7 +9,7 @@ use crate::cpu::maps::{back_project, bilinear, colour_position};
 use crate::io::Intrinsics;
 use crate::stages::envbox::{cube_face, cube_texel};
 
-/// The colour `rgb` (RGB8, at its own time) at the depth's time, as `envbox_colour.comp` makes
+/// The colour `rgb` (RGB8, at its own time) at the depth's time, as `envbox_update.comp` takes
 /// it: each channel sampled bilinearly at each pixel's `cpu::maps::colour_position` and
 /// rounded to 8 bits, or the pixel's own colour where there is none.
 pub fn colour_at_depth_time(

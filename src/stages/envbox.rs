@@ -105,16 +105,20 @@ impl EnvboxPush {
     }
 }
 
-/// Twin of `ColourPush` in `glsl/envbox_colour.comp`.
+/// Twin of `UpdatePush` in `glsl/envbox_update.comp`.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
-pub struct ColourPush {
+pub struct UpdatePush {
     pub intrinsics: [f32; 4],
     /// The depth camera -> colour camera rotation, a unit quaternion (x, y, z, w).
     pub colour_rot: [f32; 4],
     pub colour_t: [f32; 3],
+    /// 1: sample the colour through `colour_rot`, `colour_t`.
+    pub warp_colour: u32,
     pub width: u32,
     pub height: u32,
+    pub alpha: f32,
+    pub beta: f32,
 }
 
 /// The persistent box of one object: per texel, colour + distance, observation count, and this
@@ -147,9 +151,6 @@ pub struct Envbox {
     cfg: EnvboxConfig,
     scatter: Kernel,
     update: Kernel,
-    colour_warp: Kernel,
-    /// The frame's colour at its depth's time (`glsl/envbox_colour.comp`), when they differ.
-    colour_at_depth: Buffer<u32>,
     /// One box per object, in the objects' order.
     pub boxes: Vec<ObjectBox>,
     points: usize,
@@ -195,20 +196,11 @@ impl Envbox {
                 Binding::Buffer,
                 Binding::Buffer,
                 Binding::Buffer,
+                Binding::Texels,
             ],
-            std::mem::size_of::<EnvboxPush>(),
+            std::mem::size_of::<UpdatePush>(),
             &[],
         )?;
-        let colour_warp = Kernel::new(
-            ctx,
-            "envbox_colour",
-            spirv!("envbox_colour"),
-            &[Binding::Texels, Binding::Texels, Binding::Buffer],
-            std::mem::size_of::<ColourPush>(),
-            &[],
-        )?;
-        let colour_at_depth =
-            Buffer::new(ctx, "envbox.colour_at_depth", points, Memory::Device)?.with_texels()?;
         let mut boxes = Vec::new();
         for (i, o) in objects.iter().enumerate() {
             let name = o.name(i);
@@ -244,8 +236,6 @@ impl Envbox {
             cfg: cfg.clone(),
             scatter,
             update,
-            colour_warp,
-            colour_at_depth,
             boxes,
             points,
         };
@@ -272,8 +262,8 @@ impl Envbox {
 
     /// Records the update of every box by a frame: `depth` (m) and `colour` (RGBA8 sRGB) seen
     /// from `t_wc` with intrinsics `k`. With `colour_from_depth` (the colour was taken at
-    /// another time than the depth), the colour is first moved to the depth's time by that
-    /// depth camera -> colour camera transform.
+    /// another time than the depth), each winning point's colour is sampled where that depth
+    /// camera -> colour camera transform moves it.
     #[allow(clippy::too_many_arguments)]
     pub fn record(
         &self,
@@ -290,14 +280,18 @@ impl Envbox {
             (self.boxes.first().map_or(1, |b| b.touched.len()) - 1) as u32,
             64,
         );
+        let (colour_rot, colour_t) = rotation_translation(colour_from_depth);
+        let update = UpdatePush {
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            colour_rot,
+            colour_t,
+            warp_colour: u32::from(colour_from_depth.is_some()),
+            width: size.0,
+            height: size.1,
+            alpha: self.cfg.alpha,
+            beta: self.cfg.beta,
+        };
         rec.scope("envbox", |rec| {
-            let colour = match colour_from_depth {
-                Some(m) => {
-                    self.record_colour_at_depth_time(rec, depth, colour, m, k, size);
-                    &self.colour_at_depth
-                }
-                None => colour,
-            };
             for b in &self.boxes {
                 let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
                 rec.fill_range(&b.touched, 0..1, 0);
@@ -309,44 +303,19 @@ impl Envbox {
                 );
                 rec.dispatch(
                     &self.update,
-                    &[&colour.texels(), &b.keys, &b.touched, &b.texels, &b.counts],
-                    &push,
+                    &[
+                        &colour.texels(),
+                        &b.keys,
+                        &b.touched,
+                        &b.texels,
+                        &b.counts,
+                        &depth.texels(),
+                    ],
+                    &update,
                     [touched, 1, 1],
                 );
             }
         });
-    }
-
-    /// Records `colour` moved to the depth's time by `colour_from_depth` into
-    /// [`Envbox::colour_at_depth`] (`glsl/envbox_colour.comp`).
-    pub fn record_colour_at_depth_time(
-        &self,
-        rec: &mut Recorder,
-        depth: &Buffer<f32>,
-        colour: &Buffer<u32>,
-        colour_from_depth: &DMat4,
-        k: &Intrinsics,
-        size: (u32, u32),
-    ) {
-        let (colour_rot, colour_t) = rotation_translation(Some(colour_from_depth));
-        let push = ColourPush {
-            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            colour_rot,
-            colour_t,
-            width: size.0,
-            height: size.1,
-        };
-        rec.dispatch(
-            &self.colour_warp,
-            &[&colour.texels(), &depth.texels(), &self.colour_at_depth],
-            &push,
-            [groups(size.0, 8), groups(size.1, 8), 1],
-        );
-    }
-
-    /// The output of [`Envbox::record_colour_at_depth_time`].
-    pub fn colour_at_depth(&self) -> &Buffer<u32> {
-        &self.colour_at_depth
     }
 
     /// Reads back box `index` (for its PNGs; a whole-box readback, not for every frame).
