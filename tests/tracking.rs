@@ -336,22 +336,47 @@ fn colour_warp_matches_cpu_reference() {
     common::assert_no_validation_messages(&ctx);
 }
 
+/// The colour-warp tests' scene: the depth image at pose `a`, the colour image taken at a
+/// moved pose b, and the true depth -> colour camera transform.
+struct ColourMoved {
+    k: Intrinsics,
+    a: DMat4,
+    /// Rendered at `a` (its depth is the frame's; its colour the truth at the depth's time).
+    fa: Frame,
+    /// Rendered at b (its colour is the frame's).
+    fb: Frame,
+    colour_from_depth: DMat4,
+}
+
+fn colour_moved() -> ColourMoved {
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let a = pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]);
+    let b = a * pose([0.3, -0.4, 0.1], [0.006, -0.003, 0.004]);
+    ColourMoved {
+        k,
+        a,
+        fa: render(Scene::Corner, &a, w, h, &k, 0),
+        fb: render(Scene::Corner, &b, w, h, &k, 1),
+        colour_from_depth: b.inverse() * a,
+    }
+}
+
 #[test]
 fn colour_warp_restores_the_intensity_at_the_depth_time() {
     // The camera moves between the depth image (pose a) and the colour image (pose b): the
     // colour taken at b, warped with a's depth and the true motion, must look like the colour
     // taken at a, by the scene's own geometry (ray-cast twice), far closer than unwarped.
     let ctx = common::context();
-    let (w, h) = (320u32, 240u32);
-    let k = intrinsics(w);
-    let a = pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]);
-    let b = a * pose([0.3, -0.4, 0.1], [0.006, -0.003, 0.004]);
-    let (fa, fb) = (
-        render(Scene::Corner, &a, w, h, &k, 0),
-        render(Scene::Corner, &b, w, h, &k, 1),
-    );
+    let ColourMoved {
+        k,
+        fa,
+        fb,
+        colour_from_depth,
+        ..
+    } = colour_moved();
+    let (w, h) = (fa.width, fa.height);
     let truth = cpu::maps::intensity(&fa.colour);
-    let colour_from_depth = b.inverse() * a;
     let warped = gpu_intensity(
         &ctx,
         &fb.colour,
@@ -390,15 +415,14 @@ fn envbox_takes_the_colour_at_the_depth_time() {
     // at a gives, far closer than the colour at b taken pixel for pixel; and the GPU box must
     // match the CPU reference fed the CPU's colour at the depth's time.
     let ctx = common::context();
-    let (w, h) = (320u32, 240u32);
-    let k = intrinsics(w);
-    let a = pose([0.0, 0.0, 0.0], [0.0, 0.0, 0.0]);
-    let b = a * pose([0.3, -0.4, 0.1], [0.006, -0.003, 0.004]);
-    let (fa, fb) = (
-        render(Scene::Corner, &a, w, h, &k, 0),
-        render(Scene::Corner, &b, w, h, &k, 1),
-    );
-    let colour_from_depth = b.inverse() * a;
+    let ColourMoved {
+        k,
+        a,
+        fa,
+        fb,
+        colour_from_depth,
+    } = colour_moved();
+    let (w, h) = (fa.width, fa.height);
     let cfg = EnvboxConfig {
         face_size: 96,
         ..Default::default()

@@ -14,7 +14,7 @@ use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
-use crate::stages::tracking::rotation_translation;
+use crate::stages::tracking::ColourPush;
 
 /// Twin of `AccumulatePush` in `glsl/common/accumulate.glsl`.
 #[repr(C)]
@@ -26,11 +26,8 @@ pub struct AccumulatePush {
     pub height: u32,
     pub delta: f32,
     pub blend: f32,
-    /// The depth camera -> colour camera rotation, a unit quaternion (x, y, z, w).
-    pub colour_rot: [f32; 4],
-    pub colour_t: [f32; 3],
-    /// 1: sample the new intensity through `colour_rot`, `colour_t`.
-    pub warp_colour: u32,
+    /// Where the new intensity is sampled.
+    pub colour: ColourPush,
 }
 
 /// An empty slot of the warp's depth test (no point landed there).
@@ -119,7 +116,6 @@ impl Accumulate {
         colour_from_depth: Option<&DMat4>,
         k: &Intrinsics,
     ) {
-        let (colour_rot, colour_t) = rotation_translation(colour_from_depth);
         let t_cm = motion.map(|m| m.0);
         let (w, h) = (self.width, self.height);
         let push = AccumulatePush {
@@ -133,9 +129,7 @@ impl Accumulate {
             height: h,
             delta: self.cfg.delta,
             blend: self.cfg.blend,
-            colour_rot,
-            colour_t,
-            warp_colour: u32::from(colour_from_depth.is_some()),
+            colour: ColourPush::new(colour_from_depth),
         };
         let grid = [groups(w, 8), groups(h, 8), 1];
         let (old, new) = (self.current, 1 - self.current);

@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
-use crate::stages::tracking::rotation_translation;
+use crate::stages::tracking::ColourPush;
 
 /// Face names in Vulkan's cube-map order.
 pub const FACES: [&str; 6] = ["+x", "-x", "+y", "-y", "+z", "-z"];
@@ -110,11 +110,8 @@ impl EnvboxPush {
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub struct UpdatePush {
     pub intrinsics: [f32; 4],
-    /// The depth camera -> colour camera rotation, a unit quaternion (x, y, z, w).
-    pub colour_rot: [f32; 4],
-    pub colour_t: [f32; 3],
-    /// 1: sample the colour through `colour_rot`, `colour_t`.
-    pub warp_colour: u32,
+    /// Where each winning point's colour is sampled.
+    pub colour: ColourPush,
     pub width: u32,
     pub height: u32,
     pub alpha: f32,
@@ -280,12 +277,9 @@ impl Envbox {
             (self.boxes.first().map_or(1, |b| b.touched.len()) - 1) as u32,
             64,
         );
-        let (colour_rot, colour_t) = rotation_translation(colour_from_depth);
         let update = UpdatePush {
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            colour_rot,
-            colour_t,
-            warp_colour: u32::from(colour_from_depth.is_some()),
+            colour: ColourPush::new(colour_from_depth),
             width: size.0,
             height: size.1,
             alpha: self.cfg.alpha,

@@ -23,11 +23,8 @@ use crate::stages::maps::{level_intrinsics, MapLevel, MapSet};
 pub struct TrackingPush {
     pub t_mc: [f32; 16],
     pub intrinsics: [f32; 4],
-    /// The depth camera -> colour camera rotation, a unit quaternion (x, y, z, w).
-    pub colour_rot: [f32; 4],
-    pub colour_t: [f32; 3],
-    /// 1: sample the frame's intensity through `colour_rot`, `colour_t`.
-    pub warp_colour: u32,
+    /// Where the frame's intensity is sampled.
+    pub colour: ColourPush,
     pub width: u32,
     pub height: u32,
     pub rows: u32,
@@ -83,13 +80,10 @@ impl TrackingPush {
         width: u32,
         height: u32,
     ) -> Self {
-        let (rot, t) = rotation_translation(colour.map(|c| &c.from_depth));
         TrackingPush {
             t_mc: t_mc.as_mat4().to_cols_array(),
             intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            colour_rot: rot,
-            colour_t: t,
-            warp_colour: u32::from(colour.is_some()),
+            colour: ColourPush::new(colour.map(|c| &c.from_depth)),
             width,
             height,
             rows: 0,
@@ -98,15 +92,33 @@ impl TrackingPush {
     }
 }
 
-/// A rigid transform as push constants: its rotation as a unit quaternion (x, y, z, w) and its
-/// translation; the identity for `None`.
-pub fn rotation_translation(m: Option<&DMat4>) -> ([f32; 4], [f32; 3]) {
-    match m {
-        Some(m) => (
-            DQuat::from_mat4(m).normalize().as_quat().to_array(),
-            m.w_axis.truncate().as_vec3().to_array(),
-        ),
-        None => ([0.0, 0.0, 0.0, 1.0], [0.0; 3]),
+/// A colour image's depth camera -> colour camera transform as push constants (the
+/// `colour_rot`, `colour_t`, `warp_colour` members of the tracking, accumulate and envbox
+/// update blocks): its rotation as a unit quaternion (x, y, z, w), its translation, and
+/// whether there is one (1) or the colour is taken pixel for pixel (0, the identity).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct ColourPush {
+    pub rot: [f32; 4],
+    pub t: [f32; 3],
+    pub warp: u32,
+}
+
+impl ColourPush {
+    /// The push constants of `colour_from_depth`, or of none.
+    pub fn new(colour_from_depth: Option<&DMat4>) -> Self {
+        match colour_from_depth {
+            Some(m) => ColourPush {
+                rot: DQuat::from_mat4(m).normalize().as_quat().to_array(),
+                t: m.w_axis.truncate().as_vec3().to_array(),
+                warp: 1,
+            },
+            None => ColourPush {
+                rot: [0.0, 0.0, 0.0, 1.0],
+                t: [0.0; 3],
+                warp: 0,
+            },
+        }
     }
 }
 
