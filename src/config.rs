@@ -13,6 +13,9 @@ pub struct SourceConfig {
     pub depth_scale: f64,
     /// Largest |dt| between a paired depth and colour frame, in seconds (TUM associate.py).
     pub max_pair_dt: f64,
+    /// The colour camera's lens distortion `[k1, k2, p1, p2, k3]` (OpenCV's order, unitless;
+    /// all zero: none). Empty: the TUM preset's (freiburg1 and 2), else none.
+    pub colour_distortion: Vec<f64>,
 }
 
 impl Default for SourceConfig {
@@ -20,6 +23,7 @@ impl Default for SourceConfig {
         SourceConfig {
             depth_scale: 5000.0,
             max_pair_dt: 0.02,
+            colour_distortion: Vec::new(),
         }
     }
 }
@@ -440,6 +444,13 @@ impl Config {
         }
         if !nonnegative(self.source.max_pair_dt) {
             return bad("source.max_pair_dt", "seconds >= 0");
+        }
+        let d = &self.source.colour_distortion;
+        if !(d.is_empty() || d.len() == 5) || d.iter().any(|v| !v.is_finite()) {
+            return bad(
+                "source.colour_distortion",
+                "[] or five finite numbers [k1, k2, p1, p2, k3]",
+            );
         }
         if self.bilateral.radius > 8 {
             return bad("bilateral.radius", "a radius of 0 to 8 pixels");

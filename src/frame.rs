@@ -144,7 +144,7 @@ impl Engine {
             ..
         } = self;
         ctx.submit(Some(profiler), |rec| {
-            source.record(rec);
+            source.record(rec, &k, frame.colour_distortion.as_ref());
             let filtered = &frame_maps.levels[0].depth;
             bilateral.record(rec, &source.depth, filtered, w, h);
             if track {

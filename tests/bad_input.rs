@@ -123,6 +123,10 @@ fn bad_options() {
     expect_bad(&["--set", "bilateral.radius=-1"], "bilateral.radius");
     expect_bad(&["--set", "bilateral.nonsense=1"], "nonsense");
     expect_bad(
+        &["--set", "source.colour_distortion=[0.1,0.2]"],
+        "source.colour_distortion",
+    );
+    expect_bad(
         &["--config", "/nonexistent/arlight.toml"],
         "/nonexistent/arlight.toml",
     );

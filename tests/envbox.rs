@@ -58,7 +58,7 @@ fn run_small() -> Small {
         let pose = f.ground_truth.unwrap();
         source.stage(&f).unwrap();
         ctx.submit(None, |rec| {
-            source.record(rec);
+            source.record(rec, &f.intrinsics, f.colour_distortion.as_ref());
             envbox.record(
                 rec,
                 &source.depth,

@@ -12,10 +12,11 @@ use arlight::config::{
 use arlight::cpu;
 use arlight::frame::Engine;
 use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
-use arlight::io::{Frame, Intrinsics};
+use arlight::io::{Distortion, Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::envbox::Envbox;
 use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
+use arlight::stages::source::Source;
 use arlight::stages::tracking::{
     update_matrix, ColourWarp, System, Tracking, TrackingState, TERMS,
 };
@@ -79,13 +80,28 @@ fn intersect(scene: Scene, o: DVec3, d: DVec3) -> Option<(f64, DVec3)> {
 
 /// Renders `scene` at camera pose `t_wc` (exact depth, no noise).
 fn render(scene: Scene, t_wc: &DMat4, w: u32, h: u32, k: &Intrinsics, index: usize) -> Frame {
+    render_rays(scene, t_wc, w, h, k, index, |x, y| {
+        DVec3::new((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0)
+    })
+}
+
+/// The scene seen along `ray(x, y)` (camera coordinates, unit z) at each pixel.
+fn render_rays(
+    scene: Scene,
+    t_wc: &DMat4,
+    w: u32,
+    h: u32,
+    k: &Intrinsics,
+    index: usize,
+    ray: impl Fn(f64, f64) -> DVec3,
+) -> Frame {
     let r = DMat3::from_mat4(*t_wc);
     let o = t_wc.w_axis.truncate();
     let mut depth = vec![0.0f32; (w * h) as usize];
     let mut colour = vec![0u8; 3 * (w * h) as usize];
     for y in 0..h {
         for x in 0..w {
-            let dc = DVec3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+            let dc = ray(x as f64, y as f64);
             let i = (y * w + x) as usize;
             let c = match intersect(scene, o, r * dc) {
                 Some((t, p)) => {
@@ -110,6 +126,7 @@ fn render(scene: Scene, t_wc: &DMat4, w: u32, h: u32, k: &Intrinsics, index: usi
         depth,
         colour,
         intrinsics: *k,
+        colour_distortion: None,
         ground_truth: Some(*t_wc),
     }
 }
@@ -333,6 +350,169 @@ fn colour_warp_matches_cpu_reference() {
     // Float rounding only (the projection, the bilinear weights).
     assert!(e < 1e-4, "max difference {e}");
     assert!(moved > cpu.len() / 4, "the warp should move most pixels");
+    common::assert_no_validation_messages(&ctx);
+}
+
+/// freiburg1's colour lens (TUM's calibration).
+const FR1_LENS: Distortion = Distortion {
+    k1: 0.2624,
+    k2: -0.9531,
+    p1: -0.0054,
+    p2: 0.0026,
+    k3: 1.1633,
+};
+
+/// The source stage on the GPU: the registered depth and colour (RGB8) of `frame` with `lens`.
+fn gpu_source(ctx: &Arc<Context>, frame: &Frame, lens: &Distortion) -> (Vec<f32>, Vec<u8>) {
+    let mut source = Source::new(ctx, frame.width, frame.height).unwrap();
+    source.stage(frame).unwrap();
+    ctx.submit(None, |rec| {
+        source.record(rec, &frame.intrinsics, Some(lens));
+        Ok(())
+    })
+    .unwrap();
+    let colour = read_back(ctx, &source.colour)
+        .iter()
+        .flat_map(|&c| [c as u8, (c >> 8) as u8, (c >> 16) as u8])
+        .collect();
+    (read_back(ctx, &source.depth), colour)
+}
+
+#[test]
+fn undistort_matches_cpu_reference() {
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let mut frame = render(
+        Scene::Corner,
+        &pose([5.0, -8.0, 2.0], [0.05, 0.1, -0.2]),
+        w,
+        h,
+        &k,
+        0,
+    );
+    // Every pixel's colour its own (a hash), so that any wrong texel shows.
+    for (i, c) in frame.colour.iter_mut().enumerate() {
+        *c = ((i as u32).wrapping_mul(2654435761) >> 24) as u8;
+    }
+    let (depth, colour) = gpu_source(&ctx, &frame, &FR1_LENS);
+    let (want_depth, want_colour) =
+        cpu::source::undistort(&frame.depth, &frame.colour, w, h, &k, &FR1_LENS);
+    let cleared = want_depth
+        .iter()
+        .zip(&frame.depth)
+        .filter(|(a, b)| a != b)
+        .count();
+    println!(
+        "undistort: {cleared} of {} pixels outside the colour image",
+        w * h
+    );
+    assert!(
+        cleared > 0,
+        "the corners must fall outside freiburg1's colour image"
+    );
+    assert_eq!(
+        depth, want_depth,
+        "the cleared depth differs from the reference"
+    );
+    let off = colour
+        .iter()
+        .zip(&want_colour)
+        .filter(|(a, b)| a.abs_diff(**b) > 1)
+        .count();
+    let max = colour
+        .iter()
+        .zip(&want_colour)
+        .map(|(a, b)| a.abs_diff(*b))
+        .max()
+        .unwrap();
+    println!("undistort: max channel difference {max}, {off} channels off by more than 1");
+    assert_eq!(
+        off, 0,
+        "colour differs from the reference by more than 1 / 255"
+    );
+    common::assert_no_validation_messages(&ctx);
+}
+
+/// The normalised pinhole point that the lens `d` images at the normalised point (xd, yd): the
+/// fixed point of x = (xd - tangential(x)) / radial(x).
+fn undistort_point(d: &Distortion, xd: f64, yd: f64) -> (f64, f64) {
+    let (mut x, mut y) = (xd, yd);
+    for _ in 0..100 {
+        let (u, v) = d.distort(x, y);
+        x += xd - u;
+        y += yd - v;
+    }
+    let (u, v) = d.distort(x, y);
+    assert!(
+        (u - xd).hypot(v - yd) < 1e-10,
+        "the inverse distortion did not converge"
+    );
+    (x, y)
+}
+
+#[test]
+fn undistort_registers_a_colour_taken_through_a_lens() {
+    // Physics: the scene ray-cast through freiburg1's lens (each colour pixel sees the ray that
+    // the lens bends onto it), registered by the source stage, must look like the scene
+    // ray-cast through the pinhole, at the pixels that keep their depth; and the depth is
+    // cleared exactly where the lens does not see the pinhole's ray.
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let t_wc = pose([5.0, -8.0, 2.0], [0.05, 0.1, -0.2]);
+    let pinhole = render(Scene::Corner, &t_wc, w, h, &k, 0);
+    let lens = render_rays(Scene::Corner, &t_wc, w, h, &k, 0, |x, y| {
+        let (xu, yu) = undistort_point(&FR1_LENS, (x - k.cx) / k.fx, (y - k.cy) / k.fy);
+        DVec3::new(xu, yu, 1.0)
+    });
+    let frame = Frame {
+        colour: lens.colour.clone(),
+        ..pinhole.clone()
+    };
+    let (depth, colour) = gpu_source(&ctx, &frame, &FR1_LENS);
+    // The mean channel error over the pixels that keep their depth, against the pinhole's.
+    let mean_err = |c: &[u8]| {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for i in 0..(w * h) as usize {
+            if depth[i] > 0.0 {
+                for ch in 0..3 {
+                    sum += (c[3 * i + ch] as f64 - pinhole.colour[3 * i + ch] as f64).abs();
+                    n += 1;
+                }
+            }
+        }
+        sum / n as f64
+    };
+    let (registered, raw) = (mean_err(&colour), mean_err(&lens.colour));
+    println!("lens colour against the pinhole's: mean |error| {registered:.2} registered, {raw:.2} as taken (of 255)");
+    assert!(
+        registered < 1.0,
+        "registered colour error {registered:.2} / 255"
+    );
+    assert!(
+        registered < 0.1 * raw,
+        "registration gains too little: {registered:.2} against {raw:.2}"
+    );
+    // Cleared depth: where the lens images the pixel's ray outside the colour image (a margin
+    // of 1e-3 pixel for the kernel's f32).
+    let mut wrong = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let (u, v) = FR1_LENS.distort((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
+            let (u, v) = (k.fx * u + k.cx, k.fy * v + k.cy);
+            let margin = u.min(v).min(w as f64 - 1.0 - u).min(h as f64 - 1.0 - v);
+            let i = (y * w + x) as usize;
+            let kept = depth[i] > 0.0;
+            if margin.abs() > 1e-3 && kept != (margin >= 0.0 && pinhole.depth[i] > 0.0) {
+                wrong += 1;
+            }
+        }
+    }
+    assert_eq!(
+        wrong, 0,
+        "{wrong} pixels' depth kept or cleared against the lens geometry"
+    );
     common::assert_no_validation_messages(&ctx);
 }
 
@@ -1211,11 +1391,12 @@ fn synthetic_room_trajectory_ate() {
 }
 
 // The bounds the tests hold the tracker to, in metres. Issue 11's targets are 0.004 (fr1),
-// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.00575 m with the default
-// photometric weight 0.05 and the colour sampled at the depth's time in the tracking kernel
-// (0.0066 m without; 0.0053 m depth-only, which loses fr3 at 0.046 m); the bound here is a
-// regression guard at the measured value plus margin, not the target.
-const ATE_FR1: f64 = 0.0065;
+// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.00556 m with the default
+// photometric weight 0.05, the colour sampled at the depth's time in the tracking kernel and
+// registered through freiburg1's lens (0.00574 m without the lens, 0.0066 m without either;
+// 0.0053 m depth-only, which loses fr3 at 0.046 m); the bound here is a regression guard at the
+// measured value plus margin, not the target.
+const ATE_FR1: f64 = 0.0062;
 const ATE_FR3: f64 = 0.010;
 const ATE_SYNTHETIC: f64 = 0.01;
 

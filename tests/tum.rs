@@ -115,6 +115,44 @@ fn intrinsics_file_and_override_win() {
     assert_eq!(s.intrinsics(), given);
 }
 
+/// The colour lens distortion of the first frame of `dir` opened with `cfg` and `intrinsics`.
+fn lens_of(
+    dir: &std::path::Path,
+    cfg: &SourceConfig,
+    intrinsics: Option<arlight::io::Intrinsics>,
+) -> Option<arlight::io::Distortion> {
+    let mut s = TumSource::open(dir, cfg, intrinsics).unwrap();
+    s.next_frame().unwrap().unwrap().colour_distortion
+}
+
+#[test]
+fn colour_lens_comes_with_its_preset() {
+    // freiburg1's colour camera has TUM's calibrated lens distortion; freiburg3's images are
+    // already undistorted; given intrinsics carry none; the config's coefficients win, and
+    // zeros mean none.
+    let data = common::data_dir();
+    let fr1 = data.join("tum_fr1_xyz_37");
+    let cfg = SourceConfig::default();
+    let lens = lens_of(&fr1, &cfg, None).expect("freiburg1 has a colour lens distortion");
+    assert_eq!(
+        [lens.k1, lens.k2, lens.p1, lens.p2, lens.k3],
+        [0.2624, -0.9531, -0.0054, 0.0026, 1.1633]
+    );
+    assert_eq!(lens_of(&data.join("tum_fr3_teddy_48"), &cfg, None), None);
+    let given = arlight::io::Intrinsics::KINECT_V1;
+    assert_eq!(lens_of(&fr1, &cfg, Some(given)), None);
+    let none = SourceConfig {
+        colour_distortion: vec![0.0; 5],
+        ..SourceConfig::default()
+    };
+    assert_eq!(lens_of(&fr1, &none, None), None);
+    let own = SourceConfig {
+        colour_distortion: vec![0.1, 0.0, 0.0, 0.0, 0.0],
+        ..SourceConfig::default()
+    };
+    assert_eq!(lens_of(&fr1, &own, Some(given)).map(|d| d.k1), Some(0.1));
+}
+
 #[test]
 fn associate_is_greedy_on_the_smallest_dt() {
     use arlight::io::tum::associate;

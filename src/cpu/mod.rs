@@ -6,4 +6,5 @@ pub mod colour;
 pub mod envbox;
 pub mod lights;
 pub mod maps;
+pub mod source;
 pub mod tracking;

@@ -47,6 +47,35 @@ impl Intrinsics {
     }
 }
 
+/// A colour camera's lens distortion against the pinhole of its [`Intrinsics`]: the
+/// Brown-Conrady model in OpenCV's order (TUM's d0..d4), on normalised image coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Distortion {
+    pub k1: f64,
+    pub k2: f64,
+    pub p1: f64,
+    pub p2: f64,
+    pub k3: f64,
+}
+
+impl Distortion {
+    /// From `[k1, k2, p1, p2, k3]`; `None` when all are zero (a pinhole camera).
+    pub fn from_coefficients(c: [f64; 5]) -> Option<Distortion> {
+        let [k1, k2, p1, p2, k3] = c;
+        (c.iter().any(|&v| v != 0.0)).then_some(Distortion { k1, k2, p1, p2, k3 })
+    }
+
+    /// Where the lens images the normalised pinhole point (x, y) = (X / Z, Y / Z).
+    pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        (
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        )
+    }
+}
+
 /// One RGB-D frame as a source yields it.
 #[derive(Clone, Debug)]
 pub struct Frame {
@@ -61,9 +90,14 @@ pub struct Frame {
     pub height: u32,
     /// Depth in metres along the camera's z axis, row-major; 0 = missing.
     pub depth: Vec<f32>,
-    /// sRGB 8-bit colour, RGB interleaved, row-major, registered to the depth.
+    /// sRGB 8-bit colour, RGB interleaved, row-major, registered to the depth: as the colour
+    /// camera took it, through `colour_distortion`.
     pub colour: Vec<u8>,
     pub intrinsics: Intrinsics,
+    /// The colour camera's lens distortion, where the source knows one: the depth is
+    /// registered to the colour camera's pinhole (`intrinsics`), the colour image is not yet
+    /// (the `source` stage resamples it).
+    pub colour_distortion: Option<Distortion>,
     /// Ground-truth camera-to-world pose `T_wc`, where the source has one.
     pub ground_truth: Option<DMat4>,
 }

@@ -226,6 +226,7 @@ impl FrameSource for OniSource {
                 depth,
                 colour,
                 intrinsics: self.intrinsics,
+                colour_distortion: None,
                 ground_truth: None,
             };
             self.next_index += 1;

@@ -437,6 +437,7 @@ impl FrameSource for SyntheticSource {
             depth,
             colour,
             intrinsics: self.intrinsics,
+            colour_distortion: None,
             ground_truth: Some(t_wc),
         }))
     }

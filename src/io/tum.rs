@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::trajectory::Trajectory;
-use super::{Frame, FrameSource, Intrinsics, PairingStats};
+use super::{Distortion, Frame, FrameSource, Intrinsics, PairingStats};
 use crate::config::SourceConfig;
 use crate::error::{Error, Result};
 
@@ -85,41 +85,40 @@ pub fn associate(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
     pairs
 }
 
-/// The TUM intrinsics presets by folder name (DESIGN.md, intrinsics rule 3).
-pub fn preset_for(dir: &Path) -> Option<(&'static str, Intrinsics)> {
+/// A TUM camera preset: its intrinsics and its colour camera's lens distortion (TUM's
+/// published calibration of the freiburg1/2/3 Kinects; freiburg3's images are already
+/// undistorted).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Preset {
+    pub name: &'static str,
+    pub intrinsics: Intrinsics,
+    pub colour_distortion: Option<Distortion>,
+}
+
+/// The TUM presets by folder name (DESIGN.md, intrinsics rule 3).
+pub fn preset_for(dir: &Path) -> Option<Preset> {
     let name = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
     let name = name.file_name()?.to_string_lossy().to_lowercase();
     let has = |keys: &[&str]| keys.iter().any(|k| name.contains(k));
+    let preset = |name, [fx, fy, cx, cy]: [f64; 4], d| Preset {
+        name,
+        intrinsics: Intrinsics { fx, fy, cx, cy },
+        colour_distortion: Distortion::from_coefficients(d),
+    };
     if has(&["freiburg1", "fr1"]) {
-        Some((
+        Some(preset(
             "freiburg1",
-            Intrinsics {
-                fx: 517.3,
-                fy: 516.5,
-                cx: 318.6,
-                cy: 255.3,
-            },
+            [517.3, 516.5, 318.6, 255.3],
+            [0.2624, -0.9531, -0.0054, 0.0026, 1.1633],
         ))
     } else if has(&["freiburg2", "fr2"]) {
-        Some((
+        Some(preset(
             "freiburg2",
-            Intrinsics {
-                fx: 520.9,
-                fy: 521.0,
-                cx: 325.1,
-                cy: 249.7,
-            },
+            [520.9, 521.0, 325.1, 249.7],
+            [0.2312, -0.7849, -0.0033, -0.0001, 0.9172],
         ))
     } else if has(&["freiburg3", "fr3"]) {
-        Some((
-            "freiburg3",
-            Intrinsics {
-                fx: 535.4,
-                fy: 539.2,
-                cx: 320.1,
-                cy: 247.6,
-            },
-        ))
+        Some(preset("freiburg3", [535.4, 539.2, 320.1, 247.6], [0.0; 5]))
     } else {
         None
     }
@@ -172,6 +171,7 @@ pub struct TumSource {
     pairs: Vec<(ListEntry, ListEntry)>,
     stats: PairingStats,
     intrinsics: Intrinsics,
+    colour_distortion: Option<Distortion>,
     depth_scale: f64,
     size: (u32, u32),
     ground_truth: Option<Trajectory>,
@@ -218,24 +218,39 @@ impl TumSource {
             .iter()
             .map(|&(d, c)| (depth[d].clone(), rgb[c].clone()))
             .collect();
-        let intrinsics = match intrinsics {
-            Some(k) => k,
+        // The lens distortion comes with the preset it was calibrated for, unless the config
+        // gives one.
+        let (intrinsics, preset_distortion) = match intrinsics {
+            Some(k) => (k, None),
             None if dir.join("intrinsics.txt").exists() => {
-                read_intrinsics_file(&dir.join("intrinsics.txt"))?
+                (read_intrinsics_file(&dir.join("intrinsics.txt"))?, None)
             }
             None => match preset_for(dir) {
-                Some((name, k)) => {
-                    log::info!("{}: {name} intrinsics from the folder name", dir.display());
-                    k
+                Some(p) => {
+                    log::info!(
+                        "{}: {} intrinsics{} from the folder name",
+                        dir.display(),
+                        p.name,
+                        if p.colour_distortion.is_some() {
+                            " and colour lens distortion"
+                        } else {
+                            ""
+                        }
+                    );
+                    (p.intrinsics, p.colour_distortion)
                 }
                 None => {
                     log::warn!(
                         "{}: no --intrinsics, intrinsics.txt or freiburg preset; using the Kinect v1 default 525 525 319.5 239.5",
                         dir.display()
                     );
-                    Intrinsics::KINECT_V1
+                    (Intrinsics::KINECT_V1, None)
                 }
             },
+        };
+        let colour_distortion = match cfg.colour_distortion[..] {
+            [k1, k2, p1, p2, k3] => Distortion::from_coefficients([k1, k2, p1, p2, k3]),
+            _ => preset_distortion,
         };
         let gt_path = dir.join("groundtruth.txt");
         let ground_truth = if gt_path.exists() {
@@ -250,6 +265,7 @@ impl TumSource {
             pairs,
             stats,
             intrinsics,
+            colour_distortion,
             depth_scale: cfg.depth_scale,
             size: (w, h),
             ground_truth,
@@ -316,6 +332,7 @@ impl FrameSource for TumSource {
             depth,
             colour,
             intrinsics: self.intrinsics,
+            colour_distortion: self.colour_distortion,
             ground_truth,
         }))
     }

@@ -1,20 +1,40 @@
-//! Stage 1, `source`: uploads a frame's depth (f32 metres) and colour (RGBA8) to the GPU.
+//! Stage 1, `source`: uploads a frame's depth (f32 metres) and colour (RGBA8) to the GPU, and
+//! registers a colour taken through a distorting lens to the depth's pinhole camera
+//! (`glsl/source_undistort.comp`).
 
 use std::sync::Arc;
 
+use bytemuck::{Pod, Zeroable};
+
 use crate::error::{Error, Result};
-use crate::gpu::{Buffer, Context, Memory, Recorder};
-use crate::io::Frame;
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::io::{Distortion, Frame, Intrinsics};
+use crate::spirv;
+
+/// Twin of `UndistortPush` in `glsl/source_undistort.comp`.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+pub struct UndistortPush {
+    pub intrinsics: [f32; 4],
+    pub k1_k2_p1_p2: [f32; 4],
+    pub k3: f32,
+    pub width: u32,
+    pub height: u32,
+}
 
 /// The uploaded frame: device buffers and their staging twins.
 pub struct Source {
     width: u32,
     height: u32,
+    undistort: Kernel,
     depth_upload: Buffer<f32>,
     colour_upload: Buffer<u32>,
+    /// The colour as the lens took it, before [`Source::record`] registers it.
+    colour_raw: Buffer<u32>,
     /// Raw depth in metres (0 = missing), row-major, on the device.
     pub depth: Buffer<f32>,
-    /// sRGB colour as RGBA8 (r in the low byte), on the device.
+    /// sRGB colour as RGBA8 (r in the low byte), on the device, registered to the depth's
+    /// pinhole camera.
     pub colour: Buffer<u32>,
 }
 
@@ -25,8 +45,17 @@ impl Source {
         Ok(Source {
             width,
             height,
+            undistort: Kernel::new(
+                ctx,
+                "source_undistort",
+                spirv!("source_undistort"),
+                &[Binding::Texels, Binding::Buffer, Binding::Buffer],
+                std::mem::size_of::<UndistortPush>(),
+                &[],
+            )?,
             depth_upload: Buffer::new(ctx, "source.depth.upload", n, Memory::Upload)?,
             colour_upload: Buffer::new(ctx, "source.colour.upload", n, Memory::Upload)?,
+            colour_raw: Buffer::new(ctx, "source.colour.raw", n, Memory::Device)?.with_texels()?,
             depth: Buffer::new(ctx, "source.depth", n, Memory::Device)?.with_texels()?,
             colour: Buffer::new(ctx, "source.colour", n, Memory::Device)?.with_texels()?,
         })
@@ -54,11 +83,30 @@ impl Source {
         self.colour_upload.write(&packed)
     }
 
-    /// Records the upload under the `source` scope.
-    pub fn record(&self, rec: &mut Recorder) {
+    /// Records the upload under the `source` scope. With `distortion` (the colour camera's
+    /// lens, against the pinhole `k`), the colour is resampled to the pinhole and the depth
+    /// the colour camera did not see is cleared.
+    pub fn record(&self, rec: &mut Recorder, k: &Intrinsics, distortion: Option<&Distortion>) {
         rec.scope("source", |rec| {
             rec.copy(&self.depth_upload, &self.depth);
-            rec.copy(&self.colour_upload, &self.colour);
+            let Some(d) = distortion else {
+                rec.copy(&self.colour_upload, &self.colour);
+                return;
+            };
+            rec.copy(&self.colour_upload, &self.colour_raw);
+            let push = UndistortPush {
+                intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+                k1_k2_p1_p2: [d.k1 as f32, d.k2 as f32, d.p1 as f32, d.p2 as f32],
+                k3: d.k3 as f32,
+                width: self.width,
+                height: self.height,
+            };
+            rec.dispatch(
+                &self.undistort,
+                &[&self.colour_raw.texels(), &self.colour, &self.depth],
+                &push,
+                [groups(self.width, 8), groups(self.height, 8), 1],
+            );
         });
     }
 }
