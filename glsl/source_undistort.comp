@@ -10,16 +10,9 @@
 // colour is the image's nearest one. Twin of `cpu::source::undistort`.
 #extension GL_GOOGLE_include_directive : require
 #include "colour.glsl"
+#include "source.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
-
-layout(push_constant, std430) uniform UndistortPush {
-    vec4 intrinsics;   // fx, fy, cx, cy in pixels
-    vec4 k1_k2_p1_p2;  // the distortion's radial k1, k2 and tangential p1, p2
-    float k3;          // and its third radial term
-    uint width;        // pixels
-    uint height;       // pixels
-} pc;
 
 layout(set = 0, binding = 0, r32ui) uniform readonly uimageBuffer raw_colour;
 layout(std430, set = 0, binding = 1) writeonly buffer Colour { uint colour[]; };
@@ -43,7 +36,8 @@ void main() {
     vec4 k = pc.intrinsics;
     vec2 m = k.xy * distort((vec2(p) - k.zw) / k.xy) + k.zw;
     vec2 lim = vec2(float(pc.width - 1u), float(pc.height - 1u));
-    if (any(lessThan(m, vec2(0.0))) || any(greaterThan(m, lim))) {
+    // Written as "not inside", so that a position that is not a number counts as outside.
+    if (!(all(greaterThanEqual(m, vec2(0.0))) && all(lessThanEqual(m, lim)))) {
         ivec2 n = ivec2(clamp(floor(m + 0.5), vec2(0.0), lim));
         colour[i] = imageLoad(raw_colour, n.y * int(pc.width) + n.x).x;
         depth[i] = 0.0;

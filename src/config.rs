@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::io::Distortion;
 
 /// Frame source settings (stage 1, `source`).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -16,6 +17,25 @@ pub struct SourceConfig {
     /// The colour camera's lens distortion `[k1, k2, p1, p2, k3]` (OpenCV's order, unitless;
     /// all zero: none). Empty: the TUM preset's (freiburg1 and 2), else none.
     pub colour_distortion: Vec<f64>,
+}
+
+impl SourceConfig {
+    /// The colour lens distortion the config gives, if it gives one (`Some(None)`: zeros, a
+    /// pinhole); `None` leaves the source's own.
+    pub fn colour_distortion(&self) -> Option<Option<Distortion>> {
+        match self.colour_distortion[..] {
+            [k1, k2, p1, p2, k3] => Some(Distortion::from_coefficients([k1, k2, p1, p2, k3])),
+            _ => None,
+        }
+    }
+
+    /// The colour lens distortion of a run whose source has `own`, and where it comes from.
+    pub fn colour_lens(&self, own: Option<Distortion>) -> (Option<Distortion>, &'static str) {
+        match self.colour_distortion() {
+            Some(d) => (d, "source.colour_distortion"),
+            None => (own, "the source"),
+        }
+    }
 }
 
 impl Default for SourceConfig {
@@ -446,10 +466,10 @@ impl Config {
             return bad("source.max_pair_dt", "seconds >= 0");
         }
         let d = &self.source.colour_distortion;
-        if !(d.is_empty() || d.len() == 5) || d.iter().any(|v| !v.is_finite()) {
+        if !(d.is_empty() || d.len() == 5) || d.iter().any(|v| !(-100.0..=100.0).contains(v)) {
             return bad(
                 "source.colour_distortion",
-                "[] or five finite numbers [k1, k2, p1, p2, k3]",
+                "[] or five numbers [k1, k2, p1, p2, k3], each within -100..100",
             );
         }
         if self.bilateral.radius > 8 {

@@ -127,6 +127,7 @@ impl Engine {
         let k = frame.intrinsics;
         let track = given.is_none();
         let has_model = track && self.tracking.has_model();
+        let lens = self.config.source.colour_lens(frame.colour_distortion).0;
         // The colour's time against the depth's, when tracking is to correct for it.
         let colour_dt = frame.colour_timestamp - frame.timestamp;
         let colour_dt =
@@ -144,7 +145,7 @@ impl Engine {
             ..
         } = self;
         ctx.submit(Some(profiler), |rec| {
-            source.record(rec, &k, frame.colour_distortion.as_ref());
+            source.record(rec, &k, lens.as_ref());
             let filtered = &frame_maps.levels[0].depth;
             bilateral.record(rec, &source.depth, filtered, w, h);
             if track {

@@ -83,15 +83,29 @@ pub fn open_source(
     config: &Config,
     intrinsics: Option<Intrinsics>,
 ) -> Result<Box<dyn FrameSource>> {
-    match input {
-        Input::Synthetic => Ok(Box::new(SyntheticSource::new(
-            ctx,
-            &config.synthetic,
-            intrinsics,
-        )?)),
-        Input::Tum(dir) => Ok(Box::new(TumSource::open(dir, &config.source, intrinsics)?)),
-        Input::Oni(_) | Input::OpenNi(_) => open_openni(input, intrinsics),
+    let source: Box<dyn FrameSource> = match input {
+        Input::Synthetic => Box::new(SyntheticSource::new(ctx, &config.synthetic, intrinsics)?),
+        Input::Tum(dir) => Box::new(TumSource::open(dir, &config.source, intrinsics)?),
+        Input::Oni(_) | Input::OpenNi(_) => open_openni(input, intrinsics)?,
+    };
+    let (lens, from) = config.source.colour_lens(source.colour_distortion());
+    if let Some(d) = lens {
+        let (w, h) = source.size();
+        d.check(&source.intrinsics(), w, h).map_err(|e| {
+            Error::input(format!(
+                "the colour lens distortion from {from} cannot be undone: {e}"
+            ))
+        })?;
+        log::info!(
+            "colour lens distortion from {from}: k1 {} k2 {} p1 {} p2 {} k3 {}",
+            d.k1,
+            d.k2,
+            d.p1,
+            d.p2,
+            d.k3
+        );
     }
+    Ok(source)
 }
 
 /// Options of `arlight run`.

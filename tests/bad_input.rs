@@ -127,6 +127,15 @@ fn bad_options() {
         "source.colour_distortion",
     );
     expect_bad(
+        &["--set", "source.colour_distortion=[1e30,0,0,0,0]"],
+        "source.colour_distortion",
+    );
+    // A lens whose radial mapping turns back within the image cannot be undone.
+    expect_bad(
+        &["--set", "source.colour_distortion=[-3,0,0,0,0]"],
+        "folds the image over itself",
+    );
+    expect_bad(
         &["--config", "/nonexistent/arlight.toml"],
         "/nonexistent/arlight.toml",
     );

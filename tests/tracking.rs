@@ -398,35 +398,41 @@ fn undistort_matches_cpu_reference() {
     let (depth, colour) = gpu_source(&ctx, &frame, &FR1_LENS);
     let (want_depth, want_colour) =
         cpu::source::undistort(&frame.depth, &frame.colour, w, h, &k, &FR1_LENS);
-    let cleared = want_depth
-        .iter()
-        .zip(&frame.depth)
-        .filter(|(a, b)| a != b)
-        .count();
+    // Pixels that the lens images within 1e-3 pixel of the colour image's edge may fall either
+    // side in the kernel's f32: they are left out.
+    let (mut cleared, mut mask_wrong, mut off, mut max) = (0, 0, 0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            if cpu::source::distorted_position(&k, &FR1_LENS, x, y, w, h)
+                .1
+                .abs()
+                < 1e-3
+            {
+                continue;
+            }
+            cleared += usize::from(want_depth[i] != frame.depth[i]);
+            mask_wrong += usize::from(depth[i] != want_depth[i]);
+            for c in 3 * i..3 * i + 3 {
+                let d = colour[c].abs_diff(want_colour[c]);
+                max = max.max(d);
+                off += usize::from(d > 1);
+            }
+        }
+    }
     println!(
         "undistort: {cleared} of {} pixels outside the colour image",
         w * h
     );
+    println!("undistort: max channel difference {max}, {off} channels off by more than 1");
     assert!(
         cleared > 0,
         "the corners must fall outside freiburg1's colour image"
     );
     assert_eq!(
-        depth, want_depth,
+        mask_wrong, 0,
         "the cleared depth differs from the reference"
     );
-    let off = colour
-        .iter()
-        .zip(&want_colour)
-        .filter(|(a, b)| a.abs_diff(**b) > 1)
-        .count();
-    let max = colour
-        .iter()
-        .zip(&want_colour)
-        .map(|(a, b)| a.abs_diff(*b))
-        .max()
-        .unwrap();
-    println!("undistort: max channel difference {max}, {off} channels off by more than 1");
     assert_eq!(
         off, 0,
         "colour differs from the reference by more than 1 / 255"

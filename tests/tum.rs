@@ -115,51 +115,59 @@ fn intrinsics_file_and_override_win() {
     assert_eq!(s.intrinsics(), given);
 }
 
-/// The colour lens distortion of the first frame of `dir` opened with `cfg` and `intrinsics`.
+/// The colour lens distortion of the first frame of `dir` opened with `intrinsics`.
 fn lens_of(
     dir: &std::path::Path,
-    cfg: &SourceConfig,
     intrinsics: Option<arlight::io::Intrinsics>,
 ) -> Option<arlight::io::Distortion> {
-    let mut s = TumSource::open(dir, cfg, intrinsics).unwrap();
-    s.next_frame().unwrap().unwrap().colour_distortion
+    let mut s = TumSource::open(dir, &SourceConfig::default(), intrinsics).unwrap();
+    let lens = s.colour_distortion();
+    assert_eq!(s.next_frame().unwrap().unwrap().colour_distortion, lens);
+    lens
 }
 
 #[test]
 fn colour_lens_comes_with_its_preset() {
     // freiburg1's colour camera has TUM's calibrated lens distortion; freiburg3's images are
-    // already undistorted; given intrinsics carry none; the config's coefficients win, and
-    // zeros mean none.
+    // already undistorted; given intrinsics carry none; the config's coefficients win over
+    // the source's, and zeros mean none.
     let data = common::data_dir();
     let fr1 = data.join("tum_fr1_xyz_37");
-    let cfg = SourceConfig::default();
-    let lens = lens_of(&fr1, &cfg, None).expect("freiburg1 has a colour lens distortion");
+    let lens = lens_of(&fr1, None).expect("freiburg1 has a colour lens distortion");
     assert_eq!(
         [lens.k1, lens.k2, lens.p1, lens.p2, lens.k3],
         [0.2624, -0.9531, -0.0054, 0.0026, 1.1633]
     );
-    assert_eq!(lens_of(&data.join("tum_fr3_teddy_48"), &cfg, None), None);
-    let given = arlight::io::Intrinsics::KINECT_V1;
-    assert_eq!(lens_of(&fr1, &cfg, Some(given)), None);
-    let none = SourceConfig {
-        colour_distortion: vec![0.0; 5],
+    assert_eq!(lens_of(&data.join("tum_fr3_teddy_48"), None), None);
+    assert_eq!(
+        lens_of(&fr1, Some(arlight::io::Intrinsics::KINECT_V1)),
+        None
+    );
+    let given = |c: Vec<f64>| SourceConfig {
+        colour_distortion: c,
         ..SourceConfig::default()
     };
-    assert_eq!(lens_of(&fr1, &none, None), None);
-    let own = SourceConfig {
-        colour_distortion: vec![0.1, 0.0, 0.0, 0.0, 0.0],
-        ..SourceConfig::default()
-    };
-    assert_eq!(lens_of(&fr1, &own, Some(given)).map(|d| d.k1), Some(0.1));
+    assert_eq!(given(vec![]).colour_lens(Some(lens)).0, Some(lens));
+    assert_eq!(given(vec![0.0; 5]).colour_lens(Some(lens)).0, None);
+    let own = given(vec![0.1, 0.0, 0.0, 0.0, 0.0]).colour_lens(None).0;
+    assert_eq!(own.map(|d| d.k1), Some(0.1));
 }
 
 #[test]
-fn associate_is_greedy_on_the_smallest_dt() {
-    use arlight::io::tum::associate;
-    // b[0] is nearest to both a[0] and a[1]; the closer a[1] gets it, a[0] takes b[1].
-    let a = [0.000, 0.010];
-    let b = [0.011, -0.012];
-    assert_eq!(associate(&a, &b, 0.02), vec![(0, 1), (1, 0)]);
-    // Nothing within 20 ms: nothing pairs.
-    assert!(associate(&[0.0], &[0.021], 0.02).is_empty());
+fn lens_distortion_is_opencvs() {
+    // Reference values from OpenCV 5.1's cv2.projectPoints with freiburg1's coefficients, an
+    // identity camera and pose (normalised points in, distorted normalised points out).
+    let lens =
+        arlight::io::Distortion::from_coefficients([0.2624, -0.9531, -0.0054, 0.0026, 1.1633])
+            .unwrap();
+    for ((x, y), (u, v)) in [
+        ((0.3, -0.2), (0.30762211, -0.20555808)),
+        ((-0.5, 0.35), (-0.50865278, 0.3547234)),
+    ] {
+        let (du, dv) = lens.distort(x, y);
+        assert!(
+            (du - u).abs() < 1e-7 && (dv - v).abs() < 1e-7,
+            "({x}, {y}) -> ({du}, {dv})"
+        );
+    }
 }

@@ -6,7 +6,7 @@ use crate::cpu::maps::bilinear;
 use crate::io::{Distortion, Intrinsics};
 
 /// Where pixel `(x, y)` of the pinhole camera `k` is in the `w` x `h` colour image that the
-/// lens `d` took (pixels, in f32 as the kernel computes it), and whether it is inside it.
+/// lens `d` took (pixels), and by how far it is inside that image (pixels; negative outside).
 pub fn distorted_position(
     k: &Intrinsics,
     d: &Distortion,
@@ -14,25 +14,11 @@ pub fn distorted_position(
     y: u32,
     w: u32,
     h: u32,
-) -> (Vec2, bool) {
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-    let v = Vec2::new((x as f32 - cx) / fx, (y as f32 - cy) / fy);
-    let (k1, k2, p1, p2, k3) = (
-        d.k1 as f32,
-        d.k2 as f32,
-        d.p1 as f32,
-        d.p2 as f32,
-        d.k3 as f32,
-    );
-    let r2 = v.dot(v);
-    let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    let t = Vec2::new(
-        2.0 * p1 * v.x * v.y + p2 * (r2 + 2.0 * v.x * v.x),
-        p1 * (r2 + 2.0 * v.y * v.y) + 2.0 * p2 * v.x * v.y,
-    );
-    let m = Vec2::new(fx, fy) * (v * radial + t) + Vec2::new(cx, cy);
-    let inside = m.x >= 0.0 && m.y >= 0.0 && m.x <= (w - 1) as f32 && m.y <= (h - 1) as f32;
-    (m, inside)
+) -> (Vec2, f64) {
+    let (u, v) = d.distort((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
+    let (u, v) = (k.fx * u + k.cx, k.fy * v + k.cy);
+    let margin = u.min(v).min((w - 1) as f64 - u).min((h - 1) as f64 - v);
+    (Vec2::new(u as f32, v as f32), margin)
 }
 
 /// The colour `rgb` (RGB8 as the lens `d` took it) resampled to the pinhole `k`, and the depth
@@ -61,8 +47,8 @@ pub fn undistort(
     for y in 0..h {
         for x in 0..w {
             let i = (y * w + x) as usize;
-            let (m, inside) = distorted_position(k, d, x, y, w, h);
-            if inside {
+            let (m, margin) = distorted_position(k, d, x, y, w, h);
+            if margin >= 0.0 {
                 for (c, channel) in channels.iter().enumerate() {
                     out[3 * i + c] = (bilinear(channel, wu, hu, m) * 255.0 + 0.5).floor() as u8;
                 }

@@ -65,6 +65,44 @@ impl Distortion {
         (c.iter().any(|&v| v != 0.0)).then_some(Distortion { k1, k2, p1, p2, k3 })
     }
 
+    /// Whether this lens can be undone over a `w` x `h` image with intrinsics `k`: its radial
+    /// mapping must keep growing out to the image's corners (else it folds the image over
+    /// itself), and it must see at least half of the pinhole's pixels. Err says why not.
+    pub fn check(&self, k: &Intrinsics, w: u32, h: u32) -> std::result::Result<(), String> {
+        let corner = |x: f64, y: f64| ((x - k.cx) / k.fx).hypot((y - k.cy) / k.fy);
+        let (wl, hl) = ((w - 1) as f64, (h - 1) as f64);
+        let r_max = [(0.0, 0.0), (wl, 0.0), (0.0, hl), (wl, hl)]
+            .iter()
+            .map(|&(x, y)| corner(x, y))
+            .fold(0.0, f64::max);
+        for i in 0..=1000 {
+            let r2 = (r_max * i as f64 / 1000.0).powi(2);
+            let slope = 1.0 + r2 * (3.0 * self.k1 + r2 * (5.0 * self.k2 + r2 * 7.0 * self.k3));
+            if slope <= 0.0 {
+                return Err(format!(
+                    "it folds the image over itself at {:.0} % of the corner radius",
+                    100.0 * i as f64 / 1000.0
+                ));
+            }
+        }
+        let seen = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let (u, v) = self.distort((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
+                let (u, v) = (k.fx * u + k.cx, k.fy * v + k.cy);
+                (0.0..=wl).contains(&u) && (0.0..=hl).contains(&v)
+            })
+            .count();
+        let share = seen as f64 / (w * h) as f64;
+        if share < 0.5 {
+            return Err(format!(
+                "it sees only {:.0} % of the image (at least 50 % expected)",
+                100.0 * share
+            ));
+        }
+        Ok(())
+    }
+
     /// Where the lens images the normalised pinhole point (x, y) = (X / Z, Y / Z).
     pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
         let r2 = x * x + y * y;
@@ -121,6 +159,10 @@ pub trait FrameSource {
     fn size(&self) -> (u32, u32);
     /// The intrinsics every frame carries.
     fn intrinsics(&self) -> Intrinsics;
+    /// The colour lens distortion every frame carries (none unless the source knows one).
+    fn colour_distortion(&self) -> Option<Distortion> {
+        None
+    }
     /// The number of frames, when known up front (for the progress bar).
     fn len(&self) -> Option<usize>;
     /// How depth and colour were paired.

@@ -218,9 +218,9 @@ impl TumSource {
             .iter()
             .map(|&(d, c)| (depth[d].clone(), rgb[c].clone()))
             .collect();
-        // The lens distortion comes with the preset it was calibrated for, unless the config
-        // gives one.
-        let (intrinsics, preset_distortion) = match intrinsics {
+        // The lens distortion comes with the preset it was calibrated for (the config's
+        // `source.colour_distortion` wins over it, in the engine).
+        let (intrinsics, colour_distortion) = match intrinsics {
             Some(k) => (k, None),
             None if dir.join("intrinsics.txt").exists() => {
                 (read_intrinsics_file(&dir.join("intrinsics.txt"))?, None)
@@ -228,14 +228,9 @@ impl TumSource {
             None => match preset_for(dir) {
                 Some(p) => {
                     log::info!(
-                        "{}: {} intrinsics{} from the folder name",
+                        "{}: {} intrinsics from the folder name",
                         dir.display(),
-                        p.name,
-                        if p.colour_distortion.is_some() {
-                            " and colour lens distortion"
-                        } else {
-                            ""
-                        }
+                        p.name
                     );
                     (p.intrinsics, p.colour_distortion)
                 }
@@ -247,10 +242,6 @@ impl TumSource {
                     (Intrinsics::KINECT_V1, None)
                 }
             },
-        };
-        let colour_distortion = match cfg.colour_distortion[..] {
-            [k1, k2, p1, p2, k3] => Distortion::from_coefficients([k1, k2, p1, p2, k3]),
-            _ => preset_distortion,
         };
         let gt_path = dir.join("groundtruth.txt");
         let ground_truth = if gt_path.exists() {
@@ -285,6 +276,10 @@ impl FrameSource for TumSource {
 
     fn intrinsics(&self) -> Intrinsics {
         self.intrinsics
+    }
+
+    fn colour_distortion(&self) -> Option<Distortion> {
+        self.colour_distortion
     }
 
     fn len(&self) -> Option<usize> {

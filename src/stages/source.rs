@@ -11,7 +11,7 @@ use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
 use crate::io::{Distortion, Frame, Intrinsics};
 use crate::spirv;
 
-/// Twin of `UndistortPush` in `glsl/source_undistort.comp`.
+/// Twin of `UndistortPush` in `glsl/common/source.glsl`.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 pub struct UndistortPush {
