@@ -3,9 +3,9 @@
 
 use glam::{DMat4, Mat4, Vec3};
 
-use super::colour::srgb_to_linear;
+use super::colour::{bilinear_rgb, rgb_planes, srgb_to_linear};
 use crate::config::EnvboxConfig;
-use crate::cpu::maps::{back_project, bilinear, colour_position};
+use crate::cpu::maps::{back_project, colour_position};
 use crate::io::Intrinsics;
 use crate::stages::envbox::{cube_face, cube_texel};
 
@@ -20,21 +20,13 @@ pub fn colour_at_depth_time(
     k: &Intrinsics,
     colour_from_depth: &Mat4,
 ) -> Vec<u8> {
-    let channels: Vec<Vec<f32>> = (0..3)
-        .map(|c| {
-            rgb.iter()
-                .skip(c)
-                .step_by(3)
-                .map(|&v| v as f32 / 255.0)
-                .collect()
-        })
-        .collect();
+    let planes = rgb_planes(rgb);
     let mut out = rgb.to_vec();
     for i in 0..w * h {
         if let Some(uv) = colour_position(i, depth, w, h, k, colour_from_depth) {
-            for (c, channel) in channels.iter().enumerate() {
-                let v = bilinear(channel, w, h, uv);
-                out[3 * i + c] = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+            let c = bilinear_rgb(&planes, w, h, uv);
+            for (o, v) in out[3 * i..3 * i + 3].iter_mut().zip(c) {
+                *o = v.clamp(0.0, 255.0).round() as u8;
             }
         }
     }

@@ -2,7 +2,7 @@
 
 use glam::Vec2;
 
-use crate::cpu::maps::bilinear;
+use crate::cpu::colour::{bilinear_rgb, rgb_planes};
 use crate::io::{Distortion, Intrinsics};
 
 /// Where pixel `(x, y)` of the pinhole camera `k` is in the `w` x `h` colour image that the
@@ -33,15 +33,7 @@ pub fn undistort(
     d: &Distortion,
 ) -> (Vec<f32>, Vec<u8>) {
     let (wu, hu) = (w as usize, h as usize);
-    let channels: Vec<Vec<f32>> = (0..3)
-        .map(|c| {
-            rgb.iter()
-                .skip(c)
-                .step_by(3)
-                .map(|&v| v as f32 / 255.0)
-                .collect()
-        })
-        .collect();
+    let planes = rgb_planes(rgb);
     let mut depth = depth.to_vec();
     let mut out = vec![0u8; rgb.len()];
     for y in 0..h {
@@ -49,8 +41,9 @@ pub fn undistort(
             let i = (y * w + x) as usize;
             let (m, margin) = distorted_position(k, d, x, y, w, h);
             if margin >= 0.0 {
-                for (c, channel) in channels.iter().enumerate() {
-                    out[3 * i + c] = (bilinear(channel, wu, hu, m) * 255.0 + 0.5).floor() as u8;
+                let c = bilinear_rgb(&planes, wu, hu, m);
+                for (o, v) in out[3 * i..3 * i + 3].iter_mut().zip(c) {
+                    *o = (v + 0.5).floor() as u8;
                 }
             } else {
                 depth[i] = 0.0;
