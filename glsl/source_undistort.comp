@@ -1,13 +1,13 @@
 #version 460
-// Stage 1, `source`: registers the colour image to the depth's pinhole camera. A Kinect
-// registers its depth to the colour camera by a pinhole model (we take the depth to lie on the
-// pinhole grid of the intrinsics), but its colour image is as the lens took it: on TUM
-// freiburg1 the lens moves a pixel by 4.8 px (median) and up to 37 px at the corners. Each pixel's pinhole ray (x, y) is distorted (Brown-Conrady,
-// OpenCV's k1 k2 p1 p2 k3) to where the lens imaged it, and the colour is sampled bilinearly
-// there (per sRGB-encoded channel, rounded half up to 8 bits, as OpenCV's undistort). A pixel
-// whose ray the colour camera did not see (outside its image: the corners, 6 % of a freiburg1 frame)
-// has no colour: its depth is cleared, so that no later stage pairs it with a colour, and its
-// colour is the image's nearest one. Twin of `cpu::source::undistort`.
+// Stage 1, `source`: registers the colour image to the depth's pinhole camera. A Kinect registers
+// its depth to the colour camera by a pinhole model (we take the depth to lie on the pinhole grid
+// of the intrinsics), but its colour image is as the lens took it: on TUM freiburg1 the lens moves
+// a pixel by 4.8 px (median) and up to 37 px at the corners. Each pixel's pinhole ray (x, y) is
+// distorted (Brown-Conrady, OpenCV's k1 k2 p1 p2 k3) to where the lens imaged it, and the colour
+// is sampled bilinearly there (per sRGB-encoded channel, rounded half up to 8 bits, as OpenCV's
+// undistort). A pixel whose ray the colour camera did not see (outside its image: the corners, 6 %
+// of a freiburg1 frame) has no colour: its depth is cleared, so that no later stage pairs it with
+// a colour, and its colour is the image's nearest one. Twin of `cpu::source::undistort`.
 #extension GL_GOOGLE_include_directive : require
 #include "colour.glsl"
 #include "source.glsl"
