@@ -171,3 +171,14 @@ fn lens_distortion_is_opencvs() {
         );
     }
 }
+
+#[test]
+fn associate_is_greedy_on_the_smallest_dt() {
+    use arlight::io::tum::associate;
+    // b[0] is nearest to both a[0] and a[1]; the closer a[1] gets it, a[0] takes b[1].
+    let a = [0.000, 0.010];
+    let b = [0.011, -0.012];
+    assert_eq!(associate(&a, &b, 0.02), vec![(0, 1), (1, 0)]);
+    // Nothing within 20 ms: nothing pairs.
+    assert!(associate(&[0.0], &[0.021], 0.02).is_empty());
+}
