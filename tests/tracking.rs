@@ -505,8 +505,7 @@ fn undistort_registers_a_colour_taken_through_a_lens() {
     let mut wrong = 0;
     for y in 0..h {
         for x in 0..w {
-            let (u, v) = FR1_LENS.distort((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
-            let (u, v) = (k.fx * u + k.cx, k.fy * v + k.cy);
+            let (u, v) = FR1_LENS.distort_pixel(&k, x as f64, y as f64);
             let margin = u.min(v).min(w as f64 - 1.0 - u).min(h as f64 - 1.0 - v);
             let i = (y * w + x) as usize;
             let kept = depth[i] > 0.0;

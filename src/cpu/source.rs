@@ -15,8 +15,7 @@ pub fn distorted_position(
     w: u32,
     h: u32,
 ) -> (Vec2, f64) {
-    let (u, v) = d.distort((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
-    let (u, v) = (k.fx * u + k.cx, k.fy * v + k.cy);
+    let (u, v) = d.distort_pixel(k, x as f64, y as f64);
     let margin = u.min(v).min((w - 1) as f64 - u).min((h - 1) as f64 - v);
     (Vec2::new(u as f32, v as f32), margin)
 }

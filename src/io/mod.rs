@@ -88,8 +88,7 @@ impl Distortion {
         let seen = (0..h)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
             .filter(|&(x, y)| {
-                let (u, v) = self.distort((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy);
-                let (u, v) = (k.fx * u + k.cx, k.fy * v + k.cy);
+                let (u, v) = self.distort_pixel(k, x as f64, y as f64);
                 (0.0..=wl).contains(&u) && (0.0..=hl).contains(&v)
             })
             .count();
@@ -101,6 +100,13 @@ impl Distortion {
             ));
         }
         Ok(())
+    }
+
+    /// Where the lens images pixel (x, y) of the pinhole camera `k` (in pixels of the image it
+    /// takes).
+    pub fn distort_pixel(&self, k: &Intrinsics, x: f64, y: f64) -> (f64, f64) {
+        let (u, v) = self.distort((x - k.cx) / k.fx, (y - k.cy) / k.fy);
+        (k.fx * u + k.cx, k.fy * v + k.cy)
     }
 
     /// Where the lens images the normalised pinhole point (x, y) = (X / Z, Y / Z).
@@ -128,8 +134,8 @@ pub struct Frame {
     pub height: u32,
     /// Depth in metres along the camera's z axis, row-major; 0 = missing.
     pub depth: Vec<f32>,
-    /// sRGB 8-bit colour, RGB interleaved, row-major, registered to the depth: as the colour
-    /// camera took it, through `colour_distortion`.
+    /// sRGB 8-bit colour, RGB interleaved, row-major, on the depth's pixel grid but for
+    /// `colour_distortion` (as the colour camera took it).
     pub colour: Vec<u8>,
     pub intrinsics: Intrinsics,
     /// The colour camera's lens distortion, where the source knows one: the depth is
