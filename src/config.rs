@@ -20,20 +20,15 @@ pub struct SourceConfig {
 }
 
 impl SourceConfig {
-    /// The colour lens distortion the config gives, if it gives one (`Some(None)`: zeros, a
-    /// pinhole); `None` leaves the source's own.
-    pub fn colour_distortion(&self) -> Option<Option<Distortion>> {
-        match self.colour_distortion[..] {
-            [k1, k2, p1, p2, k3] => Some(Distortion::from_coefficients([k1, k2, p1, p2, k3])),
-            _ => None,
-        }
-    }
-
-    /// The colour lens distortion of a run whose source has `own`, and where it comes from.
+    /// The colour lens distortion of a run whose source has `own`, and where it comes from:
+    /// the config's five coefficients when it gives them (zeros: a pinhole), else `own`.
     pub fn colour_lens(&self, own: Option<Distortion>) -> (Option<Distortion>, &'static str) {
-        match self.colour_distortion() {
-            Some(d) => (d, "source.colour_distortion"),
-            None => (own, "the source"),
+        match self.colour_distortion[..] {
+            [k1, k2, p1, p2, k3] => (
+                Distortion::from_coefficients([k1, k2, p1, p2, k3]),
+                "source.colour_distortion",
+            ),
+            _ => (own, "the source"),
         }
     }
 }
