@@ -4,20 +4,39 @@
 // cvtColor and Open3D's RGBD odometry), in 0..1: no linearisation, so that dark texture keeps
 // its contrast for the photometric term. It stays at the colour's time (tracking_associate.comp
 // and accumulate_merge.comp move the points to it).
+//
+// Each invocation converts 4 consecutive pixels, as one uvec4 load and one vec4 store when
+// the image's pixel count is a multiple of 4, word by word otherwise: on lavapipe every load
+// or store is a loop over the lanes (measured, 640x480: 0.6 ms against 1.2 ms a pixel per
+// invocation).
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "colour.glsl"
 
-layout(local_size_x = 8, local_size_y = 8) in;
+layout(local_size_x = 64) in;
 
-layout(set = 0, binding = 0, r32ui) uniform readonly uimageBuffer colour;
+// Each buffer read or written as words and as aligned groups of 4 (descriptor aliasing).
+layout(std430, set = 0, binding = 0) readonly buffer Colour { uint colour[]; };
+layout(std430, set = 0, binding = 0) readonly buffer Colour4 { uvec4 colour4[]; };
 layout(std430, set = 0, binding = 1) writeonly buffer Intensity { float intensity[]; };
+layout(std430, set = 0, binding = 1) writeonly buffer Intensity4 { vec4 intensity4[]; };
+
+float luma(uint rgb8) {
+    return dot(unpack_rgb8(rgb8), vec3(0.299, 0.587, 0.114));
+}
 
 void main() {
-    uvec2 p = gl_GlobalInvocationID.xy;
-    if (p.x >= pc.width || p.y >= pc.height) {
+    uint n = pc.width * pc.height;
+    uint i = 4u * gl_GlobalInvocationID.x;
+    if (i >= n) {
         return;
     }
-    uint i = p.y * pc.width + p.x;
-    intensity[i] = dot(unpack_rgb8(imageLoad(colour, int(i)).x), vec3(0.299, 0.587, 0.114));
+    if (n % 4u == 0u) {
+        uvec4 c = colour4[i / 4u];
+        intensity4[i / 4u] = vec4(luma(c.x), luma(c.y), luma(c.z), luma(c.w));
+    } else {
+        for (uint k = i; k < min(i + 4u, n); ++k) {
+            intensity[k] = luma(colour[k]);
+        }
+    }
 }

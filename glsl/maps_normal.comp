@@ -6,6 +6,12 @@
 // Kinect-like depth: with 1, the synthetic room's white depth noise (Nguyen et al.) rejects
 // most pairs by angle. No vertex map and no intensity gradient: the tracking kernel
 // back-projects the depth itself and differentiates its bilinear intensity patch.
+//
+// Each invocation writes 4 neighbouring pixels of a row, as one uvec4 store when the width is
+// a multiple of 4 (the store is aligned), word by word otherwise: on lavapipe a store is a
+// loop over the lanes, and a pixel per invocation cost 1.6 ms per 640x480 map against 1.1 ms
+// (tum_fr3_teddy_48, interleaved runs). The depth stays a texel buffer: its loads are gathers,
+// cheaper there than aligned vec4 loads of a storage buffer (measured: 1.6 ms).
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "packing.glsl"
@@ -14,19 +20,17 @@
 layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
+// One buffer, written as words and as aligned groups of 4 (descriptor aliasing).
 layout(std430, set = 0, binding = 1) writeonly buffer Normal { uint normal[]; };
+layout(std430, set = 0, binding = 1) writeonly buffer Normal4 { uvec4 normal4[]; };
 
 vec3 back_project(int x, int y, float z) {
     return back_project(pc.intrinsics, vec2(x, y), z);
 }
 
-void main() {
-    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
-    int w = int(pc.width);
-    int h = int(pc.height);
-    if (p.x >= w || p.y >= h) {
-        return;
-    }
+// The packed normal at pixel p of the w x h level; 0 for none. (One return at the end: on
+// lavapipe, early returns from this function in main's loop cost a third more.)
+uint normal_at(ivec2 p, int w, int h) {
     int i = p.y * w + p.x;
     uint n = 0u;
     int s = pc.normal_step;
@@ -49,5 +53,28 @@ void main() {
             }
         }
     }
-    normal[i] = n;
+    return n;
+}
+
+void main() {
+    int w = int(pc.width);
+    int h = int(pc.height);
+    ivec2 p = ivec2(4 * int(gl_GlobalInvocationID.x), int(gl_GlobalInvocationID.y));
+    if (p.x >= w || p.y >= h) {
+        return;
+    }
+    uvec4 n = uvec4(0u);
+    for (int k = 0; k < 4; ++k) {
+        if (p.x + k < w) {
+            n[k] = normal_at(p + ivec2(k, 0), w, h);
+        }
+    }
+    int i = p.y * w + p.x;
+    if (w % 4 == 0) {
+        normal4[i / 4] = n;
+    } else {
+        for (int k = 0; k < 4 && p.x + k < w; ++k) {
+            normal[i + k] = n[k];
+        }
+    }
 }

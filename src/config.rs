@@ -303,6 +303,9 @@ pub struct TrackingConfig {
     pub depth_max: f32,
     /// Stop a level's iterations when the update's norm (radians and metres) is below this.
     pub min_update: f64,
+    /// Anderson acceleration of each level's Gauss-Newton iterations (depth 1, safeguarded;
+    /// `stages::tracking::Anderson`); false gives the plain iterations.
+    pub anderson: bool,
     /// A frame is lost when the share of usable current pixels that found a pair is below this.
     pub min_inlier_share: f64,
     /// A frame is lost when the condition number of the 6x6 system (translation scaled by the
@@ -324,6 +327,7 @@ impl Default for TrackingConfig {
             depth_min: 0.3,
             depth_max: 4.0,
             min_update: 1e-5,
+            anderson: true,
             min_inlier_share: 0.3,
             max_condition: 1e5,
             reinit_after: 10,

@@ -233,9 +233,18 @@ fn rough_frame(w: u32, h: u32, t_wc: &DMat4) -> Frame {
 #[test]
 fn maps_match_cpu_reference() {
     let ctx = common::context();
+    // The kernels write 4 pixels at a time, as one aligned store when the row (or, for the
+    // intensity, the image) is a multiple of 4 pixels long, word by word otherwise. 322 x 242
+    // has levels of 161 x 121 and 80 x 60; 321 x 241 (an odd pixel count) 160 x 120 and 80 x 60.
+    for (w, h) in [(322u32, 242u32), (321, 241)] {
+        maps_match_cpu_reference_at(&ctx, w, h);
+    }
+    common::assert_no_validation_messages(&ctx);
+}
+
+fn maps_match_cpu_reference_at(ctx: &Arc<Context>, w: u32, h: u32) {
+    let ctx = ctx.clone();
     let cfg = MapsConfig::default();
-    // 322 x 242: levels of 161 x 121 and 80 x 60 (odd sizes on the way).
-    let (w, h) = (322u32, 242u32);
     let f = rough_frame(w, h, &DMat4::IDENTITY);
     let k = f.intrinsics;
     let maps = Maps::new(&ctx, &cfg).unwrap();
@@ -272,7 +281,9 @@ fn maps_match_cpu_reference() {
             let (na, nb) = (cpu::maps::unpack_normal(*a), cpu::maps::unpack_normal(*b));
             en = en.max((na - nb).abs().max_element());
         }
-        println!("level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, normal {en:e}");
+        println!(
+            "{w}x{h} level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, normal {en:e}"
+        );
         // Float rounding only (fused multiply-adds, division order): 2 um for depth, 1e-5 for
         // intensity, 1e-3 for unit normals (a cross product of differences of nearby points
         // amplifies the rounding).
@@ -284,7 +295,6 @@ fn maps_match_cpu_reference() {
             "level {l}: the test should have valid normals"
         );
     }
-    common::assert_no_validation_messages(&ctx);
 }
 
 /// Packs RGB8 as the source stage does (RGBA8, r in the low byte).
@@ -1134,9 +1144,11 @@ fn recovers_a_known_rigid_motion() {
     let a = pose([2.0, -3.0, 1.0], [0.1, -0.05, 0.0]);
     let motion = pose([0.8, -1.2, 0.6], [0.02, -0.015, 0.025]);
     let b = a * motion;
-    for weight in [0.0f32, Config::default().tracking.photometric_weight] {
+    let weights = [0.0f32, Config::default().tracking.photometric_weight];
+    for (weight, anderson) in weights.into_iter().flat_map(|w| [(w, true), (w, false)]) {
         let mut config = Config::default();
         config.tracking.photometric_weight = weight;
+        config.tracking.anderson = anderson;
         let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
         let f0 = render(Scene::Corner, &a, w, h, &k, 0);
         let f1 = render(Scene::Corner, &b, w, h, &k, 1);
@@ -1152,7 +1164,7 @@ fn recovers_a_known_rigid_motion() {
         let err = motion.inverse() * o1.pose();
         let (dt, dr) = (err.w_axis.truncate().length(), rotation_deg(&err));
         println!(
-            "photometric weight {weight}: error {:.3} mm, {dr:.4} deg; health {:?}",
+            "photometric weight {weight}, Anderson {anderson}: error {:.3} mm, {dr:.4} deg; health {:?}",
             dt * 1e3,
             o1.tracking.health
         );
@@ -1422,6 +1434,62 @@ fn constant_velocity_scales_with_the_frame_interval() {
     assert_eq!(motion_scale(0.033, 0.0), 1.0);
     assert_eq!(motion_scale(-0.1, 0.033), 1.0);
     assert_eq!(motion_scale(1.0, 0.033), 4.0);
+}
+
+#[test]
+fn anderson_speeds_up_a_linearly_converging_iteration() {
+    use arlight::stages::tracking::Anderson;
+    // A model of projective ICP's slow convergence: each update takes only part of the way to
+    // the solution x*, 0.3 of it along one direction (a weakly constrained slide) and 0.9 of
+    // it along the others, f(x) = -M (x - x*). Plain iterations shrink the error by 0.7 per
+    // step; the mixing must reach the same x*, in fewer steps.
+    let xs = [0.002, -0.001, 0.0015, 0.003, -0.002, 0.001];
+    let d = [0.5f64, -0.3, 0.1, 0.6, 0.4, -0.35];
+    let dn = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let update = |x: &[f64; 6]| -> [f64; 6] {
+        let e: [f64; 6] = std::array::from_fn(|i| x[i] - xs[i]);
+        let along = (0..6).map(|i| e[i] * d[i]).sum::<f64>() / (dn * dn);
+        std::array::from_fn(|i| -(0.9 * e[i] - 0.6 * along * d[i]))
+    };
+    let solve = |accelerate: bool| {
+        let mut x = [0.0f64; 6];
+        let mut anderson = Anderson::default();
+        for k in 1..=200 {
+            let f = update(&x);
+            if f.iter().map(|v| v * v).sum::<f64>().sqrt() < 1e-12 {
+                return (k, x);
+            }
+            let step = if accelerate {
+                anderson.step(&f, 1.0)
+            } else {
+                f
+            };
+            for i in 0..6 {
+                x[i] += step[i];
+            }
+        }
+        (200, x)
+    };
+    let (plain, xp) = solve(false);
+    let (mixed, xm) = solve(true);
+    println!("updates to 1e-12: plain {plain}, Anderson {mixed}");
+    for (a, b) in xm.iter().zip(&xs) {
+        assert!(
+            (a - b).abs() < 1e-11,
+            "Anderson converged to {xm:?}, not {xs:?}"
+        );
+    }
+    for (a, b) in xp.iter().zip(&xs) {
+        assert!((a - b).abs() < 1e-11);
+    }
+    assert!(
+        plain > 40,
+        "the model should converge slowly without mixing: {plain}"
+    );
+    assert!(
+        2 * mixed <= plain,
+        "Anderson {mixed} updates against {plain} plain"
+    );
 }
 
 #[test]

@@ -15,7 +15,8 @@ pub enum DescriptorKind {
 /// The interface of a SPIR-V compute module.
 #[derive(Debug, Default)]
 pub struct Interface {
-    /// (set, binding, kind), sorted.
+    /// (set, binding, kind), sorted; variables that alias one binding with the same kind (a
+    /// buffer read as `uint[]` and as `uvec4[]`) count once.
     pub bindings: Vec<(u32, u32, DescriptorKind)>,
     /// Size in bytes of the push-constant block (0 when none).
     pub push_constant_size: u32,
@@ -160,6 +161,7 @@ pub fn interface(words: &[u32]) -> Result<Interface, String> {
         }
     }
     out.bindings.sort();
+    out.bindings.dedup();
     Ok(out)
 }
 

@@ -118,7 +118,7 @@ impl Maps {
             Kernel::new(ctx, name, spirv, bindings, push, &[])
         };
         Ok(Maps {
-            intensity: kernel("maps_intensity", spirv!("maps_intensity"), &[t, b])?,
+            intensity: kernel("maps_intensity", spirv!("maps_intensity"), &[b, b])?,
             pyramid: kernel("maps_pyramid", spirv!("maps_pyramid"), &[t, t, b, b])?,
             normal: kernel("maps_normal", spirv!("maps_normal"), &[t, b])?,
             cfg: cfg.clone(),
@@ -138,9 +138,9 @@ impl Maps {
         let push = self.push(k, l0.width, l0.height, l0.width, l0.height);
         rec.dispatch(
             &self.intensity,
-            &[&colour.texels(), &l0.intensity],
+            &[colour, &l0.intensity],
             &push,
-            [groups(l0.width, 8), groups(l0.height, 8), 1],
+            [groups(l0.width * l0.height, 4 * 64), 1, 1],
         );
     }
 
@@ -160,7 +160,7 @@ impl Maps {
                 &self.normal,
                 &[&lv.depth.texels(), &lv.normal],
                 &push,
-                [groups(lv.width, 8), groups(lv.height, 8), 1],
+                [groups(lv.width, 4 * 8), groups(lv.height, 8), 1],
             );
         }
     }
@@ -186,7 +186,7 @@ impl Maps {
                     &dst.intensity,
                 ],
                 &push,
-                [groups(dst.width, 8), groups(dst.height, 8), 1],
+                [groups(dst.width, 4 * 8), groups(dst.height, 8), 1],
             );
         }
     }
