@@ -19,7 +19,10 @@ layout(constant_id = 0) const int RADIUS = 3;
 // Read through a storage texel buffer: on lavapipe an imageLoad is a gather, a storage-buffer
 // load a loop over the lanes.
 layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer raw;
+// Written as words, or as one aligned vec4 when the width is a multiple of 4 (descriptor
+// aliasing): on lavapipe each store is a loop over the lanes.
 layout(std430, set = 0, binding = 1) writeonly buffer Filtered { float filtered[]; };
+layout(std430, set = 0, binding = 1) writeonly buffer Filtered4 { vec4 filtered4[]; };
 
 float fetch(int x, int y) {
     bool inside = x >= 0 && x < int(pc.width) && y >= 0 && y < int(pc.height);
@@ -105,8 +108,10 @@ void main() {
     // The centre always weighs 1 when present, so sum_w > 0 wherever centre > 0.
     vec4 result = mix(vec4(0.0), sum_wz / max(sum_w, vec4(1e-30)), greaterThan(centre, vec4(0.0)));
     int base = y * int(pc.width) + x0;
-    for (int k = 0; k < 4; ++k) {
-        if (x0 + k < int(pc.width)) {
+    if (pc.width % 4u == 0u) {
+        filtered4[base / 4] = result;
+    } else {
+        for (int k = 0; k < 4 && x0 + k < int(pc.width); ++k) {
             filtered[base + k] = result[k];
         }
     }
