@@ -950,7 +950,16 @@ fn tracking_raw(t: &Tracking) -> Vec<u32> {
 #[test]
 fn accumulate_matches_cpu_reference() {
     let ctx = common::context();
-    let (w, h) = (320u32, 240u32);
+    // The merge writes 4 pixels at a time: as one aligned store per map when the width is a
+    // multiple of 4 (320), word by word otherwise (322).
+    for (w, h) in [(320u32, 240u32), (322, 241)] {
+        accumulate_matches_cpu_reference_at(&ctx, w, h);
+    }
+    common::assert_no_validation_messages(&ctx);
+}
+
+fn accumulate_matches_cpu_reference_at(ctx: &Arc<Context>, w: u32, h: u32) {
+    let ctx = ctx.clone();
     let k = intrinsics(w);
     let cfg = AccumulateConfig::default();
     let model = rough_frame(w, h, &DMat4::IDENTITY);
@@ -1025,7 +1034,7 @@ fn accumulate_matches_cpu_reference() {
     let differ = (0..n)
         .filter(|&i| (gd[i] - cd[i]).abs() > 1e-6 || (gi[i] - ci[i]).abs() > 1e-5)
         .count();
-    println!("accumulate: {differ} of {n} pixels differ");
+    println!("accumulate {w}x{h}: {differ} of {n} pixels differ");
     assert!(differ <= n / 1000, "{differ} pixels differ");
     assert!(gd.iter().chain(&gi).all(|v| v.is_finite()));
     // The three cases of eq. 1 all occur.
@@ -1058,7 +1067,6 @@ fn accumulate_matches_cpu_reference() {
     })
     .unwrap();
     assert!(read_back(&ctx, acc2.depth()) == gd && read_back(&ctx, acc2.intensity()) == gi);
-    common::assert_no_validation_messages(&ctx);
 }
 
 #[test]
