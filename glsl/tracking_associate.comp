@@ -8,7 +8,9 @@
 // model image, no model depth or normal, model depth out of range), by distance (> DIST_MAX)
 // or by normal angle (> acos(COS_ANGLE)). An inlier adds
 // - the point-to-plane residual r = n_m . (p - q) (Chen & Medioni 1991; KinectFusion), with a
-//   Huber weight, and J = [p x n_m, n_m] for the left update p <- p + w x p + t;
+//   Huber weight, and J = [p x n_m, n_m] for the left update p <- p + w x p + t; with
+//   DEPTH_NOISE its row is also weighted by the inverse variance of the depth noise at the
+//   point's depth, relative to 1 m (depth_noise_weight);
 // - with PHOTO_WEIGHT > 0, the photometric residual r = I_m(pi(p)) - I_c (Steinbruecker et
 //   al. 2011; Kerl et al. 2013), bilinear in the model intensity, with J = [p x g, g],
 //   g = d pi/dp^T grad I_m where grad I_m is the bilinear patch's own gradient (the exact
@@ -139,7 +141,7 @@ void pixel(uint i) {
     float r = dot(nm, d);
     float wd = huber(r, HUBER_K);
     vec3 pn = cross(p, nm);
-    add_row(pn, nm, r, wd);
+    add_row(pn, nm, r, DEPTH_NOISE ? wd * depth_noise_weight(p.z) : wd);
     res_depth += wd * r * r;
     if (PHOTO_WEIGHT > 0.0 && inside(uv, w, h)) {
         // The frame's intensity: its own pixel, or where the point was at the colour's time

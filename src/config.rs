@@ -292,8 +292,12 @@ pub struct TrackingConfig {
     pub max_angle_deg: f32,
     /// Huber threshold of the point-to-plane residual, in metres.
     pub huber_k: f32,
+    /// Weight each point-to-plane residual by the inverse variance of the Kinect's axial depth
+    /// noise at its depth, sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 m (Nguyen et al. 2012),
+    /// relative to 1 m; false weighs every depth alike.
+    pub depth_noise: bool,
     /// Weight of the photometric residual (intensity 0..1, squared) against the point-to-plane
-    /// residual (metres, squared); 0 = depth-only ICP.
+    /// residual (metres, squared; with `depth_noise`, as at 1 m); 0 = depth-only ICP.
     pub photometric_weight: f32,
     /// Huber threshold of the photometric residual, in intensity units (0..1).
     pub photometric_huber: f32,
@@ -322,7 +326,8 @@ impl Default for TrackingConfig {
             max_distance: 0.10,
             max_angle_deg: 20.0,
             huber_k: 0.02,
-            photometric_weight: 0.05,
+            depth_noise: true,
+            photometric_weight: 0.005,
             photometric_huber: 0.1,
             depth_min: 0.3,
             depth_max: 4.0,

@@ -764,9 +764,17 @@ fn tracking_system_matches_cpu_reference() {
         from_depth: pose([0.2, -0.3, 0.1], [0.004, -0.002, 0.003]),
         scale: -0.45,
     };
-    for (weight, colour) in [(0.0f32, None), (0.1, None), (0.1, Some(colour))] {
+    // With the depth-noise weight of the point-to-plane rows (the default), and once without.
+    let cases = [
+        (0.0f32, None, true),
+        (0.1, None, true),
+        (0.1, Some(colour), true),
+        (0.1, Some(colour), false),
+    ];
+    for (weight, colour, depth_noise) in cases {
         let cfg = TrackingConfig {
             photometric_weight: weight,
+            depth_noise,
             ..TrackingConfig::default()
         };
         let tracking = Tracking::new(&ctx, &cfg, w, h).unwrap();
@@ -792,7 +800,7 @@ fn tracking_system_matches_cpu_reference() {
         let (f, m) = (level(&fm), level(&mm));
         let cpu_terms = cpu::tracking::system(&f, &m, &t_mc.as_mat4(), c32, &k, &cfg);
         let cpu = System::from_terms(&cpu_terms);
-        println!("weight {weight}, colour {colour:?}: gpu {gpu:?}\ncpu {cpu:?}");
+        println!("weight {weight}, colour {colour:?}, depth noise {depth_noise}: gpu {gpu:?}\ncpu {cpu:?}");
         // Counts: a pixel whose projection lands within rounding of a pixel boundary may pair
         // differently; allow 0.1 % of the source pixels.
         let slack = 1e-3 * cpu.source + 2.0;
@@ -1416,11 +1424,12 @@ fn synthetic_room_trajectory_ate() {
 }
 
 // The bounds the tests hold the tracker to, in metres. Issue 11's targets are 0.004 (fr1),
-// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.00556 m with the default
-// photometric weight 0.05, the colour sampled at the depth's time in the tracking kernel and
-// registered through freiburg1's lens (0.00574 m without the lens, 0.0066 m without either;
-// 0.0053 m depth-only, which loses fr3 at 0.046 m); the bound here is a regression guard at the
-// measured value plus margin, not the target.
+// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.00546 m with the defaults (the
+// depth-noise weight, photometric weight 0.005, the colour sampled at the depth's time in the
+// tracking kernel and registered through freiburg1's lens; 0.00556 m without the noise weight
+// at photometric weight 0.05; 0.0052 m depth-only); the bound here is a regression guard at
+// the measured value plus margin, not the target. fr3: 0.0025 m (0.0365 m without the noise
+// weight); the synthetic room 0.0026 m.
 const ATE_FR1: f64 = 0.0062;
 const ATE_FR3: f64 = 0.010;
 const ATE_SYNTHETIC: f64 = 0.01;

@@ -16,10 +16,24 @@ layout(push_constant, std430) uniform TrackingPush {
 layout(constant_id = 1) const float DIST_MAX = 0.1;      // m: pairs further apart are rejected (distance)
 layout(constant_id = 2) const float COS_ANGLE = 0.9397;   // cos of the largest normal angle: pairs below are rejected (angle)
 layout(constant_id = 3) const float HUBER_K = 0.02;      // m: Huber threshold of the point-to-plane residual
-layout(constant_id = 4) const float PHOTO_WEIGHT = 0.05; // weight of the photometric residual (per intensity^2, against m^2); 0 = ICP only
+layout(constant_id = 4) const float PHOTO_WEIGHT = 0.005; // weight of the photometric residual (per intensity^2, against m^2 at 1 m); 0 = ICP only
 layout(constant_id = 5) const float PHOTO_HUBER = 0.1;   // Huber threshold of the photometric residual, in intensity (0..1)
 layout(constant_id = 6) const float DEPTH_MIN = 0.3;     // m: depths outside [DEPTH_MIN, DEPTH_MAX] are not used
 layout(constant_id = 7) const float DEPTH_MAX = 4.0;     // m
+layout(constant_id = 8) const bool DEPTH_NOISE = true;   // weight point-to-plane rows by the depth noise (depth_noise_weight)
+
+// The Kinect v1's axial depth noise at depth z (Nguyen, Izadi & Lovell 2012; the synthetic room
+// adds the same), m. Twin of `cpu::tracking::depth_sigma`.
+float depth_sigma(float z) {
+    return 0.0012 + 0.0019 * (z - 0.4) * (z - 0.4);
+}
+
+// The inverse variance of that noise at depth z relative to 1 m: a point-to-plane row's weight,
+// so that far (noisier) depth counts less. Twin of `cpu::tracking::depth_noise_weight`.
+float depth_noise_weight(float z) {
+    float s = depth_sigma(1.0) / depth_sigma(z);
+    return s * s;
+}
 
 // The reduced system: TERMS floats. 0..20 the upper triangle of H (row-major), 21..26 b =
 // sum w J r, then the sums below.

@@ -110,6 +110,19 @@ pub fn photometric(
     Some((im - ic, [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z]))
 }
 
+/// The Kinect v1's axial depth noise at depth `z` (Nguyen, Izadi & Lovell 2012), m. Twin of
+/// `depth_sigma` in `glsl/common/tracking.glsl`.
+pub fn depth_sigma(z: f32) -> f32 {
+    0.0012 + 0.0019 * (z - 0.4) * (z - 0.4)
+}
+
+/// A point-to-plane row's weight with `tracking.depth_noise`: the inverse variance of the depth
+/// noise at depth `z`, relative to 1 m. Twin of `depth_noise_weight` in the shader.
+pub fn depth_noise_weight(z: f32) -> f32 {
+    let s = depth_sigma(1.0) / depth_sigma(z);
+    s * s
+}
+
 /// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the
 /// level's intrinsics `k`. With `colour` = (depth -> colour camera transform, its scale as in
 /// `stages::tracking::ColourWarp`), the frame's intensity is sampled where the transform moves
@@ -170,7 +183,12 @@ pub fn system(
         let r = nmv.dot(d);
         let wd = huber(r, cfg.huber_k);
         let pn = p.cross(nmv);
-        add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wd);
+        let wn = if cfg.depth_noise {
+            wd * depth_noise_weight(p.z)
+        } else {
+            wd
+        };
+        add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wn);
         acc[27] += (wd * r * r) as f64;
         if cfg.photometric_weight > 0.0 {
             let Some((rp, j)) = photometric(frame, model, i, t_mc, colour, k) else {

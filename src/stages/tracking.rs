@@ -136,6 +136,7 @@ fn specialization(cfg: &TrackingConfig) -> Vec<(u32, u32)> {
     ];
     let mut s = vec![(0, PIXELS_PER_THREAD)];
     s.extend((1..).zip(floats.map(f32::to_bits)));
+    s.push((8, u32::from(cfg.depth_noise)));
     s
 }
 
