@@ -1428,7 +1428,7 @@ fn synthetic_room_trajectory_ate() {
 // depth-noise weight, photometric weight 0.005, the colour sampled at the depth's time in the
 // tracking kernel and registered through freiburg1's lens; 0.00556 m without the noise weight
 // at photometric weight 0.05; 0.0052 m depth-only); the bound here is a regression guard at
-// the measured value plus margin, not the target. fr3: 0.0025 m (0.0365 m without the noise
+// the measured value plus margin, not the target. fr3: 0.0025 m (0.00365 m without the noise
 // weight); the synthetic room 0.0026 m.
 const ATE_FR1: f64 = 0.0062;
 const ATE_FR3: f64 = 0.010;
