@@ -11,7 +11,8 @@
 // a multiple of 4 (the store is aligned), word by word otherwise: on lavapipe a store is a
 // loop over the lanes, and a pixel per invocation cost 1.6 ms per 640x480 map against 1.1 ms
 // (tum_fr3_teddy_48, interleaved runs). The depth stays a texel buffer: its loads are gathers,
-// cheaper there than aligned vec4 loads of a storage buffer (measured: 1.6 ms).
+// cheaper there than aligned vec4 loads of a storage buffer (measured, interleaved: 4.3-5.5 ms
+// for the frame's and the model's full-size maps together, against 2.6-3.7 ms).
 #extension GL_GOOGLE_include_directive : require
 #include "maps.glsl"
 #include "packing.glsl"

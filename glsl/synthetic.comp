@@ -7,6 +7,7 @@
 #extension GL_GOOGLE_include_directive : require
 #include "synthetic.glsl"
 #include "colour.glsl"
+#include "depth_noise.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -102,8 +103,7 @@ void main() {
             float u1 = uniform01(key ^ 0x9e3779b9u);
             float u2 = uniform01(key ^ 0x7f4a7c15u);
             float g = sqrt(-2.0 * log(u1)) * cos(6.2831853 * u2);
-            float sigma = 0.0012 + 0.0019 * (z - 0.4) * (z - 0.4);
-            z += g * sigma;
+            z += g * depth_sigma(z);
         }
     }
     depth[idx] = z;

@@ -22,11 +22,7 @@ layout(constant_id = 6) const float DEPTH_MIN = 0.3;     // m: depths outside [D
 layout(constant_id = 7) const float DEPTH_MAX = 4.0;     // m
 layout(constant_id = 8) const bool DEPTH_NOISE = true;   // weight point-to-plane rows by the depth noise (depth_noise_weight)
 
-// The Kinect v1's axial depth noise at depth z (Nguyen, Izadi & Lovell 2012; the synthetic room
-// adds the same), m. Twin of `cpu::tracking::depth_sigma`.
-float depth_sigma(float z) {
-    return 0.0012 + 0.0019 * (z - 0.4) * (z - 0.4);
-}
+#include "depth_noise.glsl"
 
 // The inverse variance of that noise at depth z relative to 1 m: a point-to-plane row's weight,
 // so that far (noisier) depth counts less. Twin of `cpu::tracking::depth_noise_weight`.

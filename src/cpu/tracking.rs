@@ -111,7 +111,7 @@ pub fn photometric(
 }
 
 /// The Kinect v1's axial depth noise at depth `z` (Nguyen, Izadi & Lovell 2012), m. Twin of
-/// `depth_sigma` in `glsl/common/tracking.glsl`.
+/// `depth_sigma` in `glsl/common/depth_noise.glsl` (the synthetic room adds this noise).
 pub fn depth_sigma(z: f32) -> f32 {
     0.0012 + 0.0019 * (z - 0.4) * (z - 0.4)
 }
