@@ -267,15 +267,19 @@ fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
     for (i, ((d, r), (ref_ts, stored))) in
         depth_list.iter().zip(&rgb_list).zip(&reference).enumerate()
     {
-        // The rgb timestamp is the pair's depth timestamp, so TUM pairing (< 20 ms) is exact.
-        assert_eq!(d.0, r.0, "frame {i}: rgb and depth timestamps");
-        assert_eq!(
-            d.0.split('.').nth(1).map(str::len),
-            Some(6),
-            "6 decimals: {}",
-            d.0
+        // Each image under its own timestamp, 6 decimals: the depth's as stored, the colour's
+        // on the depth's clock as the source gives it.
+        for (stamp, t) in [
+            (&d.0, *ref_ts as f64 * 1e-6),
+            (&r.0, fresh[i].colour_timestamp),
+        ] {
+            assert_eq!(*stamp, format!("{t:.6}"), "frame {i}");
+            assert_eq!(stamp.split('.').nth(1).map(str::len), Some(6), "{stamp}");
+        }
+        assert_ne!(
+            d.0, r.0,
+            "frame {i}: this recording's streams are not synchronised"
         );
-        assert_eq!(d.0, format!("{:.6}", *ref_ts as f64 * 1e-6));
         assert_eq!(d.1, format!("depth/{}.png", d.0));
         assert_eq!(r.1, format!("rgb/{}.png", r.0));
 
@@ -312,8 +316,9 @@ fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
     assert_eq!(k_text.lines().count(), 1);
     assert_eq!(k, vec![525.0, 525.0, 319.5, 239.5]);
 
-    // `--input tum:` on the result replays the same frames: the same count, the same depth to
-    // the millimetre, and the recording's intrinsics from intrinsics.txt.
+    // `--input tum:` on the result replays the same frames: the same count and pairs (TUM's
+    // pairing again), the same timestamps to the microsecond, the same depth to the
+    // millimetre, and the recording's intrinsics from intrinsics.txt.
     let mut tum =
         arlight::io::tum::TumSource::open(&out, &arlight::config::SourceConfig::default(), None)
             .unwrap();
@@ -333,6 +338,15 @@ fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
             "frame {n}: replayed depth differs by {worst} m"
         );
         assert_eq!(f.colour, fresh[n].colour, "frame {n}: replayed colour");
+        for (a, b) in [
+            (f.timestamp, fresh[n].timestamp),
+            (f.colour_timestamp, fresh[n].colour_timestamp),
+        ] {
+            assert!(
+                (a - b).abs() < 1e-6,
+                "frame {n}: replayed timestamp {a} s, not {b} s"
+            );
+        }
         n += 1;
     }
     assert_eq!(n, 12);

@@ -8,9 +8,15 @@
 //! OUT/intrinsics.txt     `fx fy cx cy` on one line (pixels of the depth image)
 //! ```
 //!
-//! - `<ts>` is the frame's depth timestamp in seconds with 6 decimals. The colour image of a
-//!   pair is written under the same timestamp, so a TUM reader that pairs by the nearest
-//!   timestamp within 20 ms pairs exactly what the source paired.
+//! - `<ts>` is a timestamp in seconds with 6 decimals: the depth image's own in depth.txt, the
+//!   colour image's own in rgb.txt, so that tracking can still sample each colour where the
+//!   points were when it was taken (its time against the depth's). Only the source's pairs
+//!   are written. A recording's pairs are TUM's associate.py's (greedy one-to-one on the
+//!   smallest |dt|, under 20 ms), so a TUM reader pairs the written frames again exactly:
+//!   every other candidate among them lost, in the source, to one of these pairs. A live
+//!   sensor's pairs (each depth frame's nearest colour frame) pair again the same unless a
+//!   colour frame is nearer to the next depth frame than to its own, which needs a dropped
+//!   frame or uneven frame times.
 //! - Depth beyond 65535 / 5000 = 13.107 m cannot be stored; it is written as 0 (missing) rather
 //!   than clamped, which would invent a surface at 13.1 m. Negative or non-finite depth is
 //!   written as 0 too.
@@ -57,29 +63,32 @@ pub fn record(source: &mut dyn FrameSource, out: &Path, frames: Option<usize>) -
     let mut depth = List::create(&depth_list, "depth maps", &describe)?;
 
     let mut written = 0usize;
-    let mut last_stamp: Option<String> = None;
+    let mut last: Option<[String; 2]> = None;
     while frames.is_none_or(|n| written < n) {
         let Some(frame) = source.next_frame()? else {
             break;
         };
-        let stamp = format!("{:.6}", frame.timestamp);
-        if let Some(last) = &last_stamp {
-            let previous: f64 = last.parse().unwrap_or(f64::NEG_INFINITY);
-            if stamp == *last || frame.timestamp < previous {
-                return Err(Error::input(format!(
-                    "{describe}: frame {} has timestamp {stamp} s, not after the previous frame's {last} s; \
-                     a TUM folder needs increasing timestamps",
-                    frame.index
-                )));
+        let stamps = [frame.timestamp, frame.colour_timestamp].map(|t| format!("{t:.6}"));
+        if let Some(last) = &last {
+            for ((stamp, previous), what) in stamps.iter().zip(last).zip(["depth", "colour"]) {
+                let after = stamp.parse::<f64>().ok() > previous.parse::<f64>().ok();
+                if !after {
+                    return Err(Error::input(format!(
+                        "{describe}: frame {} has {what} timestamp {stamp} s, not after the previous \
+                         frame's {previous} s; a TUM folder needs increasing timestamps",
+                        frame.index
+                    )));
+                }
             }
         }
-        let depth_name = format!("depth/{stamp}.png");
-        let rgb_name = format!("rgb/{stamp}.png");
+        let [depth_stamp, rgb_stamp] = &stamps;
+        let depth_name = format!("depth/{depth_stamp}.png");
+        let rgb_name = format!("rgb/{rgb_stamp}.png");
         write_depth_png(&out.join(&depth_name), &frame)?;
         write_rgb_png(&out.join(&rgb_name), &frame)?;
-        rgb.line(&stamp, &rgb_name)?;
-        depth.line(&stamp, &depth_name)?;
-        last_stamp = Some(stamp);
+        rgb.line(rgb_stamp, &rgb_name)?;
+        depth.line(depth_stamp, &depth_name)?;
+        last = Some(stamps);
         written += 1;
     }
     log::info!(
