@@ -397,8 +397,17 @@ pub struct Config {
     pub objects: Vec<VirtualObject>,
 }
 
+/// The most Gauss-Newton iterations of one pyramid level.
+pub const MAX_ITERATIONS: u32 = 100;
+/// The most frames of the synthetic room (about 55 minutes at 30 Hz; its ground truth is
+/// computed up front).
+pub const MAX_SYNTHETIC_FRAMES: usize = 100_000;
+
 impl Config {
-    /// Reads a TOML config file; absent keys keep their defaults.
+    /// Reads a TOML config file; absent keys keep their defaults. Like [`Config::set`], it does
+    /// not check the values' ranges, so that later `--set`s can still change values that must
+    /// agree (`maps.levels` and `tracking.iterations`): call [`Config::validate`] once all
+    /// are in.
     pub fn from_file(path: &std::path::Path) -> Result<Config> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| Error::file(path, format!("cannot read config: {e}")))?;
@@ -408,7 +417,6 @@ impl Config {
                 format!("not a valid config: {}", one_line(&e.to_string())),
             )
         })?;
-        config.validate()?;
         Ok(config)
     }
 
@@ -454,7 +462,6 @@ impl Config {
         let new: Config = table.try_into().map_err(|e: toml::de::Error| {
             Error::input(format!("--set {assignment}: {}", one_line(&e.to_string())))
         })?;
-        new.validate()?;
         *self = new;
         Ok(())
     }
@@ -494,10 +501,12 @@ impl Config {
             );
         }
         let t = &self.tracking;
-        if t.iterations.len() != self.maps.levels as usize {
+        if t.iterations.len() != self.maps.levels as usize
+            || t.iterations.iter().any(|&n| n > MAX_ITERATIONS)
+        {
             return bad(
                 "tracking.iterations",
-                "one iteration count per maps level, finest first",
+                &format!("one iteration count (0..{MAX_ITERATIONS}) per maps level, finest first"),
             );
         }
         let angle_ok = positive(t.max_angle_deg as f64) && t.max_angle_deg <= 180.0;
@@ -539,10 +548,11 @@ impl Config {
             );
         }
         let s = &self.synthetic;
-        if s.frames == 0 || s.width < 16 || s.height < 16 || s.width > 4096 || s.height > 4096 {
+        let frames_ok = (1..=MAX_SYNTHETIC_FRAMES).contains(&s.frames);
+        if !frames_ok || s.width < 16 || s.height < 16 || s.width > 4096 || s.height > 4096 {
             return bad(
                 "synthetic.frames / width / height",
-                "at least 1 frame and 16..4096 pixels",
+                &format!("1..{MAX_SYNTHETIC_FRAMES} frames and 16..4096 pixels"),
             );
         }
         let e = &self.envbox;

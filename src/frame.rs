@@ -20,8 +20,9 @@ use crate::stages::maps::{MapSet, Maps};
 use crate::stages::source::Source;
 use crate::stages::tracking::{Tracking, TrackingResult, TrackingState};
 
-/// Most profiler scopes in one frame.
-const MAX_SCOPES: u32 = 256;
+/// Profiler scopes in one frame besides tracking's one per Gauss-Newton iteration (7 stages
+/// now, with room to spare).
+const STAGE_SCOPES: u32 = 32;
 
 /// What the host reads back of a frame.
 #[derive(Clone, Debug, Default)]
@@ -76,7 +77,10 @@ impl Engine {
         let levels = config.maps.levels;
         Ok(Engine {
             ctx: ctx.clone(),
-            profiler: Profiler::new(ctx, MAX_SCOPES)?,
+            profiler: Profiler::new(
+                ctx,
+                STAGE_SCOPES + config.tracking.iterations.iter().sum::<u32>(),
+            )?,
             width,
             height,
             source: Source::new(ctx, width, height)?,

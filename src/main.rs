@@ -33,7 +33,7 @@ struct Common {
     #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
     set: Vec<String>,
     /// Camera intrinsics in pixels of the depth image: fx,fy,cx,cy.
-    #[arg(long, value_parser = Intrinsics::parse)]
+    #[arg(long, value_parser = Intrinsics::parse, allow_hyphen_values = true)]
     intrinsics: Option<Intrinsics>,
     /// TUM depth PNG units per metre (default 5000).
     #[arg(long, allow_negative_numbers = true)]
@@ -50,7 +50,7 @@ enum Command {
         #[arg(long, default_value = "out")]
         out: PathBuf,
         /// Stop after N frames.
-        #[arg(long)]
+        #[arg(long, value_parser = frame_count, allow_hyphen_values = true)]
         frames: Option<usize>,
         /// Print the effective config as TOML and exit.
         #[arg(long)]
@@ -98,10 +98,10 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Stop after N frames.
-        #[arg(long)]
+        #[arg(long, value_parser = frame_count, allow_hyphen_values = true)]
         frames: Option<usize>,
         /// Camera intrinsics fx,fy,cx,cy (written to intrinsics.txt).
-        #[arg(long, value_parser = Intrinsics::parse)]
+        #[arg(long, value_parser = Intrinsics::parse, allow_hyphen_values = true)]
         intrinsics: Option<Intrinsics>,
     },
     /// Median GPU milliseconds per stage.
@@ -109,12 +109,22 @@ enum Command {
         #[command(flatten)]
         common: Common,
         /// Frames to run (the first 5 are warm-up).
-        #[arg(long, default_value_t = 60)]
+        #[arg(long, default_value_t = 60, value_parser = frame_count, allow_hyphen_values = true)]
         frames: usize,
         /// Print JSON.
         #[arg(long)]
         json: bool,
     },
+}
+
+/// A `--frames` value: a whole number of at least 1.
+fn frame_count(text: &str) -> std::result::Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!(
+            "expected a number of frames of at least 1, got '{text}'"
+        )),
+    }
 }
 
 fn load_config(common: &Common) -> Result<Config> {
@@ -332,14 +342,32 @@ fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            eprintln!(
+                "arlight: expected a command: run, devices, eval, record or bench (arlight --help)"
+            );
+            return ExitCode::from(2);
+        }
         Err(e) if e.use_stderr() => {
-            // One line: clap's first line names the value and what was expected.
+            // One line: clap's first paragraph names the values and what was expected (a
+            // missing option's name is on the paragraph's next line).
             let text = e.render().to_string();
-            let line = text
+            let paragraph: Vec<&str> = text
                 .lines()
-                .find(|l| !l.trim().is_empty())
-                .unwrap_or("bad arguments");
-            eprintln!("arlight: {}", line.trim_start_matches("error: "));
+                .map(str::trim)
+                .skip_while(|l| l.is_empty())
+                .take_while(|l| !l.is_empty())
+                .collect();
+            let line = paragraph.join(" ");
+            let line = line.trim_start_matches("error: ");
+            eprintln!(
+                "arlight: {}",
+                if line.is_empty() {
+                    "bad arguments"
+                } else {
+                    line
+                }
+            );
             return ExitCode::from(2);
         }
         Err(e) => {

@@ -42,7 +42,12 @@ fn expect_bad(args: &[&str], needle: &str) {
     let out = common::temp_dir("out");
     let mut all = vec!["run", "--headless", "--out", out.to_str().unwrap()];
     all.extend_from_slice(args);
-    let (code, _, err) = common::arlight(&all);
+    expect_bad_command(&all, needle);
+}
+
+/// Runs `arlight` on `args` (any command) and checks as [`expect_bad`] does.
+fn expect_bad_command(args: &[&str], needle: &str) {
+    let (code, _, err) = common::arlight(args);
     assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
     // One error line (log warnings before it, such as a default intrinsics notice, are not
     // errors and may precede it).
@@ -139,6 +144,71 @@ fn bad_options() {
         &["--config", "/nonexistent/arlight.toml"],
         "/nonexistent/arlight.toml",
     );
+    // Counts: at least one frame; iterations and synthetic frames within their bounds (not a
+    // profiler overflow or an allocation abort); a negative value is the option's to refuse.
+    expect_bad(&["--frames", "0"], "--frames");
+    expect_bad(&["--frames", "-3"], "--frames");
+    expect_bad(&["--intrinsics", "-500,500,320,240"], "--intrinsics");
+    expect_bad(
+        &["--set", "tracking.iterations=[300,5,4]"],
+        "tracking.iterations",
+    );
+    expect_bad(
+        &["--set", "synthetic.frames=4000000000"],
+        "synthetic.frames",
+    );
+    expect_bad_command(&["bench", "--frames", "0"], "--frames");
+    // Missing options are named; a missing command says what is expected.
+    expect_bad_command(&["eval", "--trajectory", "t.txt"], "--groundtruth");
+    expect_bad_command(&[], "expected a command");
+}
+
+#[test]
+fn values_that_must_agree_can_be_set_in_any_order() {
+    // The config is checked once every --set is in, so levels and iterations can change
+    // together, whichever comes first.
+    for sets in [
+        ["maps.levels=2", "tracking.iterations=[3,3]"],
+        ["tracking.iterations=[3,3]", "maps.levels=2"],
+    ] {
+        let (code, out, err) =
+            common::arlight(&["run", "--print-config", "--set", sets[0], "--set", sets[1]]);
+        assert_eq!(code, 0, "{sets:?}: {err}");
+        assert!(
+            out.contains("levels = 2") && out.contains("iterations = [3, 3]"),
+            "{out}"
+        );
+    }
+}
+
+#[test]
+fn repeated_timestamps_and_a_preset_at_another_size() {
+    let dir = small_tum("repeat", 4);
+    let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
+    let third = text.lines().nth(2).unwrap().to_string();
+    std::fs::write(dir.join("depth.txt"), format!("{text}{third}\n")).unwrap();
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "same timestamp");
+
+    // The folder's name (fr1-...) gives TUM's freiburg1 calibration, made at 640x480.
+    let dir = small_tum("half-size", 3);
+    let f = first_depth_file(&dir);
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240)
+        .save(&f)
+        .unwrap();
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "freiburg1 calibration");
+}
+
+#[test]
+fn a_position_too_large_to_evaluate() {
+    let dir = common::temp_dir("huge-position");
+    let (est, gt) = (dir.join("est.txt"), dir.join("gt.txt"));
+    let lines = |x: &str| format!("1.0 {x} 0 0 0 0 0 1\n2.0 0 0 0 0 0 0 1\n3.0 0 1 0 0 0 0 1\n");
+    std::fs::write(&est, lines("1e308")).unwrap();
+    std::fs::write(&gt, lines("0")).unwrap();
+    let (est, gt) = (est.to_str().unwrap(), gt.to_str().unwrap());
+    expect_bad_command(&["eval", "--trajectory", est, "--groundtruth", gt], "1e308");
 }
 
 #[test]

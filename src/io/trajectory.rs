@@ -15,6 +15,9 @@ use glam::{DMat3, DMat4, DQuat, DVec3};
 
 use crate::error::{Error, Result};
 
+/// The largest position coordinate a trajectory may hold, metres (geo-referenced ones fit).
+pub const MAX_POSITION: f64 = 1e9;
+
 /// How far `|q|` may be from 1 before a quaternion is rejected. Files written with 4 decimals
 /// (TUM's ground truth) are off by up to about 2e-4; anything within this tolerance is
 /// normalised.
@@ -77,6 +80,11 @@ impl Trajectory {
                 })?;
                 if !x.is_finite() {
                     return Err(bad(format!("'{field}' is not a finite number")));
+                }
+                if (1..4).contains(&k) && x.abs() > MAX_POSITION {
+                    return Err(bad(format!(
+                        "position '{field}' is beyond {MAX_POSITION:e} m (its squares would overflow the error sums)"
+                    )));
                 }
                 v[k] = x;
             }

@@ -24,6 +24,7 @@ pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
     let mut out = Vec::new();
+    let mut lines = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -47,6 +48,23 @@ pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
             timestamp,
             file: f.to_string(),
         });
+        lines.push(n + 1);
+    }
+    // Each timestamp once: a repeated one would make two frames of one instant.
+    let mut order: Vec<usize> = (0..out.len()).collect();
+    order.sort_by(|&a, &b| out[a].timestamp.total_cmp(&out[b].timestamp));
+    if let Some(w) = order
+        .windows(2)
+        .find(|w| out[w[0]].timestamp == out[w[1]].timestamp)
+    {
+        let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
+        return Err(Error::file(
+            path,
+            format!(
+                "lines {} and {} have the same timestamp {}; expected each timestamp once",
+                lines[a], lines[b], out[a].timestamp
+            ),
+        ));
     }
     Ok(out)
 }
@@ -94,6 +112,9 @@ pub struct Preset {
     pub intrinsics: Intrinsics,
     pub colour_distortion: Option<Distortion>,
 }
+
+/// The image size the TUM presets were calibrated at.
+pub const PRESET_SIZE: (u32, u32) = (640, 480);
 
 /// The TUM presets by folder name (DESIGN.md, intrinsics rule 3).
 pub fn preset_for(dir: &Path) -> Option<Preset> {
@@ -220,12 +241,24 @@ impl TumSource {
             .collect();
         // The lens distortion comes with the preset it was calibrated for (the config's
         // `source.colour_distortion` wins over it, in the engine).
+        let first = dir.join(&pairs[0].0.file);
+        let (w, h, _) = read_depth_png(&first, cfg.depth_scale)?;
         let (intrinsics, colour_distortion) = match intrinsics {
             Some(k) => (k, None),
             None if dir.join("intrinsics.txt").exists() => {
                 (read_intrinsics_file(&dir.join("intrinsics.txt"))?, None)
             }
             None => match preset_for(dir) {
+                Some(p) if (w, h) != PRESET_SIZE => {
+                    return Err(Error::file(
+                        &first,
+                        format!(
+                            "image is {w}x{h}, but the folder's name gives TUM's {} calibration, \
+                             made at {}x{}; give --intrinsics or intrinsics.txt",
+                            p.name, PRESET_SIZE.0, PRESET_SIZE.1
+                        ),
+                    ));
+                }
                 Some(p) => {
                     log::info!(
                         "{}: {} intrinsics from the folder name",
@@ -249,8 +282,6 @@ impl TumSource {
         } else {
             None
         };
-        let first = dir.join(&pairs[0].0.file);
-        let (w, h, _) = read_depth_png(&first, cfg.depth_scale)?;
         Ok(TumSource {
             dir: dir.to_path_buf(),
             pairs,
@@ -304,8 +335,8 @@ impl FrameSource for TumSource {
                 return Err(Error::file(
                     path,
                     format!(
-                        "image is {}x{}, expected {}x{} like the first frame",
-                        got.0, got.1, self.size.0, self.size.1
+                        "image is {}x{}, expected {}x{} like the first depth image {}",
+                        got.0, got.1, self.size.0, self.size.1, self.pairs[0].0.file
                     ),
                 ));
             }
