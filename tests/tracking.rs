@@ -1417,6 +1417,44 @@ fn tum_fr3_teddy_trajectory_ate() {
     assert!(ate <= ATE_FR3, "fr3/teddy ATE {ate} m");
 }
 
+/// A TUM folder (named `name`, which gives the camera preset) of every `step`-th depth frame of
+/// the recorded sequence `seq`, with all its colour frames: the same scene at 1/step of the
+/// frame rate, step times the motion between frames. Its lists name the recording's own files.
+fn every_nth_depth_frame(seq: &str, name: &str, step: usize) -> std::path::PathBuf {
+    let src = common::data_dir().join(seq);
+    let dir = common::temp_dir(name);
+    for (list, step) in [("depth.txt", step), ("rgb.txt", 1)] {
+        let text = std::fs::read_to_string(src.join(list)).unwrap();
+        let lines: Vec<String> = text
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
+            .step_by(step)
+            .map(|l| {
+                let (t, file) = l.split_once(' ').unwrap();
+                format!("{t} {}", src.join(file.trim()).display())
+            })
+            .collect();
+        std::fs::write(dir.join(list), lines.join("\n") + "\n").unwrap();
+    }
+    dir
+}
+
+// The same bounds at a lower frame rate. Measured: fr1 at half rate 0.0055 m (Open3D 0.20
+// PointToPlane on the same frames 0.0051 m, Hybrid 0.0148 m); fr3 at a third 0.00245 m
+// (Open3D PointToPlane 0.042 m, Hybrid 0.045 m).
+#[test]
+fn tum_fr1_at_half_and_fr3_at_a_third_of_the_frame_rate() {
+    for (seq, name, step, bound) in [
+        ("tum_fr1_xyz_37", "fr1-half-rate", 2, ATE_FR1),
+        ("tum_fr3_teddy_48", "fr3-third-rate", 3, ATE_FR3),
+    ] {
+        let dir = every_nth_depth_frame(seq, name, step);
+        let gt = common::data_dir().join(seq).join("groundtruth.txt");
+        let ate = ate_of_run(&format!("tum:{}", dir.display()), Some(&gt), &[]);
+        assert!(ate <= bound, "{seq} every {step}th frame: ATE {ate} m");
+    }
+}
+
 #[test]
 fn synthetic_room_trajectory_ate() {
     let ate = ate_of_run("synthetic", None, &[]);
