@@ -71,8 +71,9 @@ pub struct Engine {
 }
 
 impl Engine {
-    /// Creates every stage for `width` x `height` frames.
+    /// Creates every stage for `width` x `height` frames, after checking `config`'s values.
     pub fn new(ctx: &Arc<Context>, config: &Config, width: u32, height: u32) -> Result<Self> {
+        config.validate()?;
         let n = (width * height) as usize;
         let levels = config.maps.levels;
         Ok(Engine {

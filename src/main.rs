@@ -36,7 +36,7 @@ struct Common {
     #[arg(long, value_parser = Intrinsics::parse, allow_hyphen_values = true)]
     intrinsics: Option<Intrinsics>,
     /// TUM depth PNG units per metre (default 5000).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, value_parser = depth_scale, allow_hyphen_values = true)]
     depth_scale: Option<f64>,
 }
 
@@ -109,7 +109,7 @@ enum Command {
         #[command(flatten)]
         common: Common,
         /// Frames to run (the first 5 are warm-up).
-        #[arg(long, default_value_t = 60, value_parser = frame_count, allow_hyphen_values = true)]
+        #[arg(long, default_value_t = 60, value_parser = bench_frame_count, allow_hyphen_values = true)]
         frames: usize,
         /// Print JSON.
         #[arg(long)]
@@ -119,10 +119,36 @@ enum Command {
 
 /// A `--frames` value: a whole number of at least 1.
 fn frame_count(text: &str) -> std::result::Result<usize, String> {
+    at_least(text, 1, "")
+}
+
+/// Frames `bench` skips before it times any.
+const BENCH_WARMUP: usize = 5;
+
+/// `bench --frames`: more than the warm-up frames.
+fn bench_frame_count(text: &str) -> std::result::Result<usize, String> {
+    at_least(
+        text,
+        BENCH_WARMUP + 1,
+        &format!(" ({BENCH_WARMUP} warm-up frames, then one or more to time)"),
+    )
+}
+
+fn at_least(text: &str, min: usize, why: &str) -> std::result::Result<usize, String> {
     match text.parse::<usize>() {
-        Ok(n) if n >= 1 => Ok(n),
+        Ok(n) if n >= min => Ok(n),
         _ => Err(format!(
-            "expected a number of frames of at least 1, got '{text}'"
+            "expected a number of frames of at least {min}{why}, got '{text}'"
+        )),
+    }
+}
+
+/// `--depth-scale`: a positive, finite number of units per metre.
+fn depth_scale(text: &str) -> std::result::Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
+        _ => Err(format!(
+            "expected a positive number of depth PNG units per metre, got '{text}'"
         )),
     }
 }
@@ -136,7 +162,7 @@ fn load_config(common: &Common) -> Result<Config> {
         config.set(s)?;
     }
     if let Some(scale) = common.depth_scale {
-        config.set(&format!("source.depth_scale={scale:?}"))?;
+        config.source.depth_scale = scale;
     }
     config.validate()?;
     Ok(config)
@@ -299,7 +325,7 @@ fn run(cli: Cli) -> Result<()> {
             let options = BenchOptions {
                 input: common.input,
                 frames,
-                warmup: 5,
+                warmup: BENCH_WARMUP,
                 config,
                 intrinsics: common.intrinsics,
             };

@@ -525,7 +525,9 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     }
     if processed <= options.warmup {
         return Err(Error::input(format!(
-            "bench: the input gave {processed} frames, more than the {} warm-up frames are needed",
+            "bench: the input ended after {processed} frames; at least {} are needed ({} warm-up \
+             frames, then one or more to time)",
+            options.warmup + 1,
             options.warmup
         )));
     }

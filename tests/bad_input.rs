@@ -158,6 +158,10 @@ fn bad_options() {
         "synthetic.frames",
     );
     expect_bad_command(&["bench", "--frames", "0"], "--frames");
+    // bench needs more than its 5 warm-up frames.
+    expect_bad_command(&["bench", "--frames", "5"], "at least 6");
+    expect_bad(&["--depth-scale", "NaN"], "--depth-scale");
+    expect_bad(&["--depth-scale", "-5000"], "--depth-scale");
     // Missing options are named; a missing command says what is expected.
     expect_bad_command(&["eval", "--trajectory", "t.txt"], "--groundtruth");
     expect_bad_command(&[], "expected a command");

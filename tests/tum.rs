@@ -182,3 +182,75 @@ fn associate_is_greedy_on_the_smallest_dt() {
     // Nothing within 20 ms: nothing pairs.
     assert!(associate(&[0.0], &[0.021], 0.02).is_empty());
 }
+
+/// Frames with given (depth, colour) timestamps: 4x4, flat depth 1 m, grey colour.
+struct Stamped {
+    stamps: Vec<(f64, f64)>,
+    next: usize,
+}
+
+impl FrameSource for Stamped {
+    fn describe(&self) -> String {
+        "stamped".into()
+    }
+    fn size(&self) -> (u32, u32) {
+        (4, 4)
+    }
+    fn intrinsics(&self) -> arlight::io::Intrinsics {
+        arlight::io::Intrinsics::KINECT_V1
+    }
+    fn len(&self) -> Option<usize> {
+        Some(self.stamps.len())
+    }
+    fn pairing(&self) -> arlight::io::PairingStats {
+        arlight::io::PairingStats::default()
+    }
+    fn next_frame(&mut self) -> arlight::Result<Option<arlight::io::Frame>> {
+        let Some(&(timestamp, colour_timestamp)) = self.stamps.get(self.next) else {
+            return Ok(None);
+        };
+        self.next += 1;
+        Ok(Some(arlight::io::Frame {
+            index: self.next - 1,
+            timestamp,
+            colour_timestamp,
+            width: 4,
+            height: 4,
+            depth: vec![1.0; 16],
+            colour: vec![128; 48],
+            intrinsics: self.intrinsics(),
+            colour_distortion: None,
+            ground_truth: None,
+        }))
+    }
+}
+
+#[test]
+fn a_recording_keeps_crossing_pairs_and_refuses_a_repeated_colour_stamp() {
+    use arlight::io::record::record;
+    // Greedy one-to-one pairing of depth {1.000, 1.010} and colour {0.994, 1.004} takes
+    // 1.000-1.004 first (4 ms), then 1.010-0.994 (16 ms): the colour stamps go backwards in
+    // depth order. The written folder must pair again the same, each image under its own stamp.
+    let pairs = vec![(1.000, 1.004), (1.010, 0.994)];
+    let dir = common::temp_dir("crossing").join("rec");
+    let mut source = Stamped {
+        stamps: pairs.clone(),
+        next: 0,
+    };
+    assert_eq!(record(&mut source, &dir, None).unwrap(), 2);
+    let mut replay = TumSource::open(&dir, &SourceConfig::default(), None).unwrap();
+    for &(d, c) in &pairs {
+        let f = replay.next_frame().unwrap().expect("a replayed frame");
+        assert!((f.timestamp - d).abs() < 1e-9 && (f.colour_timestamp - c).abs() < 1e-9);
+    }
+    assert!(replay.next_frame().unwrap().is_none());
+
+    // Two frames with one colour stamp would write one image over the other.
+    let dir = common::temp_dir("repeated-colour").join("rec");
+    let mut source = Stamped {
+        stamps: vec![(1.000, 1.004), (1.033, 1.004)],
+        next: 0,
+    };
+    let err = record(&mut source, &dir, None).unwrap_err().to_string();
+    assert!(err.contains("colour timestamp 1.004000"), "{err}");
+}

@@ -16,13 +16,15 @@
 //!   every other candidate among them lost, in the source, to one of these pairs. A live
 //!   sensor's pairs (each depth frame's nearest colour frame) pair again the same unless a
 //!   colour frame is nearer to the next depth frame than to its own, which needs a dropped
-//!   frame or uneven frame times.
+//!   frame or uneven frame times. Depth timestamps must increase; colour ones may go back
+//!   (two greedy pairs can cross) but not repeat.
 //! - Depth beyond 65535 / 5000 = 13.107 m cannot be stored; it is written as 0 (missing) rather
 //!   than clamped, which would invent a surface at 13.1 m. Negative or non-finite depth is
 //!   written as 0 too.
 //! - Each image is complete on disk before its line is appended, and the lists are flushed
 //!   frame by frame, so an interrupted recording is a valid (shorter) TUM folder.
 
+use std::collections::HashSet;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -63,32 +65,39 @@ pub fn record(source: &mut dyn FrameSource, out: &Path, frames: Option<usize>) -
     let mut depth = List::create(&depth_list, "depth maps", &describe)?;
 
     let mut written = 0usize;
-    let mut last: Option<[String; 2]> = None;
+    let mut last_depth: Option<String> = None;
+    let mut colour_stamps = HashSet::new();
     while frames.is_none_or(|n| written < n) {
         let Some(frame) = source.next_frame()? else {
             break;
         };
-        let stamps = [frame.timestamp, frame.colour_timestamp].map(|t| format!("{t:.6}"));
-        if let Some(last) = &last {
-            for ((stamp, previous), what) in stamps.iter().zip(last).zip(["depth", "colour"]) {
-                let after = stamp.parse::<f64>().ok() > previous.parse::<f64>().ok();
-                if !after {
-                    return Err(Error::input(format!(
-                        "{describe}: frame {} has {what} timestamp {stamp} s, not after the previous \
-                         frame's {previous} s; a TUM folder needs increasing timestamps",
-                        frame.index
-                    )));
-                }
+        let depth_stamp = format!("{:.6}", frame.timestamp);
+        let rgb_stamp = format!("{:.6}", frame.colour_timestamp);
+        if let Some(last) = &last_depth {
+            if depth_stamp.parse::<f64>().ok() <= last.parse::<f64>().ok() {
+                return Err(Error::input(format!(
+                    "{describe}: frame {} has depth timestamp {depth_stamp} s, not after the \
+                     previous frame's {last} s; a TUM folder needs increasing timestamps",
+                    frame.index
+                )));
             }
         }
-        let [depth_stamp, rgb_stamp] = &stamps;
+        // Greedy pairs can cross (a colour frame earlier than the previous pair's), which a
+        // TUM reader pairs again the same; only a repeated stamp would overwrite an image.
+        if !colour_stamps.insert(rgb_stamp.clone()) {
+            return Err(Error::input(format!(
+                "{describe}: frame {} has colour timestamp {rgb_stamp} s, as an earlier frame \
+                 does; a TUM folder needs each timestamp once",
+                frame.index
+            )));
+        }
         let depth_name = format!("depth/{depth_stamp}.png");
         let rgb_name = format!("rgb/{rgb_stamp}.png");
         write_depth_png(&out.join(&depth_name), &frame)?;
         write_rgb_png(&out.join(&rgb_name), &frame)?;
-        rgb.line(rgb_stamp, &rgb_name)?;
-        depth.line(depth_stamp, &depth_name)?;
-        last = Some(stamps);
+        rgb.line(&rgb_stamp, &rgb_name)?;
+        depth.line(&depth_stamp, &depth_name)?;
+        last_depth = Some(depth_stamp);
         written += 1;
     }
     log::info!(
