@@ -64,8 +64,9 @@ pub struct OniSource {
 }
 
 /// A paired frame before it becomes a [`Frame`]: depth and colour timestamps in microseconds
-/// (the colour's is the depth's where there is no colour), depth in metres, RGB8 colour.
-type RawPair = (u64, u64, Vec<f32>, Vec<u8>);
+/// (the colour's is the depth's where there is no colour; on the depth's clock it can be
+/// before 0), depth in metres, RGB8 colour.
+type RawPair = (u64, i64, Vec<f32>, Vec<u8>);
 
 enum Mode {
     File(Box<FilePlayback>),
@@ -804,12 +805,13 @@ impl FilePlayback {
             Some(j) => (
                 // On the depth's clock: the colour-depth interval is then only what remains
                 // after the streams' offset (tracking samples the colour by it).
-                self.scan.colour_us.as_ref().map_or(depth_us, |c| {
-                    c[j].saturating_add_signed(self.colour_offset_us)
-                }),
+                self.scan
+                    .colour_us
+                    .as_ref()
+                    .map_or(depth_us as i64, |c| c[j] as i64 + self.colour_offset_us),
                 self.colour.remove(&j).unwrap_or_default(),
             ),
-            None => (depth_us, vec![MID_GREY; depth.len() * 3]),
+            None => (depth_us as i64, vec![MID_GREY; depth.len() * 3]),
         };
         Ok(Some((depth_us, colour_us, depth, colour)))
     }
@@ -908,7 +910,7 @@ impl LiveCapture {
                     let (t, d) = self.depth_q.pop_front().unwrap_or_default();
                     stats.unpaired_depth += 1;
                     let grey = vec![MID_GREY; d.len() * 3];
-                    return Ok(Some((t, t, d, grey)));
+                    return Ok(Some((t, t as i64, d, grey)));
                 }
                 // Colour frames too old for this depth frame are too old for every later one.
                 while self
@@ -937,7 +939,7 @@ impl LiveCapture {
                             }
                             let (c, rgb) = self.colour_q.pop_front().unwrap_or_default();
                             stats.paired += 1;
-                            return Ok(Some((t, c, d, rgb)));
+                            return Ok(Some((t, c as i64, d, rgb)));
                         }
                         _ => {
                             stats.unpaired_depth += 1;
