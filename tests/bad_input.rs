@@ -37,6 +37,13 @@ fn first_depth_file(dir: &Path) -> PathBuf {
     )
 }
 
+/// Writes a `w` x `h` 16-bit depth PNG with no depth over `path`.
+fn blank_depth_png(path: &Path, w: u32, h: u32) {
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(w, h)
+        .save(path)
+        .unwrap();
+}
+
 /// Runs `arlight run` on `args` and checks: exit 2, one line on stderr containing `needle`.
 fn expect_bad(args: &[&str], needle: &str) {
     let out = common::temp_dir("out");
@@ -104,10 +111,7 @@ fn corrupt_8bit_and_wrong_size_png() {
     let dir = small_tum("size", 3);
     let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
     for line in text.lines().skip(1) {
-        let later = dir.join(line.split_whitespace().nth(1).unwrap());
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240)
-            .save(&later)
-            .unwrap();
+        blank_depth_png(&dir.join(line.split_whitespace().nth(1).unwrap()), 320, 240);
     }
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "expected 640x480");
@@ -196,10 +200,7 @@ fn repeated_timestamps_and_a_preset_at_another_size() {
 
     // The folder's name (fr1-...) gives TUM's freiburg1 calibration, made at 640x480.
     let dir = small_tum("half-size", 3);
-    let f = first_depth_file(&dir);
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240)
-        .save(&f)
-        .unwrap();
+    blank_depth_png(&first_depth_file(&dir), 320, 240);
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "freiburg1 calibration");
 }
