@@ -3,8 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::camera::Distortion;
+
 use crate::error::{Error, Result};
-use crate::io::Distortion;
 
 /// Frame source settings (stage 1, `source`).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

@@ -8,10 +8,12 @@ use std::sync::Arc;
 
 use glam::DMat4;
 
+use crate::capture::Capture;
+
 use crate::config::{Config, VirtualObject};
 use crate::error::Result;
 use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler};
-use crate::io::Frame;
+
 use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
 use crate::stages::envbox::Envbox;
@@ -122,7 +124,7 @@ impl Engine {
     /// back the filtered depth when `read_depth`.
     pub fn process(
         &mut self,
-        frame: &Frame,
+        frame: &Capture,
         given: Option<&DMat4>,
         read_depth: bool,
     ) -> Result<FrameOutput> {

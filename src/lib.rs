@@ -1,6 +1,9 @@
 //! arlight: stereoscopic augmented reality with pseudo-realistic global illumination effects
 //! (de Sorbier & Saito), as a headless Vulkan compute engine.
 
+pub mod abi;
+pub mod camera;
+pub mod capture;
 pub mod config;
 pub mod cpu;
 pub mod error;

@@ -5,8 +5,10 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 
+use arlight::camera::Intrinsics;
+
 use arlight::config::{Config, VirtualObject};
-use arlight::io::Intrinsics;
+
 use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
 

@@ -9,6 +9,10 @@ use serde::Serialize;
 
 use glam::{DMat4, DVec3};
 
+use crate::camera::Intrinsics;
+
+use crate::capture::Capture;
+
 use crate::config::{Config, Material, ObjectKind, VirtualObject};
 use crate::error::{Error, Result};
 use crate::frame::Engine;
@@ -16,8 +20,9 @@ use crate::gpu::{Context, ContextOptions, DeviceInfo};
 use crate::io::synthetic::SyntheticSource;
 use crate::io::trajectory::Trajectory;
 use crate::io::tum::TumSource;
-use crate::io::Frame;
-use crate::io::{FrameSource, Intrinsics};
+
+use crate::io::FrameSource;
+
 use crate::report::{percentile, write_json, FrameCounts, RunRecorder};
 use crate::stages::lights::{Coverage, Light, ObjectLights};
 use crate::stages::tracking::TrackingState;
@@ -182,7 +187,7 @@ impl GivenPoses {
 
     /// The pose of `frame`, or `None` to skip a frame the file does not cover (with
     /// `poses.skip_uncovered`; otherwise that is an error naming the frame).
-    fn pose(&self, frame: &Frame) -> Result<Option<DMat4>> {
+    fn pose(&self, frame: &Capture) -> Result<Option<DMat4>> {
         let t = frame.timestamp;
         let tr = &self.trajectory;
         let pose = tr
@@ -203,7 +208,7 @@ impl GivenPoses {
 }
 
 /// A frame's pose: given (`Some(Some)`), to be tracked (`Some(None)`), or skipped (`None`).
-fn frame_pose(given: &Option<GivenPoses>, frame: &Frame) -> Result<Option<Option<DMat4>>> {
+fn frame_pose(given: &Option<GivenPoses>, frame: &Capture) -> Result<Option<Option<DMat4>>> {
     match given {
         Some(g) => Ok(g.pose(frame)?.map(Some)),
         None => Ok(Some(None)),
@@ -213,7 +218,7 @@ fn frame_pose(given: &Option<GivenPoses>, frame: &Frame) -> Result<Option<Option
 /// The default virtual object (DESIGN.md, Interface): the synthetic room's own, on its table;
 /// otherwise a phong sphere of radius 0.05 m on the first camera's optical axis, 0.1 m in front
 /// of the median depth of the central 21x21 pixels and at most 1.0 m away (1.0 m without depth).
-pub fn default_object(input: &Input, frame: &Frame, t_wc: &DMat4) -> VirtualObject {
+pub fn default_object(input: &Input, frame: &Capture, t_wc: &DMat4) -> VirtualObject {
     if *input == Input::Synthetic {
         let (centre, radius) = crate::io::synthetic::Scene::room().default_object;
         return VirtualObject {
@@ -255,7 +260,7 @@ fn place_objects(
     engine: &mut Engine,
     objects: &mut Vec<VirtualObject>,
     input: &Input,
-    frame: &Frame,
+    frame: &Capture,
     t_wc: &DMat4,
 ) -> Result<()> {
     if engine.envbox().is_some() {

@@ -4,14 +4,16 @@
 
 mod common;
 
+use arlight::abi::envbox::{cube_face, cube_texel, face_direction};
+use arlight::abi::lights::CellSums;
 use arlight::config::{
     EnvboxConfig, LightsConfig, Material, ObjectKind, SyntheticConfig, VirtualObject,
 };
 use arlight::cpu::envbox::BoxState;
 use arlight::io::synthetic::SyntheticSource;
 use arlight::io::FrameSource;
-use arlight::stages::envbox::{cube_face, cube_texel, face_direction, Envbox};
-use arlight::stages::lights::{CellSums, Lights};
+use arlight::stages::envbox::Envbox;
+use arlight::stages::lights::Lights;
 use arlight::stages::source::Source;
 use glam::Vec3;
 

@@ -8,7 +8,7 @@ use arlight::gpu::{Binding, Buffer, Image, Kernel, Memory};
 fn kernel_interface_is_checked() {
     let ctx = common::context();
     let spv = arlight::spirv!("bilateral");
-    let push = std::mem::size_of::<arlight::stages::bilateral::BilateralPush>();
+    let push = std::mem::size_of::<arlight::abi::bilateral::BilateralPush>();
     assert!(Kernel::new(
         &ctx,
         "bilateral",
@@ -90,7 +90,7 @@ fn buffers_and_images_round_trip() {
 fn a_wrong_dispatch_is_an_error_not_a_gpu_fault() {
     let ctx = common::context();
     let spv = arlight::spirv!("bilateral");
-    let push = arlight::stages::bilateral::BilateralPush {
+    let push = arlight::abi::bilateral::BilateralPush {
         width: 16,
         height: 8,
         space_coeff: -0.1,

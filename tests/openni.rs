@@ -11,9 +11,11 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
+use arlight::camera::Intrinsics;
+use arlight::capture::Capture;
 use arlight::io::oni::OniSource;
 use arlight::io::record::record;
-use arlight::io::{Frame, FrameSource, Intrinsics};
+use arlight::io::FrameSource;
 
 const W: usize = 640;
 const H: usize = 480;
@@ -97,7 +99,7 @@ fn read_png16(path: &Path) -> Vec<u16> {
     img.into_raw()
 }
 
-fn read_all(source: &mut OniSource) -> Vec<Frame> {
+fn read_all(source: &mut OniSource) -> Vec<Capture> {
     let mut frames = Vec::new();
     while let Some(f) = source.next_frame().expect("next_frame") {
         frames.push(f);

@@ -6,7 +6,7 @@ use arlight::config::SyntheticConfig;
 use arlight::io::synthetic::{SyntheticSource, ROOM_MAX, TABLE_TOP_Y};
 use arlight::io::FrameSource;
 
-fn first_frame(noise: bool) -> arlight::io::Frame {
+fn first_frame(noise: bool) -> arlight::capture::Capture {
     let ctx = common::context();
     let cfg = SyntheticConfig {
         noise,
@@ -20,7 +20,7 @@ fn first_frame(noise: bool) -> arlight::io::Frame {
 
 /// The camera z at which the ray through pixel (u, v) of the first (identity) camera meets the
 /// plane y = `plane_y` (x right, y down, z forward).
-fn z_on_horizontal_plane(f: &arlight::io::Frame, v: f64, plane_y: f64) -> f64 {
+fn z_on_horizontal_plane(f: &arlight::capture::Capture, v: f64, plane_y: f64) -> f64 {
     plane_y / ((v - f.intrinsics.cy) / f.intrinsics.fy)
 }
 

@@ -5,6 +5,10 @@ mod common;
 
 use std::sync::Arc;
 
+use arlight::abi::tracking::TERMS;
+use arlight::camera::level_intrinsics;
+use arlight::camera::{Distortion, Intrinsics};
+use arlight::capture::Capture;
 use arlight::config::{
     AccumulateConfig, Config, EnvboxConfig, MapsConfig, Material, ObjectKind, TrackingConfig,
     VirtualObject,
@@ -12,14 +16,11 @@ use arlight::config::{
 use arlight::cpu;
 use arlight::frame::Engine;
 use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
-use arlight::io::{Distortion, Frame, Intrinsics};
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::envbox::Envbox;
-use arlight::stages::maps::{level_intrinsics, MapSet, Maps};
+use arlight::stages::maps::{MapSet, Maps};
 use arlight::stages::source::Source;
-use arlight::stages::tracking::{
-    update_matrix, ColourWarp, System, Tracking, TrackingState, TERMS,
-};
+use arlight::stages::tracking::{update_matrix, ColourWarp, System, Tracking, TrackingState};
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
 // ---------------------------------------------------------------------------------------------
@@ -79,7 +80,7 @@ fn intersect(scene: Scene, o: DVec3, d: DVec3) -> Option<(f64, DVec3)> {
 }
 
 /// Renders `scene` at camera pose `t_wc` (exact depth, no noise).
-fn render(scene: Scene, t_wc: &DMat4, w: u32, h: u32, k: &Intrinsics, index: usize) -> Frame {
+fn render(scene: Scene, t_wc: &DMat4, w: u32, h: u32, k: &Intrinsics, index: usize) -> Capture {
     render_rays(scene, t_wc, w, h, k, index, |x, y| {
         DVec3::new((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0)
     })
@@ -94,7 +95,7 @@ fn render_rays(
     k: &Intrinsics,
     index: usize,
     ray: impl Fn(f64, f64) -> DVec3,
-) -> Frame {
+) -> Capture {
     let r = DMat3::from_mat4(*t_wc);
     let o = t_wc.w_axis.truncate();
     let mut depth = vec![0.0f32; (w * h) as usize];
@@ -117,7 +118,7 @@ fn render_rays(
             colour[3 * i..3 * i + 3].copy_from_slice(&c);
         }
     }
-    Frame {
+    Capture {
         index,
         timestamp: index as f64 / 30.0,
         colour_timestamp: index as f64 / 30.0,
@@ -214,7 +215,7 @@ fn cpu_maps(
 }
 
 /// Depth with holes, noise and steps, for the kernel tests.
-fn rough_frame(w: u32, h: u32, t_wc: &DMat4) -> Frame {
+fn rough_frame(w: u32, h: u32, t_wc: &DMat4) -> Capture {
     let mut f = render(Scene::Corner, t_wc, w, h, &intrinsics(w), 0);
     let mut s = 99u32;
     for d in f.depth.iter_mut() {
@@ -278,7 +279,10 @@ fn maps_match_cpu_reference_at(ctx: &Arc<Context>, w: u32, h: u32) {
         );
         let mut en = 0.0f32;
         for (a, b) in n.iter().zip(&c.2).filter(|(a, _)| **a != 0) {
-            let (na, nb) = (cpu::maps::unpack_normal(*a), cpu::maps::unpack_normal(*b));
+            let (na, nb) = (
+                arlight::abi::packing::unpack_normal(*a),
+                arlight::abi::packing::unpack_normal(*b),
+            );
             en = en.max((na - nb).abs().max_element());
         }
         println!(
@@ -373,7 +377,7 @@ const FR1_LENS: Distortion = Distortion {
 };
 
 /// The source stage on the GPU: the registered depth and colour (RGB8) of `frame` with `lens`.
-fn gpu_source(ctx: &Arc<Context>, frame: &Frame, lens: &Distortion) -> (Vec<f32>, Vec<u8>) {
+fn gpu_source(ctx: &Arc<Context>, frame: &Capture, lens: &Distortion) -> (Vec<f32>, Vec<u8>) {
     let mut source = Source::new(ctx, frame.width, frame.height).unwrap();
     source.stage(frame).unwrap();
     ctx.submit(None, |rec| {
@@ -482,7 +486,7 @@ fn undistort_registers_a_colour_taken_through_a_lens() {
         let (xu, yu) = undistort_point(&FR1_LENS, (x - k.cx) / k.fx, (y - k.cy) / k.fy);
         DVec3::new(xu, yu, 1.0)
     });
-    let frame = Frame {
+    let frame = Capture {
         colour: lens.colour.clone(),
         ..pinhole.clone()
     };
@@ -537,9 +541,9 @@ struct ColourMoved {
     k: Intrinsics,
     a: DMat4,
     /// Rendered at `a` (its depth is the frame's; its colour the truth at the depth's time).
-    fa: Frame,
+    fa: Capture,
     /// Rendered at b (its colour is the frame's).
-    fb: Frame,
+    fb: Capture,
     colour_from_depth: DMat4,
 }
 
@@ -1204,7 +1208,7 @@ fn tracks_a_colour_taken_at_another_time() {
     let at =
         |t: f64| DMat4::from_rotation_translation(DQuat::from_axis_angle(axis, omega * t), v * t);
     let colour_dt = -0.015;
-    let frames: Vec<Frame> = (0..6)
+    let frames: Vec<Capture> = (0..6)
         .map(|i| {
             let t = i as f64 / 30.0;
             let tc = if i == 0 { t } else { t + colour_dt };
@@ -1567,7 +1571,7 @@ fn colour_from_depth_is_the_velocity_over_the_colour_interval() {
 
 #[test]
 fn packed_normals_round_trip() {
-    use arlight::cpu::maps::{pack_normal, unpack_normal};
+    use arlight::abi::packing::{pack_normal, unpack_normal};
     use glam::Vec3;
     // Directions over the whole sphere (a Fibonacci spiral), the axes and the octahedron's
     // fold (z = 0): within 1e-4 rad after packing, and never the "no normal" word 0 except

@@ -101,11 +101,11 @@ fn intrinsics_file_and_override_win() {
     std::os::unix::fs::symlink(src.join("depth"), dir.join("depth")).unwrap();
     // No preset in the name, no intrinsics.txt: the Kinect v1 default.
     let s = TumSource::open(&dir, &SourceConfig::default(), None).unwrap();
-    assert_eq!(s.intrinsics(), arlight::io::Intrinsics::KINECT_V1);
+    assert_eq!(s.intrinsics(), arlight::camera::Intrinsics::KINECT_V1);
     std::fs::write(dir.join("intrinsics.txt"), "500 501 320 240\n").unwrap();
     let s = TumSource::open(&dir, &SourceConfig::default(), None).unwrap();
     assert_eq!((s.intrinsics().fx, s.intrinsics().fy), (500.0, 501.0));
-    let given = arlight::io::Intrinsics {
+    let given = arlight::camera::Intrinsics {
         fx: 1.0,
         fy: 2.0,
         cx: 3.0,
@@ -118,8 +118,8 @@ fn intrinsics_file_and_override_win() {
 /// The colour lens distortion of the first frame of `dir` opened with `intrinsics`.
 fn lens_of(
     dir: &std::path::Path,
-    intrinsics: Option<arlight::io::Intrinsics>,
-) -> Option<arlight::io::Distortion> {
+    intrinsics: Option<arlight::camera::Intrinsics>,
+) -> Option<arlight::camera::Distortion> {
     let mut s = TumSource::open(dir, &SourceConfig::default(), intrinsics).unwrap();
     let lens = s.colour_distortion();
     assert_eq!(s.next_frame().unwrap().unwrap().colour_distortion, lens);
@@ -140,7 +140,7 @@ fn colour_lens_comes_with_its_preset() {
     );
     assert_eq!(lens_of(&data.join("tum_fr3_teddy_48"), None), None);
     assert_eq!(
-        lens_of(&fr1, Some(arlight::io::Intrinsics::KINECT_V1)),
+        lens_of(&fr1, Some(arlight::camera::Intrinsics::KINECT_V1)),
         None
     );
     let given = |c: Vec<f64>| SourceConfig {
@@ -158,7 +158,7 @@ fn lens_distortion_is_opencvs() {
     // Reference values from OpenCV 5.1's cv2.projectPoints with freiburg1's coefficients, an
     // identity camera and pose (normalised points in, distorted normalised points out).
     let lens =
-        arlight::io::Distortion::from_coefficients([0.2624, -0.9531, -0.0054, 0.0026, 1.1633])
+        arlight::camera::Distortion::from_coefficients([0.2624, -0.9531, -0.0054, 0.0026, 1.1633])
             .unwrap();
     for ((x, y), (u, v)) in [
         ((0.3, -0.2), (0.30762211, -0.20555808)),
@@ -196,8 +196,8 @@ impl FrameSource for Stamped {
     fn size(&self) -> (u32, u32) {
         (4, 4)
     }
-    fn intrinsics(&self) -> arlight::io::Intrinsics {
-        arlight::io::Intrinsics::KINECT_V1
+    fn intrinsics(&self) -> arlight::camera::Intrinsics {
+        arlight::camera::Intrinsics::KINECT_V1
     }
     fn len(&self) -> Option<usize> {
         Some(self.stamps.len())
@@ -205,12 +205,12 @@ impl FrameSource for Stamped {
     fn pairing(&self) -> arlight::io::PairingStats {
         arlight::io::PairingStats::default()
     }
-    fn next_frame(&mut self) -> arlight::Result<Option<arlight::io::Frame>> {
+    fn next_frame(&mut self) -> arlight::Result<Option<arlight::capture::Capture>> {
         let Some(&(timestamp, colour_timestamp)) = self.stamps.get(self.next) else {
             return Ok(None);
         };
         self.next += 1;
-        Ok(Some(arlight::io::Frame {
+        Ok(Some(arlight::capture::Capture {
             index: self.next - 1,
             timestamp,
             colour_timestamp,

@@ -2,9 +2,13 @@
 
 use glam::{Mat3, Mat4, Vec2, Vec4Swizzles};
 
+use crate::camera::Intrinsics;
+
 use crate::config::AccumulateConfig;
-use crate::cpu::maps::{back_project, bilinear, intensity_at_depth_time, unpack_normal};
-use crate::io::Intrinsics;
+
+use crate::abi::camera::back_project;
+use crate::abi::packing::unpack_normal;
+use crate::cpu::maps::{bilinear, intensity_at_depth_time};
 
 /// Warps the accumulated `model_depth` (at the model camera) by `motion` = (`t_cm`, model
 /// camera -> current camera; the map's packed normals) with a depth test (nearest wins), each

@@ -5,25 +5,6 @@ use glam::Vec2;
 
 use crate::cpu::maps::bilinear;
 
-/// sRGB-encoded (0..1) to linear.
-pub fn srgb_to_linear(c: f32) -> f32 {
-    if c > 0.04045 {
-        ((c + 0.055) / 1.055).powf(2.4)
-    } else {
-        c / 12.92
-    }
-}
-
-/// Linear to sRGB-encoded, clamped to 0..1.
-pub fn linear_to_srgb(c: f32) -> f32 {
-    let c = c.clamp(0.0, 1.0);
-    if c > 0.003_130_8 {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    } else {
-        c * 12.92
-    }
-}
-
 /// An RGB8 image (interleaved) as three planes of sRGB-encoded values in 0..1.
 pub fn rgb_planes(rgb: &[u8]) -> [Vec<f32>; 3] {
     std::array::from_fn(|c| {

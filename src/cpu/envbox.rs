@@ -3,11 +3,15 @@
 
 use glam::{DMat4, Mat4, Vec3};
 
-use super::colour::{bilinear_rgb, rgb_planes, srgb_to_linear};
+use super::colour::{bilinear_rgb, rgb_planes};
+use crate::camera::Intrinsics;
+
 use crate::config::EnvboxConfig;
-use crate::cpu::maps::{back_project, colour_position};
-use crate::io::Intrinsics;
-use crate::stages::envbox::{cube_face, cube_texel};
+
+use crate::abi::camera::back_project;
+use crate::abi::colour::srgb_to_linear;
+use crate::abi::envbox::{cube_face, cube_texel};
+use crate::cpu::maps::colour_position;
 
 /// The colour `rgb` (RGB8, at its own time) at the depth's time, as `envbox_update.comp` takes
 /// it: each channel sampled bilinearly at each pixel's `cpu::maps::colour_position` and

@@ -3,10 +3,10 @@
 
 use glam::DVec3;
 
-use super::colour::linear_to_srgb;
+use crate::abi::colour::linear_to_srgb;
+use crate::abi::envbox::face_direction;
+use crate::abi::lights::CellSums;
 use crate::config::LightsConfig;
-use crate::stages::envbox::face_direction;
-use crate::stages::lights::CellSums;
 
 /// The cell sums of a box with `n` x `n` faces (face-major texels and counts).
 pub fn cells(texels: &[[f32; 4]], counts: &[u32], n: u32, cfg: &LightsConfig) -> Vec<CellSums> {

@@ -2,9 +2,11 @@
 //! `glsl/maps_normal.comp`, in f32, of the colour warp of `glsl/accumulate_merge.comp`, and the
 //! twins of `glsl/common/packing.glsl`.
 
-use glam::{Mat4, Vec2, Vec3};
+use glam::{Mat4, Vec2};
 
-use crate::io::Intrinsics;
+use crate::abi::camera::back_project;
+use crate::abi::packing::pack_normal;
+use crate::camera::Intrinsics;
 
 /// Rec. 601 luma of sRGB-encoded RGB8 (`rgb` interleaved), 0..1, per pixel.
 pub fn intensity(rgb: &[u8]) -> Vec<f32> {
@@ -110,12 +112,6 @@ pub fn pyramid_down(
     (d, c, w, h)
 }
 
-/// The camera-frame point of pixel (`x`, `y`) at depth `z` (metres) with intrinsics `k`.
-pub fn back_project(k: &Intrinsics, x: f32, y: f32, z: f32) -> Vec3 {
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-    Vec3::new((x - cx) / fx * z, (y - cy) / fy * z, z)
-}
-
 /// The normal map of one level (see `glsl/maps_normal.comp`), packed as [`pack_normal`]
 /// (0 = no normal: central differences over +-`step` pixels need all 5 depths).
 pub fn normals(
@@ -157,52 +153,4 @@ pub fn normals(
         }
     }
     normal
-}
-
-/// GLSL's `packSnorm2x16`: each of `v` clamped to [-1, 1], times 32767, rounded; x in the low
-/// half.
-pub fn pack_snorm2x16(v: [f32; 2]) -> u32 {
-    let q = |c: f32| ((c.clamp(-1.0, 1.0) * 32767.0).round() as i16) as u16 as u32;
-    q(v[0]) | q(v[1]) << 16
-}
-
-/// GLSL's `unpackSnorm2x16`.
-pub fn unpack_snorm2x16(bits: u32) -> [f32; 2] {
-    let u = |h: u32| ((h as u16 as i16) as f32 / 32767.0).clamp(-1.0, 1.0);
-    [u(bits & 0xffff), u(bits >> 16)]
-}
-
-fn sign_not_zero(v: f32) -> f32 {
-    if v >= 0.0 {
-        1.0
-    } else {
-        -1.0
-    }
-}
-
-/// Twin of `pack_normal` in `glsl/common/packing.glsl`: a unit normal, octahedral, in two
-/// snorm16; 0 = no normal.
-pub fn pack_normal(n: Vec3) -> u32 {
-    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
-    let (mut px, mut py) = (n.x / l1, n.y / l1);
-    if n.z < 0.0 {
-        (px, py) = (
-            (1.0 - py.abs()) * sign_not_zero(px),
-            (1.0 - px.abs()) * sign_not_zero(py),
-        );
-    }
-    pack_snorm2x16([px, py])
-}
-
-/// Twin of `unpack_normal` in `glsl/common/packing.glsl`.
-pub fn unpack_normal(bits: u32) -> Vec3 {
-    let [px, py] = unpack_snorm2x16(bits);
-    let mut n = Vec3::new(px, py, 1.0 - px.abs() - py.abs());
-    if n.z < 0.0 {
-        (n.x, n.y) = (
-            (1.0 - py.abs()) * sign_not_zero(px),
-            (1.0 - px.abs()) * sign_not_zero(py),
-        );
-    }
-    n.normalize()
 }

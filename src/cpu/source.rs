@@ -2,8 +2,9 @@
 
 use glam::Vec2;
 
+use crate::camera::{Distortion, Intrinsics};
+
 use crate::cpu::colour::{bilinear_rgb, rgb_planes};
-use crate::io::{Distortion, Intrinsics};
 
 /// Where pixel `(x, y)` of the pinhole camera `k` is in the `w` x `h` colour image that the
 /// lens `d` took (pixels), and by how far it is inside that image (pixels; negative outside).

@@ -4,10 +4,13 @@
 
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4Swizzles};
 
+use crate::camera::Intrinsics;
+
+use crate::abi::camera::back_project;
+use crate::abi::depth_noise::depth_noise_weight;
+use crate::abi::packing::unpack_normal;
+use crate::abi::tracking::TERMS;
 use crate::config::TrackingConfig;
-use crate::cpu::maps::{back_project, unpack_normal};
-use crate::io::Intrinsics;
-use crate::stages::tracking::TERMS;
 
 /// One level's maps as `cpu::maps` makes them (normals packed).
 pub struct LevelMaps<'a> {
@@ -108,19 +111,6 @@ pub fn photometric(
     let gv = projected_gradient(g, k, p);
     let (jr, jt) = (p.cross(gv) + jr_c, gv + jt_c);
     Some((im - ic, [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z]))
-}
-
-/// The Kinect v1's axial depth noise at depth `z` (Nguyen, Izadi & Lovell 2012), m. Twin of
-/// `depth_sigma` in `glsl/common/depth_noise.glsl` (the synthetic room adds this noise).
-pub fn depth_sigma(z: f32) -> f32 {
-    0.0012 + 0.0019 * (z - 0.4) * (z - 0.4)
-}
-
-/// A point-to-plane row's weight with `tracking.depth_noise`: the inverse variance of the depth
-/// noise at depth `z`, relative to 1 m. Twin of `depth_noise_weight` in the shader.
-pub fn depth_noise_weight(z: f32) -> f32 {
-    let s = depth_sigma(1.0) / depth_sigma(z);
-    s * s
 }
 
 /// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the

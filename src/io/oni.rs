@@ -10,7 +10,7 @@
 //!   not to is flipped horizontally here. Quirk (measured on `kinect_window.oni`): a file's
 //!   streams read mirroring on and refuse to turn it off, so both are flipped.
 //! - **Recordings** play at speed -1 (manual: no frame is dropped) with repeat on, and are read
-//!   up to the frame counts they announce; `Capture` says why repeat is on.
+//!   up to the frame counts they announce; `OpenStreams` says why repeat is on.
 //! - **Pairing** is TUM's `associate.py`: one-to-one, greedy on the smallest |dt|, |dt| < 20 ms.
 //!   A recording is scanned once for its timestamps and paired up front; if fewer than half the
 //!   frames pair, its streams are taken to be offset by a constant, which is estimated (the
@@ -26,7 +26,12 @@
 use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 
-use super::{Frame, FrameSource, Intrinsics, PairingStats};
+use super::{FrameSource, PairingStats};
+
+use crate::camera::Intrinsics;
+
+use crate::capture::Capture;
+
 use crate::error::{Error, Result};
 use crate::openni::convert::{
     check_colour_format, check_depth_format, colour_to_rgb, depth_to_metres, COLOUR_FORMATS,
@@ -163,7 +168,7 @@ impl OniSource {
             None => Device::open_first()?,
         };
         let uri = device.info().uri.clone();
-        let capture = Capture::open(device, true)?;
+        let capture = OpenStreams::open(device, true)?;
         if let Err(e) = capture.device.set_depth_colour_sync(true) {
             log::info!("OpenNI2 depth-colour sync not available: {e}");
         }
@@ -212,13 +217,13 @@ impl FrameSource for OniSource {
         self.pairing
     }
 
-    fn next_frame(&mut self) -> Result<Option<Frame>> {
+    fn next_frame(&mut self) -> Result<Option<Capture>> {
         let next = match &mut self.mode {
             Mode::File(p) => p.next_pair()?,
             Mode::Live(l) => l.next_pair(&mut self.pairing)?,
         };
         Ok(next.map(|(timestamp_us, colour_us, depth, colour)| {
-            let frame = Frame {
+            let frame = Capture {
                 index: self.next_index,
                 timestamp: timestamp_us as f64 * 1e-6,
                 colour_timestamp: colour_us as f64 * 1e-6,
@@ -246,7 +251,7 @@ impl FrameSource for OniSource {
 /// locked loop for the next read once it has delivered a frame, so a recording is played with
 /// repeat on, read up to its announced frame count, and closed only after the player has
 /// delivered its next frame and settled ([`FILE_SETTLE`]): no crash in 940 cycles.
-struct Capture {
+struct OpenStreams {
     depth: Stream,
     colour: Option<Stream>,
     device: Device,
@@ -260,14 +265,14 @@ struct Capture {
 }
 
 /// How long a recording's player is given, after delivering its next frame, to block in its
-/// wait for the next read before the streams are destroyed (see [`Capture`]).
+/// wait for the next read before the streams are destroyed (see [`OpenStreams`]).
 const FILE_SETTLE: std::time::Duration = std::time::Duration::from_millis(10);
 
 /// How long to wait for a recording's player to deliver its next frame before closing, in
 /// milliseconds (it takes well under 1 ms at speed -1).
 const FILE_CLOSE_WAIT_MS: i32 = 500;
 
-impl Drop for Capture {
+impl Drop for OpenStreams {
     fn drop(&mut self) {
         if self.file {
             let streams: Vec<&Stream> = self
@@ -282,13 +287,13 @@ impl Drop for Capture {
     }
 }
 
-impl Capture {
+impl OpenStreams {
     /// Creates and starts the streams. `live` selects 640x480@30 (or the nearest) modes and
     /// turns registration on; a recording keeps its recorded modes.
     ///
     /// The order (depth created and started, then colour) is the one measured to deliver every
     /// frame of `kinect_window.oni` at playback speed -1.
-    fn open(device: Device, live: bool) -> Result<Capture> {
+    fn open(device: Device, live: bool) -> Result<OpenStreams> {
         if !device.has_sensor(SensorType::Depth) {
             return Err(Error::input(format!(
                 "OpenNI2 device '{}' has no depth stream",
@@ -364,7 +369,7 @@ impl Capture {
             // the recorded depth is registered to colour.
             device.registration().unwrap_or(true)
         };
-        Ok(Capture {
+        Ok(OpenStreams {
             depth,
             colour,
             device,
@@ -460,7 +465,7 @@ fn kinect_default(width: u32, height: u32) -> Intrinsics {
 }
 
 /// DESIGN.md intrinsics rules 4-5 for a live sensor.
-fn live_intrinsics(capture: &Capture, width: u32, height: u32) -> Intrinsics {
+fn live_intrinsics(capture: &OpenStreams, width: u32, height: u32) -> Intrinsics {
     let (fov, which) = match &capture.colour {
         Some(c) if capture.registered => (c.field_of_view(), "colour"),
         // Unregistered depth lies on the depth camera's own pixel grid.
@@ -495,9 +500,9 @@ struct Scan {
     colour_us: Option<Vec<u64>>,
 }
 
-/// Opens a recording for playback: speed -1 (manual), repeat on (see [`Capture`]), streams
+/// Opens a recording for playback: speed -1 (manual), repeat on (see [`OpenStreams`]), streams
 /// started.
-fn open_file_capture(path: &Path) -> Result<Capture> {
+fn open_file_capture(path: &Path) -> Result<OpenStreams> {
     let in_file = |e: Error| Error::file(path, e.to_string());
     let uri = path
         .to_str()
@@ -510,11 +515,11 @@ fn open_file_capture(path: &Path) -> Result<Capture> {
     })?;
     // Quirk (measured on kinect_window.oni): only at speed -1 do all 12 frames of each stream
     // arrive; at 0 the first colour frame is lost, at 1 a slow reader drops some. Repeat is on
-    // so that the player never spins at the end of the file (see `Capture`); the readers stop
+    // so that the player never spins at the end of the file (see `OpenStreams`); the readers stop
     // at the announced frame counts.
     device.set_playback_speed(-1.0).map_err(in_file)?;
     device.set_playback_repeat(true).map_err(in_file)?;
-    Capture::open(device, false).map_err(in_file)
+    OpenStreams::open(device, false).map_err(in_file)
 }
 
 /// The right to play a recording in this process. Quirk (OpenNI2 2.2.0.33, measured and read
@@ -731,7 +736,7 @@ pub(crate) fn associate(
 struct FilePlayback {
     path: PathBuf,
     /// Closed once the last pair is delivered, with the lease.
-    capture: Option<Capture>,
+    capture: Option<OpenStreams>,
     lease: Option<FileLease>,
     scan: Scan,
     plan: Vec<(usize, Option<usize>)>,
@@ -751,7 +756,7 @@ struct FilePlayback {
 impl FilePlayback {
     fn new(
         path: &Path,
-        capture: Capture,
+        capture: OpenStreams,
         lease: FileLease,
         scan: Scan,
         plan: Vec<(usize, Option<usize>)>,
@@ -893,7 +898,7 @@ impl FilePlayback {
 
 /// A live sensor paired on the fly.
 struct LiveCapture {
-    capture: Capture,
+    capture: OpenStreams,
     /// Depth frames waiting for colour: (timestamp in us, metres).
     depth_q: VecDeque<(u64, Vec<f32>)>,
     /// Colour frames not yet paired: (timestamp in us, RGB8).

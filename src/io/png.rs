@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use crate::abi::envbox::{cube_face, cube_texel, FACES};
 use crate::error::{Error, Result};
 
 /// The Turbo colormap (Mikhailov 2019, Google), polynomial approximation; `t` in [0, 1].
@@ -65,7 +66,7 @@ pub fn write_rgb(path: &Path, img: &image::RgbImage) -> Result<()> {
 
 /// Linear to sRGB 8-bit (IEC 61966-2-1).
 pub fn linear_to_srgb8(c: f32) -> u8 {
-    (crate::cpu::colour::linear_to_srgb(c) * 255.0).round() as u8
+    (crate::abi::colour::linear_to_srgb(c) * 255.0).round() as u8
 }
 
 /// Writes an environment box into `dir`: per face `<face>_colour.png` (sRGB),
@@ -80,7 +81,6 @@ pub fn write_envbox(
     face_size: u32,
     lights: &[glam::Vec3],
 ) -> Result<()> {
-    use crate::stages::envbox::{cube_face, cube_texel, FACES};
     std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, format!("cannot create: {e}")))?;
     let n = face_size as usize;
     for (f, name) in FACES.iter().enumerate() {

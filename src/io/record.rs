@@ -29,7 +29,10 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use super::{Frame, FrameSource};
+use super::FrameSource;
+
+use crate::capture::Capture;
+
 use crate::error::{Error, Result};
 
 /// TUM's depth scale: PNG units per metre.
@@ -118,14 +121,14 @@ pub fn depth_to_tum(metres: f32) -> u16 {
 }
 
 /// The error for a frame whose buffer does not hold `width` x `height` values.
-fn size_error(frame: &Frame, what: &str, len: usize) -> Error {
+fn size_error(frame: &Capture, what: &str, len: usize) -> Error {
     Error::Internal(format!(
         "frame {} has {len} {what} for {}x{}",
         frame.index, frame.width, frame.height
     ))
 }
 
-fn write_depth_png(path: &Path, frame: &Frame) -> Result<()> {
+fn write_depth_png(path: &Path, frame: &Capture) -> Result<()> {
     let pixels: Vec<u16> = frame.depth.iter().map(|&d| depth_to_tum(d)).collect();
     let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
         frame.width,
@@ -137,7 +140,7 @@ fn write_depth_png(path: &Path, frame: &Frame) -> Result<()> {
         .map_err(|e| Error::file(path, format!("cannot write the depth PNG: {e}")))
 }
 
-fn write_rgb_png(path: &Path, frame: &Frame) -> Result<()> {
+fn write_rgb_png(path: &Path, frame: &Capture) -> Result<()> {
     let img = image::RgbImage::from_raw(frame.width, frame.height, frame.colour.clone())
         .ok_or_else(|| size_error(frame, "colour bytes", frame.colour.len()))?;
     img.save_with_format(path, image::ImageFormat::Png)

@@ -6,13 +6,19 @@
 
 use std::sync::Arc;
 
-use bytemuck::{Pod, Zeroable};
 use glam::{DMat3, DMat4, DVec3, Vec4};
 
-use super::{Frame, FrameSource, Intrinsics, PairingStats};
+use super::{FrameSource, PairingStats};
+
+use crate::camera::Intrinsics;
+
+use crate::capture::Capture;
+
 use crate::config::SyntheticConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory};
+
+use crate::abi::synthetic::{SceneBox, SyntheticPush};
 use crate::spirv;
 
 /// A named axis-aligned box of the room, in world metres.
@@ -182,11 +188,11 @@ impl Scene {
         }
     }
 
-    fn gpu_boxes(&self) -> Vec<GpuBox> {
+    fn gpu_boxes(&self) -> Vec<SceneBox> {
         let mk = |b: &NamedBox, kind: f32, texture: f32, emissive: f32| {
             let lo = DVec3::from(b.centre) - DVec3::from(b.half_extent);
             let hi = DVec3::from(b.centre) + DVec3::from(b.half_extent);
-            GpuBox {
+            SceneBox {
                 lo: [lo.x as f32, lo.y as f32, lo.z as f32, kind],
                 hi: [hi.x as f32, hi.y as f32, hi.z as f32, texture],
                 colour: [
@@ -197,7 +203,7 @@ impl Scene {
                 ],
             }
         };
-        let mut v: Vec<GpuBox> = self
+        let mut v: Vec<SceneBox> = self
             .surfaces
             .iter()
             .map(|(b, tex)| mk(b, if b.name == "room" { 1.0 } else { 0.0 }, *tex, 0.0))
@@ -210,29 +216,6 @@ impl Scene {
         );
         v
     }
-}
-
-/// Twin of `SceneBox` in `glsl/common/synthetic.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GpuBox {
-    lo: [f32; 4],
-    hi: [f32; 4],
-    colour: [f32; 4],
-}
-
-/// Twin of `SyntheticPush` in `glsl/common/synthetic.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct SyntheticPush {
-    t_wc: [f32; 16],
-    intrinsics: [f32; 4],
-    width: u32,
-    height: u32,
-    frame: u32,
-    seed: u32,
-    noise: u32,
-    box_count: u32,
 }
 
 /// Camera keyframes: (time as a share of the path, position, yaw and pitch in degrees).
@@ -288,7 +271,7 @@ pub struct SyntheticSource {
     intrinsics: Intrinsics,
     scene: Scene,
     kernel: Kernel,
-    boxes: Buffer<GpuBox>,
+    boxes: Buffer<SceneBox>,
     box_count: u32,
     depth: Buffer<f32>,
     colour: Buffer<u32>,
@@ -391,7 +374,7 @@ impl FrameSource for SyntheticSource {
         }
     }
 
-    fn next_frame(&mut self) -> Result<Option<Frame>> {
+    fn next_frame(&mut self) -> Result<Option<Capture>> {
         if self.next >= self.cfg.frames {
             return Ok(None);
         }
@@ -428,7 +411,7 @@ impl FrameSource for SyntheticSource {
             .iter()
             .flat_map(|c| [*c as u8, (*c >> 8) as u8, (*c >> 16) as u8])
             .collect();
-        Ok(Some(Frame {
+        Ok(Some(Capture {
             index: i,
             timestamp: timestamp(i),
             colour_timestamp: timestamp(i),

@@ -5,7 +5,13 @@
 use std::path::{Path, PathBuf};
 
 use super::trajectory::Trajectory;
-use super::{Distortion, Frame, FrameSource, Intrinsics, PairingStats};
+
+use super::{FrameSource, PairingStats};
+
+use crate::camera::{Distortion, Intrinsics};
+
+use crate::capture::Capture;
+
 use crate::config::SourceConfig;
 use crate::error::{Error, Result};
 
@@ -321,7 +327,7 @@ impl FrameSource for TumSource {
         self.stats
     }
 
-    fn next_frame(&mut self) -> Result<Option<Frame>> {
+    fn next_frame(&mut self) -> Result<Option<Capture>> {
         let Some((d, c)) = self.pairs.get(self.next) else {
             return Ok(None);
         };
@@ -349,7 +355,7 @@ impl FrameSource for TumSource {
             .ground_truth
             .as_ref()
             .and_then(|g| g.at(d.timestamp, MAX_GROUND_TRUTH_GAP));
-        Ok(Some(Frame {
+        Ok(Some(Capture {
             index,
             timestamp: d.timestamp,
             colour_timestamp: c.timestamp,

@@ -6,32 +6,17 @@
 
 use std::sync::Arc;
 
-use bytemuck::{Pod, Zeroable};
 use glam::DMat4;
+
+use crate::camera::Intrinsics;
 
 use crate::config::AccumulateConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-use crate::io::Intrinsics;
+
+use crate::abi::accumulate::{AccumulatePush, EMPTY};
+use crate::abi::tracking::ColourPush;
 use crate::spirv;
-use crate::stages::tracking::ColourPush;
-
-/// Twin of `AccumulatePush` in `glsl/common/accumulate.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct AccumulatePush {
-    pub t_cm: [f32; 16],
-    pub intrinsics: [f32; 4],
-    pub width: u32,
-    pub height: u32,
-    pub delta: f32,
-    pub blend: f32,
-    /// Where the new intensity is sampled.
-    pub colour: ColourPush,
-}
-
-/// An empty slot of the warp's depth test (no point landed there).
-pub const EMPTY: u32 = u32::MAX;
 
 /// The accumulate stage: its kernels and the accumulated map (two copies, read and written in
 /// turn).

@@ -2,23 +2,12 @@
 
 use std::sync::Arc;
 
-use bytemuck::{Pod, Zeroable};
-
 use crate::config::BilateralConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Recorder};
-use crate::spirv;
 
-/// Twin of `BilateralPush` in `glsl/common/bilateral.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct BilateralPush {
-    pub width: u32,
-    pub height: u32,
-    pub space_coeff: f32,
-    pub range_coeff: f32,
-    pub range_cutoff: f32,
-}
+use crate::abi::bilateral::BilateralPush;
+use crate::spirv;
 
 /// The bilateral stage.
 pub struct Bilateral {

@@ -7,103 +7,17 @@
 use std::sync::Arc;
 
 use bytemuck::{Pod, Zeroable};
-use glam::{DMat4, DVec3, Vec3};
+use glam::{DMat4, DVec3};
+
+use crate::camera::Intrinsics;
 
 use crate::config::{EnvboxConfig, VirtualObject};
 use crate::error::{Error, Result};
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-use crate::io::Intrinsics;
+
+use crate::abi::envbox_params::EnvboxPush;
+use crate::abi::tracking::ColourPush;
 use crate::spirv;
-use crate::stages::tracking::ColourPush;
-
-/// Face names in Vulkan's cube-map order.
-pub const FACES: [&str; 6] = ["+x", "-x", "+y", "-y", "+z", "-z"];
-
-/// The face of direction `r` (world axes) and its (u, v) in [0, 1] (DESIGN.md, environment box
-/// addressing: the Vulkan cube-map table; on a tie x wins over y, and y over z).
-pub fn cube_face(r: Vec3) -> (usize, [f32; 2]) {
-    let a = r.abs();
-    let (face, ma, sc, tc) = if a.x >= a.y && a.x >= a.z {
-        if r.x >= 0.0 {
-            (0, a.x, -r.z, -r.y)
-        } else {
-            (1, a.x, r.z, -r.y)
-        }
-    } else if a.y >= a.z {
-        if r.y >= 0.0 {
-            (2, a.y, r.x, r.z)
-        } else {
-            (3, a.y, r.x, -r.z)
-        }
-    } else if r.z >= 0.0 {
-        (4, a.z, r.x, -r.y)
-    } else {
-        (5, a.z, -r.x, -r.y)
-    };
-    (face, [(sc / ma + 1.0) * 0.5, (tc / ma + 1.0) * 0.5])
-}
-
-/// Texel (i, j) of (u, v) on an `n` x `n` face.
-pub fn cube_texel(uv: [f32; 2], n: u32) -> (u32, u32) {
-    let t = |x: f32| ((x * n as f32).floor().max(0.0) as u32).min(n - 1);
-    (t(uv[0]), t(uv[1]))
-}
-
-/// The unit direction (world axes) through the point (u, v) in [0, 1] of `face`.
-pub fn face_direction(face: usize, uv: [f64; 2]) -> DVec3 {
-    let (s, t) = (uv[0] * 2.0 - 1.0, uv[1] * 2.0 - 1.0);
-    let r = match face {
-        0 => DVec3::new(1.0, -t, -s),
-        1 => DVec3::new(-1.0, -t, s),
-        2 => DVec3::new(s, 1.0, t),
-        3 => DVec3::new(s, -1.0, -t),
-        4 => DVec3::new(s, -t, 1.0),
-        _ => DVec3::new(-s, -t, -1.0),
-    };
-    r.normalize()
-}
-
-/// Twin of `EnvboxPush` in `glsl/common/envbox_params.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct EnvboxPush {
-    pub t_wc: [f32; 16],
-    pub intrinsics: [f32; 4],
-    pub centre: [f32; 4],
-    pub width: u32,
-    pub height: u32,
-    pub face_size: u32,
-    pub alpha: f32,
-    pub beta: f32,
-}
-
-impl EnvboxPush {
-    /// The push constants of a frame seen from `t_wc` for the box at `centre` (half `half`).
-    pub fn new(
-        cfg: &EnvboxConfig,
-        t_wc: &DMat4,
-        k: &Intrinsics,
-        centre: DVec3,
-        half: f64,
-        size: (u32, u32),
-    ) -> Self {
-        EnvboxPush {
-            t_wc: t_wc.as_mat4().to_cols_array(),
-            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            centre: [
-                centre.x as f32,
-                centre.y as f32,
-                centre.z as f32,
-                half as f32,
-            ],
-            width: size.0,
-            height: size.1,
-            face_size: cfg.face_size,
-            alpha: cfg.alpha,
-            beta: cfg.beta,
-        }
-    }
-}
 
 /// Twin of `UpdatePush` in `glsl/envbox_update.comp`.
 #[repr(C)]

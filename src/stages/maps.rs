@@ -10,43 +10,14 @@
 
 use std::sync::Arc;
 
-use bytemuck::{Pod, Zeroable};
+use crate::camera::{level_intrinsics, level_size, Intrinsics};
 
 use crate::config::MapsConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-use crate::io::Intrinsics;
+
+use crate::abi::maps::MapsPush;
 use crate::spirv;
-
-/// Twin of `MapsPush` in `glsl/common/maps.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct MapsPush {
-    pub intrinsics: [f32; 4],
-    pub width: u32,
-    pub height: u32,
-    pub src_width: u32,
-    pub src_height: u32,
-    pub range_cutoff: f32,
-    pub normal_step: i32,
-}
-
-/// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
-/// half-integers map as (c + 0.5) / 2 - 0.5).
-pub fn level_intrinsics(k: &Intrinsics, level: u32) -> Intrinsics {
-    let s = 0.5f64.powi(level as i32);
-    Intrinsics {
-        fx: k.fx * s,
-        fy: k.fy * s,
-        cx: (k.cx + 0.5) * s - 0.5,
-        cy: (k.cy + 0.5) * s - 0.5,
-    }
-}
-
-/// The size of pyramid level `level` of a `width` x `height` image (halved, rounded down).
-pub fn level_size(width: u32, height: u32, level: u32) -> (u32, u32) {
-    ((width >> level).max(1), (height >> level).max(1))
-}
 
 /// One level of a [`MapSet`]: every map is `width` x `height`, row-major.
 pub struct MapLevel {
@@ -56,7 +27,7 @@ pub struct MapLevel {
     pub depth: Buffer<f32>,
     /// Intensity 0..1 (never missing).
     pub intensity: Buffer<f32>,
-    /// Unit normals towards the camera, camera frame, as `cpu::maps::pack_normal`; 0 where
+    /// Unit normals towards the camera, camera frame, as `abi::packing::pack_normal`; 0 where
     /// there is none.
     pub normal: Buffer<u32>,
 }

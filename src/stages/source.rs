@@ -4,23 +4,15 @@
 
 use std::sync::Arc;
 
-use bytemuck::{Pod, Zeroable};
+use crate::camera::{Distortion, Intrinsics};
+
+use crate::capture::Capture;
 
 use crate::error::{Error, Result};
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-use crate::io::{Distortion, Frame, Intrinsics};
-use crate::spirv;
 
-/// Twin of `UndistortPush` in `glsl/common/source.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct UndistortPush {
-    pub intrinsics: [f32; 4],
-    pub k1_k2_p1_p2: [f32; 4],
-    pub k3: f32,
-    pub width: u32,
-    pub height: u32,
-}
+use crate::abi::source::UndistortPush;
+use crate::spirv;
 
 /// The uploaded frame: device buffers and their staging twins.
 pub struct Source {
@@ -62,7 +54,7 @@ impl Source {
     }
 
     /// Writes `frame` into the staging buffers (host side; before the frame's submit).
-    pub fn stage(&mut self, frame: &Frame) -> Result<()> {
+    pub fn stage(&mut self, frame: &Capture) -> Result<()> {
         let n = (self.width * self.height) as usize;
         if frame.width != self.width
             || frame.height != self.height

@@ -7,30 +7,20 @@
 
 use std::sync::Arc;
 
-use bytemuck::{Pod, Zeroable};
-use glam::{DMat3, DMat4, DQuat, DVec3};
+use glam::{DMat3, DMat4, DVec3};
+
+use crate::camera::level_intrinsics;
+
+use crate::camera::Intrinsics;
 
 use crate::config::TrackingConfig;
 use crate::error::Result;
 use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Profiler, Recorder};
-use crate::io::Intrinsics;
-use crate::spirv;
-use crate::stages::maps::{level_intrinsics, MapLevel, MapSet};
 
-/// Twin of `TrackingPush` in `glsl/common/tracking.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct TrackingPush {
-    pub t_mc: [f32; 16],
-    pub intrinsics: [f32; 4],
-    /// Where the frame's intensity is sampled.
-    pub colour: ColourPush,
-    pub width: u32,
-    pub height: u32,
-    pub rows: u32,
-    /// [`ColourWarp::scale`].
-    pub colour_scale: f32,
-}
+use crate::spirv;
+
+use crate::abi::tracking::{ColourPush, TrackingPush, TERMS};
+use crate::stages::maps::{MapLevel, MapSet};
 
 /// How tracking samples a frame whose colour was taken at another time than its depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -60,8 +50,6 @@ impl ColourWarp {
     }
 }
 
-/// Floats in one reduced system (`TERMS` in `glsl/common/tracking.glsl`).
-pub const TERMS: usize = 36;
 /// Pixels of the list each associate invocation sums, and of the image each compact
 /// invocation looks at (their specialization constant; at most 32, the compact kernel's bit
 /// mask). Measured on lavapipe, one 640x480 iteration over the list (tum_fr3_teddy_48): 16
@@ -69,58 +57,6 @@ pub const TERMS: usize = 36;
 pub const PIXELS_PER_THREAD: u32 = 32;
 /// Invocations per associate workgroup.
 const LOCAL: u32 = 64;
-
-impl TrackingPush {
-    /// The push constants for level `k`, `width` x `height`, at `t_mc` (current -> model
-    /// camera), with the frame's colour warp when its colour was taken at another time.
-    pub fn new(
-        t_mc: &DMat4,
-        colour: Option<&ColourWarp>,
-        k: &Intrinsics,
-        width: u32,
-        height: u32,
-    ) -> Self {
-        TrackingPush {
-            t_mc: t_mc.as_mat4().to_cols_array(),
-            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            colour: ColourPush::new(colour.map(|c| &c.from_depth)),
-            width,
-            height,
-            rows: 0,
-            colour_scale: colour.map_or(0.0, |c| c.scale as f32),
-        }
-    }
-}
-
-/// A colour image's depth camera -> colour camera transform as push constants (the
-/// `colour_rot`, `colour_t`, `warp_colour` members of the tracking, accumulate and envbox
-/// update blocks): its rotation as a unit quaternion (x, y, z, w), its translation, and
-/// whether there is one (1) or the colour is taken pixel for pixel (0, the identity).
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub struct ColourPush {
-    pub rot: [f32; 4],
-    pub t: [f32; 3],
-    pub warp: u32,
-}
-
-impl ColourPush {
-    /// The push constants of `colour_from_depth`, or of none.
-    pub fn new(colour_from_depth: Option<&DMat4>) -> Self {
-        match colour_from_depth {
-            Some(m) => ColourPush {
-                rot: DQuat::from_mat4(m).normalize().as_quat().to_array(),
-                t: m.w_axis.truncate().as_vec3().to_array(),
-                warp: 1,
-            },
-            None => ColourPush {
-                rot: [0.0, 0.0, 0.0, 1.0],
-                t: [0.0; 3],
-                warp: 0,
-            },
-        }
-    }
-}
 
 /// The specialization constants of the tracking kernels (`glsl/common/tracking.glsl`): the
 /// pixels per invocation, then the configuration, fixed for a run.
@@ -774,5 +710,27 @@ impl Tracking {
             reinitialised,
             colour_from_depth: None,
         })
+    }
+}
+
+impl TrackingPush {
+    /// The push constants for level `k`, `width` x `height`, at `t_mc` (current -> model
+    /// camera), with the frame's colour warp when its colour was taken at another time.
+    pub fn new(
+        t_mc: &DMat4,
+        colour: Option<&ColourWarp>,
+        k: &Intrinsics,
+        width: u32,
+        height: u32,
+    ) -> Self {
+        TrackingPush {
+            t_mc: t_mc.as_mat4().to_cols_array(),
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            colour: ColourPush::new(colour.map(|c| &c.from_depth)),
+            width,
+            height,
+            rows: 0,
+            colour_scale: colour.map_or(0.0, |c| c.scale as f32),
+        }
     }
 }
