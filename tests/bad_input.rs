@@ -5,9 +5,10 @@ mod common;
 use std::path::{Path, PathBuf};
 
 /// A TUM folder with the first `n` entries of tum_fr1_xyz_37 (copied into a temp folder).
-fn small_tum(name: &str, n: usize) -> PathBuf {
+fn small_tum(name: &str, n: usize) -> tempfile::TempDir {
     let src = common::data_dir().join("tum_fr1_xyz_37");
-    let dir = common::temp_dir(&format!("fr1-{name}"));
+    let dir_tmp = common::temp_dir(&format!("fr1-{name}"));
+    let dir = dir_tmp.path();
     for list in ["rgb.txt", "depth.txt"] {
         let text = std::fs::read_to_string(src.join(list)).unwrap();
         let lines: Vec<&str> = text
@@ -22,7 +23,7 @@ fn small_tum(name: &str, n: usize) -> PathBuf {
         }
         std::fs::write(dir.join(list), lines.join("\n") + "\n").unwrap();
     }
-    dir
+    dir_tmp
 }
 
 fn first_depth_file(dir: &Path) -> PathBuf {
@@ -46,7 +47,8 @@ fn blank_depth_png(path: &Path, w: u32, h: u32) {
 
 /// Runs `arlight run` on `args` and checks: exit 2, one line on stderr containing `needle`.
 fn expect_bad(args: &[&str], needle: &str) {
-    let out = common::temp_dir("out");
+    let out_tmp = common::temp_dir("out");
+    let out = out_tmp.path();
     let mut all = vec!["run", "--headless", "--out", out.to_str().unwrap()];
     all.extend_from_slice(args);
     expect_bad_command(&all, needle);
@@ -80,11 +82,13 @@ fn expect_bad_command(args: &[&str], needle: &str) {
 #[test]
 fn missing_folder_and_lists() {
     expect_bad(&["--input", "tum:/nonexistent/tum"], "/nonexistent/tum");
-    let dir = small_tum("no-rgb", 3);
+    let dir_tmp = small_tum("no-rgb", 3);
+    let dir = dir_tmp.path();
     std::fs::remove_file(dir.join("rgb.txt")).unwrap();
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "rgb.txt");
-    let dir = small_tum("no-depth", 3);
+    let dir_tmp = small_tum("no-depth", 3);
+    let dir = dir_tmp.path();
     std::fs::remove_file(dir.join("depth.txt")).unwrap();
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "depth.txt");
@@ -92,8 +96,9 @@ fn missing_folder_and_lists() {
 
 #[test]
 fn corrupt_8bit_and_wrong_size_png() {
-    let dir = small_tum("corrupt", 3);
-    let f = first_depth_file(&dir);
+    let dir_tmp = small_tum("corrupt", 3);
+    let dir = dir_tmp.path();
+    let f = first_depth_file(dir);
     std::fs::write(&f, b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
     let input = format!("tum:{}", dir.display());
     expect_bad(
@@ -101,14 +106,16 @@ fn corrupt_8bit_and_wrong_size_png() {
         f.file_name().unwrap().to_str().unwrap(),
     );
 
-    let dir = small_tum("eight-bit", 3);
-    let f = first_depth_file(&dir);
+    let dir_tmp = small_tum("eight-bit", 3);
+    let dir = dir_tmp.path();
+    let f = first_depth_file(dir);
     image::GrayImage::new(640, 480).save(&f).unwrap();
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "16-bit");
 
     // Every depth frame after the first is smaller than the first.
-    let dir = small_tum("size", 3);
+    let dir_tmp = small_tum("size", 3);
+    let dir = dir_tmp.path();
     let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
     for line in text.lines().skip(1) {
         blank_depth_png(&dir.join(line.split_whitespace().nth(1).unwrap()), 320, 240);
@@ -119,7 +126,8 @@ fn corrupt_8bit_and_wrong_size_png() {
 
 #[test]
 fn empty_sequence() {
-    let dir = small_tum("empty", 0);
+    let dir_tmp = small_tum("empty", 0);
+    let dir = dir_tmp.path();
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "empty sequence");
 }
@@ -191,7 +199,8 @@ fn values_that_must_agree_can_be_set_in_any_order() {
 
 #[test]
 fn repeated_timestamps_and_a_preset_at_another_size() {
-    let dir = small_tum("repeat", 4);
+    let dir_tmp = small_tum("repeat", 4);
+    let dir = dir_tmp.path();
     let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
     let third = text.lines().nth(2).unwrap().to_string();
     std::fs::write(dir.join("depth.txt"), format!("{text}{third}\n")).unwrap();
@@ -199,15 +208,17 @@ fn repeated_timestamps_and_a_preset_at_another_size() {
     expect_bad(&["--input", &input], "same timestamp");
 
     // The folder's name (fr1-...) gives TUM's freiburg1 calibration, made at 640x480.
-    let dir = small_tum("half-size", 3);
-    blank_depth_png(&first_depth_file(&dir), 320, 240);
+    let dir_tmp = small_tum("half-size", 3);
+    let dir = dir_tmp.path();
+    blank_depth_png(&first_depth_file(dir), 320, 240);
     let input = format!("tum:{}", dir.display());
     expect_bad(&["--input", &input], "freiburg1 calibration");
 }
 
 #[test]
 fn a_position_too_large_to_evaluate() {
-    let dir = common::temp_dir("huge-position");
+    let dir_tmp = common::temp_dir("huge-position");
+    let dir = dir_tmp.path();
     let (est, gt) = (dir.join("est.txt"), dir.join("gt.txt"));
     let lines = |x: &str| format!("1.0 {x} 0 0 0 0 0 1\n2.0 0 0 0 0 0 0 1\n3.0 0 1 0 0 0 0 1\n");
     std::fs::write(&est, lines("1e308")).unwrap();
@@ -219,11 +230,13 @@ fn a_position_too_large_to_evaluate() {
 #[test]
 fn unpaired_frames_are_counted_not_fatal() {
     // Drop one colour frame: its depth frame goes unpaired, which the report counts.
-    let dir = small_tum("unpaired", 4);
+    let dir_tmp = small_tum("unpaired", 4);
+    let dir = dir_tmp.path();
     let text = std::fs::read_to_string(dir.join("rgb.txt")).unwrap();
     let kept: Vec<&str> = text.lines().skip(1).collect();
     std::fs::write(dir.join("rgb.txt"), kept.join("\n") + "\n").unwrap();
-    let out = common::temp_dir("unpaired-out");
+    let out_tmp = common::temp_dir("unpaired-out");
+    let out = out_tmp.path();
     let input = format!("tum:{}", dir.display());
     let (code, stdout, err) = common::arlight(&[
         "run",
@@ -256,16 +269,18 @@ fn absent_sensor_and_missing_recording() {
         &["--input", "oni:/nonexistent/room.oni"],
         "/nonexistent/room.oni",
     );
+    let tmp = common::temp_dir("never-written");
+    let never = tmp.path().join("rec");
     let (code, _, err) = common::arlight(&[
         "record",
         "--input",
         "openni",
         "--out",
-        "/tmp/arlight-never-written",
+        never.to_str().unwrap(),
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("no OpenNI2 device found"), "{err}");
-    assert!(!std::path::Path::new("/tmp/arlight-never-written/depth.txt").exists());
+    assert!(!never.join("depth.txt").exists());
 }
 
 #[test]
@@ -273,7 +288,8 @@ fn a_frame_without_depth_is_lost_not_fatal() {
     // The frames after the first have no valid depth: tracking marks them lost and holds the
     // pose, the boxes skip them, and the run goes on; with given poses the boxes take them and
     // see nothing.
-    let dir = small_tum("no-depth-frame", 4);
+    let dir_tmp = small_tum("no-depth-frame", 4);
+    let dir = dir_tmp.path();
     let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
     for line in text.lines().skip(1) {
         let later = dir.join(line.split_whitespace().nth(1).unwrap());
@@ -281,7 +297,8 @@ fn a_frame_without_depth_is_lost_not_fatal() {
             .save(&later)
             .unwrap();
     }
-    let out = common::temp_dir("no-depth-frame-out");
+    let out_tmp = common::temp_dir("no-depth-frame-out");
+    let out = out_tmp.path();
     let o = out.to_str().unwrap();
     let input = format!("tum:{}", dir.display());
     let (code, _, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", o]);
@@ -299,7 +316,8 @@ fn a_frame_without_depth_is_lost_not_fatal() {
         "{trajectory}"
     );
     let poses = out.join("trajectory.txt");
-    let given = common::temp_dir("no-depth-frame-given");
+    let given_tmp = common::temp_dir("no-depth-frame-given");
+    let given = given_tmp.path();
     let (code, _, err) = common::arlight(&[
         "run",
         "--headless",

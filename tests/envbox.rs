@@ -1,6 +1,6 @@
 //! The environment box and the light cells: GPU against the CPU references, determinism,
-//! addressing against the cube-map geometry, and the synthetic room's lights against its
-//! known emitters.
+//! addressing against the cube-map geometry, the colour taken at the depth's time, and the
+//! synthetic room's lights against its known emitters.
 
 mod common;
 
@@ -15,7 +15,9 @@ use arlight::io::FrameSource;
 use arlight::stages::envbox::Envbox;
 use arlight::stages::lights::Lights;
 use arlight::stages::source::Source;
-use glam::Vec3;
+use common::scene::{colour_moved, ColourMoved};
+use common::{pack_rgb, upload};
+use glam::{DMat4, Vec3};
 
 const N: u32 = 40;
 
@@ -184,7 +186,8 @@ fn synthetic_room_lights_are_its_emitters() {
     // The whole run, with the room's ground-truth poses: every emitter has a light within
     // 15 cm of its surface, every light is within 15 cm of an emitter, and neither distractor
     // (the white paper, rejected by distance only; the red box, by saturation only) yields one.
-    let out = common::temp_dir("synthetic-lights");
+    let out_tmp = common::temp_dir("synthetic-lights");
+    let out = out_tmp.path();
     let (code, _, err) = common::arlight(&[
         "run",
         "--headless",
@@ -269,7 +272,8 @@ fn synthetic_room_lights_are_its_emitters() {
 
 #[test]
 fn bad_poses_and_empty_boxes() {
-    let out = common::temp_dir("poses");
+    let out_tmp = common::temp_dir("poses");
+    let out = out_tmp.path();
     let o = out.to_str().unwrap();
     // A pose file that covers only the first frames of the path.
     let poses = out.join("poses.txt");
@@ -353,7 +357,8 @@ fn kinect_window_lights_are_on_the_window() {
     // at most 1 m away), lights must sit where the camera saw over-exposed pixels, 3.5-4.5 m
     // away, and none in the foreground.
     let file = common::data_dir().join("oni_kinect_window/kinect_window.oni");
-    let out = common::temp_dir("oni-lights");
+    let out_tmp = common::temp_dir("oni-lights");
+    let out = out_tmp.path();
     let input = format!("oni:{}", file.display());
     let (code, _, err) = common::arlight(&[
         "run",
@@ -406,4 +411,112 @@ fn kinect_window_lights_are_on_the_window() {
         coverage > 0.05 && coverage < 0.2,
         "a static camera observes a small part of the box: {coverage}"
     );
+}
+
+#[test]
+fn envbox_takes_the_colour_at_the_depth_time() {
+    // As above, for the environment box: the depth at pose a, the colour taken at pose b. With
+    // the true depth -> colour transform, the box's colours must match those the colour taken
+    // at a gives, far closer than the colour at b taken pixel for pixel; and the GPU box must
+    // match the CPU reference fed the CPU's colour at the depth's time.
+    let ctx = common::context();
+    let ColourMoved {
+        k,
+        a,
+        fa,
+        fb,
+        colour_from_depth,
+    } = colour_moved();
+    let (w, h) = (fa.width, fa.height);
+    let cfg = EnvboxConfig {
+        face_size: 96,
+        ..Default::default()
+    };
+    let object = VirtualObject {
+        kind: ObjectKind::Sphere,
+        centre: [0.1, 0.2, 1.2],
+        radius: 0.15,
+        material: Material::Phong,
+    };
+    let boxed = |rgb: &[u8], warp: Option<&DMat4>| {
+        let envbox =
+            Envbox::new(&ctx, &cfg, std::slice::from_ref(&object), (w * h) as usize).unwrap();
+        let (cu, cd) = upload(&ctx, &pack_rgb(rgb));
+        let (du, dd) = upload(&ctx, &fa.depth);
+        ctx.submit(None, |rec| {
+            rec.copy(&cu, &cd);
+            rec.copy(&du, &dd);
+            envbox.record(rec, &dd, &cd, warp, &a, &k, (w, h));
+            Ok(())
+        })
+        .unwrap();
+        envbox.read(0).unwrap()
+    };
+    let truth = boxed(&fa.colour, None);
+    let warped = boxed(&fb.colour, Some(&colour_from_depth));
+    let plain = boxed(&fb.colour, None);
+    let observed: Vec<usize> = (0..truth.counts.len())
+        .filter(|&t| truth.counts[t] > 0)
+        .collect();
+    let mean_err = |v: &[[f32; 4]]| {
+        let e: f32 = observed
+            .iter()
+            .map(|&t| {
+                (0..3)
+                    .map(|c| (v[t][c] - truth.texels[t][c]).abs())
+                    .sum::<f32>()
+            })
+            .sum();
+        e / (3 * observed.len()) as f32
+    };
+    let (ew, ep) = (mean_err(&warped.texels), mean_err(&plain.texels));
+    println!(
+        "box colours, {} texels: mean |colour - colour at the depth time| warped {ew:.4}, \
+         unwarped {ep:.4} (linear 0..1)",
+        observed.len()
+    );
+    assert!(observed.len() > 1000, "{} texels observed", observed.len());
+    assert!(ep > 0.005, "the motion should change the colours ({ep})");
+    assert!(ew < 0.2 * ep, "warped {ew} against unwarped {ep}");
+    // Against the CPU reference: the colour at the depth's time, then eq. 2.
+    let rgb = arlight::cpu::envbox::colour_at_depth_time(
+        &fb.colour,
+        &fa.depth,
+        w as usize,
+        h as usize,
+        &k,
+        &colour_from_depth.as_mat4(),
+    );
+    let mut cpu_box = BoxState::new(cfg.face_size);
+    let centre = glam::Vec3::from(object.centre.map(|x| x as f32));
+    let half = object.radius as f32;
+    arlight::cpu::envbox::update(
+        &mut cpu_box,
+        &fa.depth,
+        &rgb,
+        (w, h),
+        &k,
+        &a,
+        centre,
+        half,
+        &cfg,
+    );
+    assert_eq!(cpu_box.counts, warped.counts);
+    // pow()'s rounding, and an 8-bit rounding that float rounding may tip (a few texels).
+    let diffs: Vec<f32> = observed
+        .iter()
+        .map(|&t| {
+            (0..3)
+                .map(|c| (cpu_box.texels[t][c] - warped.texels[t][c]).abs())
+                .fold(0.0, f32::max)
+        })
+        .collect();
+    let off = diffs.iter().filter(|&&d| d > 1e-5).count();
+    let worst = diffs.iter().copied().fold(0.0, f32::max);
+    println!("against the CPU reference: {off} texels differ by over 1e-5, at most {worst:e}");
+    assert!(
+        off <= observed.len() / 1000 && worst < 0.02,
+        "{off} texels, up to {worst}"
+    );
+    common::assert_no_validation_messages(&ctx);
 }

@@ -1,36 +1,22 @@
 //! TUM trajectories and `arlight eval` (ATE / RPE / plot) against known answers.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::PathBuf;
 
 use arlight::eval::{self, EvalReport};
 use arlight::io::trajectory::{format_line, Trajectory, TrajectoryWriter};
 use arlight::Error;
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data");
-
 fn fr1_groundtruth() -> PathBuf {
-    let p = Path::new(DATA).join("tum_fr1_xyz_37/groundtruth.txt");
+    let p = common::data_dir().join("tum_fr1_xyz_37/groundtruth.txt");
     assert!(
         p.is_file(),
         "test data missing: {} (see DESIGN.md, Test data)",
         p.display()
     );
     p
-}
-
-/// A fresh temporary folder for one test.
-fn temp_dir(name: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    let dir = std::env::temp_dir().join(format!(
-        "arlight-eval-{name}-{}-{nanos}",
-        std::process::id()
-    ));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn pose(q: DQuat, t: DVec3) -> DMat4 {
@@ -296,7 +282,9 @@ fn too_few_matches_is_a_bad_input_error_naming_the_files() {
     assert!(matches!(err, Error::Input(_)), "{err:?}");
     assert_eq!(err.exit_code(), 2);
 
-    let dir = temp_dir("few");
+    let tmp = common::temp_dir("few");
+
+    let dir = tmp.path();
     let (pe, pg) = (dir.join("est.txt"), dir.join("gt.txt"));
     for (path, traj) in [(&pe, &est), (&pg, &gt)] {
         let mut w = TrajectoryWriter::create(path).unwrap();
@@ -312,7 +300,6 @@ fn too_few_matches_is_a_bad_input_error_naming_the_files() {
         "{msg}"
     );
     assert!(msg.contains("at least 3"), "{msg}");
-    std::fs::remove_dir_all(dir).unwrap();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -421,12 +408,15 @@ fn report_json_has_the_design_keys() {
 // ---------------------------------------------------------------------------------------------
 // Reading errors and writing.
 
-fn read_text(name: &str, text: &str) -> (PathBuf, arlight::Result<Trajectory>) {
-    let dir = temp_dir(name);
+/// Writes `text` to a trajectory file in a new temporary folder and reads it: the folder (kept
+/// while the guard lives), the file and what reading it gave.
+fn read_text(name: &str, text: &str) -> (tempfile::TempDir, PathBuf, arlight::Result<Trajectory>) {
+    let tmp = common::temp_dir(name);
+    let dir = tmp.path();
     let path = dir.join("traj.txt");
     std::fs::write(&path, text).unwrap();
     let r = Trajectory::read(&path);
-    (path, r)
+    (tmp, path, r)
 }
 
 #[test]
@@ -451,14 +441,13 @@ fn malformed_files_name_the_file_and_line() {
         ("blank", "", "no pose"),
     ];
     for (name, text, want) in cases {
-        let (path, r) = read_text(name, text);
+        let (_tmp, path, r) = read_text(name, text);
         let err = r.expect_err(name);
         let msg = err.to_string();
         assert!(matches!(err, Error::File { .. }), "{name}: {err:?}");
         assert_eq!(err.exit_code(), 2);
         assert!(msg.contains(&*path.to_string_lossy()), "{name}: {msg}");
         assert!(msg.contains(want), "{name}: {msg}");
-        std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
     }
     let missing = Trajectory::read("/nonexistent/arlight/traj.txt").unwrap_err();
     assert!(
@@ -471,7 +460,7 @@ fn malformed_files_name_the_file_and_line() {
 
 #[test]
 fn reading_normalises_quaternions_and_sorts() {
-    let (path, r) = read_text(
+    let (_tmp, _, r) = read_text(
         "sort",
         "\u{feff}# header\r\n2.0 1 2 3 0 0 0 1.004\r\n1.0,0,0,0, 0,0.7071,0,0.7071\n",
     );
@@ -485,7 +474,6 @@ fn reading_normalises_quaternions_and_sorts() {
     );
     let want = DMat4::from_rotation_y(std::f64::consts::FRAC_PI_2);
     assert!(max_abs_diff(&t.poses[0], &want) < 1e-12);
-    std::fs::remove_dir_all(path.parent().unwrap()).unwrap();
 }
 
 #[test]
@@ -507,7 +495,8 @@ fn format_line_is_tum() {
 
 #[test]
 fn writer_flushes_every_line_and_round_trips() {
-    let dir = temp_dir("writer");
+    let tmp = common::temp_dir("writer");
+    let dir = tmp.path();
     let path = dir.join("traj.txt");
     let traj = synthetic(40, 30.0, 1305031102.160407);
     let mut w = TrajectoryWriter::create(&path).unwrap();
@@ -533,7 +522,6 @@ fn writer_flushes_every_line_and_round_trips() {
             "pose {k}"
         );
     }
-    std::fs::remove_dir_all(dir).unwrap();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -565,7 +553,8 @@ fn plot_writes_a_png_of_the_stated_size() {
         report.ate.rmse > 1e-4 && report.ate.rmse < 0.02,
         "{report:?}"
     );
-    let dir = temp_dir("plot");
+    let tmp = common::temp_dir("plot");
+    let dir = tmp.path();
     let path = dir.join("eval.png");
     eval::plot(&est, &gt, &report, &path).unwrap();
     let img = image::open(&path).unwrap().to_rgb8();
@@ -590,7 +579,6 @@ fn plot_writes_a_png_of_the_stated_size() {
         image::open(&plot2).unwrap().to_rgb8().dimensions(),
         (1200, 800)
     );
-    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]
@@ -604,7 +592,8 @@ fn offset_shifts_the_ground_truth_timestamps() {
         stamps: late.stamps.iter().step_by(3).copied().collect(),
         poses: late.poses.iter().step_by(3).copied().collect(),
     };
-    let dir = temp_dir("offset");
+    let tmp = common::temp_dir("offset");
+    let dir = tmp.path();
     let (pe, pg) = (dir.join("est.txt"), dir.join("gt.txt"));
     for (path, traj) in [(&pe, &est), (&pg, &gt)] {
         let mut w = TrajectoryWriter::create(path).unwrap();
@@ -625,5 +614,4 @@ fn offset_shifts_the_ground_truth_timestamps() {
         assert_eq!(err.exit_code(), 2);
         assert!(err.to_string().contains("--offset"), "{err}");
     }
-    std::fs::remove_dir_all(dir).unwrap();
 }

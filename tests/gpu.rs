@@ -66,6 +66,13 @@ fn buffers_and_images_round_trip() {
     let dev = Buffer::<u32>::new(&ctx, "dev", 1000, Memory::Device).unwrap();
     let down = Buffer::<u32>::new(&ctx, "down", 1000, Memory::Readback).unwrap();
     let image = Image::new(&ctx, "img", 16, 8, ash::vk::Format::R32_UINT).unwrap();
+    // Each texel its own value, so that a transposed, strided or offset copy shows.
+    let texels: Vec<u32> = (0..128).map(|i| 0x5a00_0000 | (i * 37)).collect();
+    write_image_by_hand(
+        &ctx,
+        &Buffer::from_slice(&ctx, "to_image", &texels).unwrap(),
+        &image,
+    );
     let from_image = Buffer::<u32>::new(&ctx, "from_image", 128, Memory::Readback).unwrap();
     ctx.submit(None, |rec| {
         rec.copy(&up, &dev);
@@ -75,7 +82,7 @@ fn buffers_and_images_round_trip() {
     })
     .unwrap();
     assert_eq!(down.read().unwrap(), &data[..]);
-    assert_eq!(from_image.read().unwrap().len(), 128);
+    assert_eq!(from_image.read().unwrap(), &texels[..]);
     let filled = Buffer::<u32>::new(&ctx, "filled", 64, Memory::Readback).unwrap();
     ctx.submit(None, |rec| {
         rec.fill(&filled, 0xdead_beef);
@@ -84,6 +91,63 @@ fn buffers_and_images_round_trip() {
     .unwrap();
     assert!(filled.read().unwrap().iter().all(|&v| v == 0xdead_beef));
     common::assert_no_validation_messages(&ctx);
+}
+
+/// Copies `src` into `image` (in its GENERAL layout) with a command buffer recorded by hand, as
+/// the recorder has no buffer-to-image copy yet; waits for the copy.
+fn write_image_by_hand(ctx: &arlight::gpu::Context, src: &Buffer<u32>, image: &Image) {
+    use ash::vk;
+    let d = &ctx.device;
+    // SAFETY: every handle is created, used and destroyed here; the submit is waited for.
+    unsafe {
+        let pool = d
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family),
+                None,
+            )
+            .unwrap();
+        let cmd = d
+            .allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(pool)
+                    .command_buffer_count(1),
+            )
+            .unwrap()[0];
+        d.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        let region = [vk::BufferImageCopy::default()
+            .image_subresource(
+                vk::ImageSubresourceLayers::default()
+                    .aspect_mask(vk::ImageAspectFlags::COLOR)
+                    .layer_count(1),
+            )
+            .image_extent(vk::Extent3D {
+                width: image.width,
+                height: image.height,
+                depth: 1,
+            })];
+        d.cmd_copy_buffer_to_image(
+            cmd,
+            src.raw(),
+            image.raw(),
+            vk::ImageLayout::GENERAL,
+            &region,
+        );
+        d.end_command_buffer(cmd).unwrap();
+        let fence = d
+            .create_fence(&vk::FenceCreateInfo::default(), None)
+            .unwrap();
+        let cmds = [cmd];
+        d.queue_submit(
+            ctx.queue,
+            &[vk::SubmitInfo::default().command_buffers(&cmds)],
+            fence,
+        )
+        .unwrap();
+        d.wait_for_fences(&[fence], true, u64::MAX).unwrap();
+        d.destroy_fence(fence, None);
+        d.destroy_command_pool(pool, None);
+    }
 }
 
 #[test]

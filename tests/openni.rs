@@ -7,8 +7,9 @@
 
 #![cfg(feature = "openni")]
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 use arlight::camera::Intrinsics;
@@ -38,18 +39,6 @@ fn openni_lock() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     let _ = env_logger::builder().is_test(true).try_init();
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// A fresh, empty folder under the system's temporary folder.
-fn temp_dir(what: &str) -> PathBuf {
-    static COUNTER: AtomicUsize = AtomicUsize::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-    let dir =
-        std::env::temp_dir().join(format!("arlight-openni-{}-{what}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir)
-        .unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
-    dir
 }
 
 /// The 12 reference depth images: (timestamp in us, stored (mirrored) depth in mm).
@@ -236,7 +225,8 @@ fn kinect_window_plays_every_frame_unmirrored() {
 #[test]
 fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
     let _lock = openni_lock();
-    let out = temp_dir("record").join("tum");
+    let tmp = common::temp_dir("record");
+    let out = tmp.path().join("tum");
     let mut source = OniSource::open_file(&oni_path(), None).expect("open kinect_window.oni");
     let written = record(&mut source, &out, None).expect("record");
     assert_eq!(written, 12);
@@ -369,7 +359,6 @@ fn recording_kinect_window_gives_the_same_depth_as_a_tum_folder() {
     .unwrap();
     assert_eq!(n, 3);
     assert_eq!(std::fs::read_dir(short.join("depth")).unwrap().count(), 3);
-    let _ = std::fs::remove_dir_all(out.parent().unwrap());
 }
 
 #[test]
@@ -433,7 +422,8 @@ fn live_input_without_a_sensor_is_a_clear_error() {
 #[test]
 fn missing_truncated_and_foreign_files_are_errors_naming_the_file() {
     let _lock = openni_lock();
-    let dir = temp_dir("broken");
+    let tmp = common::temp_dir("broken");
+    let dir = tmp.path();
 
     let missing = dir.join("missing.oni");
     let e = OniSource::open_file(&missing, None)
@@ -482,11 +472,10 @@ fn missing_truncated_and_foreign_files_are_errors_naming_the_file() {
         "{e}"
     );
 
-    let e = OniSource::open_file(&dir, None)
+    let e = OniSource::open_file(dir, None)
         .err()
         .expect("a folder fails");
     assert!(e.to_string().starts_with(&dir.display().to_string()), "{e}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -9,8 +9,9 @@ use arlight::io::FrameSource;
 
 #[test]
 fn profiler_is_consistent() {
-    // Consistency, not speed: every scope >= 0, and the scopes sum to at most the host's
-    // submit-to-fence time plus 1 ms.
+    // Consistency, not speed: the scopes of a frame are in submission order on one queue, so
+    // they are ordered by start and do not overlap; each takes time; and they sum to at most
+    // the host's submit-to-fence time plus 1 ms (DESIGN.md, GPU timing).
     let ctx = common::context();
     let config = Config::default();
     let mut source = SyntheticSource::new(&ctx, &config.synthetic, None).unwrap();
@@ -44,14 +45,24 @@ fn profiler_is_consistent() {
             "lights",
         ];
         assert!(names.iter().all(|n| stages.contains(n)), "{names:?}");
+        // Times are from the frame's earliest timestamp: the first scope submitted holds it.
+        assert_eq!(t.scopes[0].start_ns, 0.0, "{:?}", t.scopes[0]);
         let mut sum = 0.0;
-        for s in &t.scopes {
+        for (i, s) in t.scopes.iter().enumerate() {
+            // Every scope records work (copies, dispatches), which takes GPU time: an end at its
+            // start is the profiler's clamp of an end timestamp before its start.
             assert!(
-                s.ms() >= 0.0 && s.start_ns >= 0.0,
-                "{}: {} ms",
-                s.name,
-                s.ms()
+                s.end_ns > s.start_ns,
+                "scope {i} {s:?} ends at or before its start"
             );
+            if i > 0 {
+                let before = &t.scopes[i - 1];
+                assert!(
+                    s.start_ns >= before.end_ns,
+                    "scope {i} {s:?} starts before scope {} {before:?} ends",
+                    i - 1
+                );
+            }
             sum += s.ms();
         }
         assert!(
@@ -65,7 +76,8 @@ fn profiler_is_consistent() {
 
 #[test]
 fn main_job_writes_its_outputs() {
-    let out = common::temp_dir("main-job");
+    let out_tmp = common::temp_dir("main-job");
+    let out = out_tmp.path();
     let o = out.to_str().unwrap();
     let (code, stdout, err) = common::arlight(&["run", "--headless", "--frames", "3", "--out", o]);
     assert_eq!(code, 0, "{err}");
@@ -85,7 +97,18 @@ fn main_job_writes_its_outputs() {
     assert_eq!(report["input"], "synthetic");
     assert_eq!(report["frames"]["processed"], 3);
     assert!(report["stages"]["bilateral"]["median_ms"].as_f64().unwrap() > 0.0);
-    assert_eq!(report["device"]["type"], "cpu", "tests run on lavapipe");
+    // The device the run used, as the device reports it: the one this test's context picks
+    // (the same ARLIGHT_DEVICE filter and ranking), its type one of Vulkan's
+    // (VkPhysicalDeviceType) as report.json names them.
+    let ctx = common::context();
+    let device = &report["device"];
+    assert_eq!(device["name"], ctx.info.name.as_str(), "{device}");
+    assert_eq!(device["type"], ctx.info.kind.as_str(), "{device}");
+    let kind = device["type"].as_str().unwrap_or_default();
+    assert!(
+        ["other", "integrated", "discrete", "virtual", "cpu"].contains(&kind),
+        "{device}"
+    );
     let csv = std::fs::read_to_string(out.join("timings.csv")).unwrap();
     assert_eq!(csv.lines().next(), Some("frame,stage,gpu_ms"));
     assert_eq!(csv.lines().filter(|l| l.contains(",bilateral,")).count(), 3);

@@ -93,17 +93,18 @@ fn depth_values_and_ground_truth() {
 #[test]
 fn intrinsics_file_and_override_win() {
     let src = common::data_dir().join("tum_fr1_xyz_37");
-    let dir = common::temp_dir("tum-intrinsics");
+    let dir_tmp = common::temp_dir("tum-intrinsics");
+    let dir = dir_tmp.path();
     for f in ["rgb.txt", "depth.txt"] {
         std::fs::copy(src.join(f), dir.join(f)).unwrap();
     }
     std::os::unix::fs::symlink(src.join("rgb"), dir.join("rgb")).unwrap();
     std::os::unix::fs::symlink(src.join("depth"), dir.join("depth")).unwrap();
     // No preset in the name, no intrinsics.txt: the Kinect v1 default.
-    let s = TumSource::open(&dir, &SourceConfig::default(), None).unwrap();
+    let s = TumSource::open(dir, &SourceConfig::default(), None).unwrap();
     assert_eq!(s.intrinsics(), arlight::camera::Intrinsics::KINECT_V1);
     std::fs::write(dir.join("intrinsics.txt"), "500 501 320 240\n").unwrap();
-    let s = TumSource::open(&dir, &SourceConfig::default(), None).unwrap();
+    let s = TumSource::open(dir, &SourceConfig::default(), None).unwrap();
     assert_eq!((s.intrinsics().fx, s.intrinsics().fy), (500.0, 501.0));
     let given = arlight::camera::Intrinsics {
         fx: 1.0,
@@ -111,7 +112,7 @@ fn intrinsics_file_and_override_win() {
         cx: 3.0,
         cy: 4.0,
     };
-    let s = TumSource::open(&dir, &SourceConfig::default(), Some(given)).unwrap();
+    let s = TumSource::open(dir, &SourceConfig::default(), Some(given)).unwrap();
     assert_eq!(s.intrinsics(), given);
 }
 
@@ -232,7 +233,8 @@ fn a_recording_keeps_crossing_pairs_and_refuses_a_repeated_colour_stamp() {
     // 1.000-1.004 first (4 ms), then 1.010-0.994 (16 ms): the colour stamps go backwards in
     // depth order. The written folder must pair again the same, each image under its own stamp.
     let pairs = vec![(1.000, 1.004), (1.010, 0.994)];
-    let dir = common::temp_dir("crossing").join("rec");
+    let tmp = common::temp_dir("crossing");
+    let dir = tmp.path().join("rec");
     let mut source = Stamped {
         stamps: pairs.clone(),
         next: 0,
@@ -246,7 +248,8 @@ fn a_recording_keeps_crossing_pairs_and_refuses_a_repeated_colour_stamp() {
     assert!(replay.next_frame().unwrap().is_none());
 
     // Two frames with one colour stamp would write one image over the other.
-    let dir = common::temp_dir("repeated-colour").join("rec");
+    let tmp = common::temp_dir("repeated-colour");
+    let dir = tmp.path().join("rec");
     let mut source = Stamped {
         stamps: vec![(1.000, 1.004), (1.033, 1.004)],
         next: 0,

@@ -1,12 +1,13 @@
-//! Shared test helpers: a validated Vulkan context on lavapipe, the shared data folder, and
-//! unique temporary folders.
+//! Shared test helpers: a validated Vulkan context on lavapipe, buffers up and down, the shared
+//! data folder, temporary folders that remove themselves, and (in `scene`) a ray-cast scene.
 #![allow(dead_code)]
 
+pub mod scene;
+
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use arlight::gpu::{Context, ContextOptions};
+use arlight::gpu::{Buffer, Context, ContextOptions, Memory, TexelFormat};
 
 /// The read-only test data (`../shared/data`); panics with a message when it is missing.
 pub fn data_dir() -> PathBuf {
@@ -39,15 +40,14 @@ pub fn assert_no_validation_messages(ctx: &Context) {
     );
 }
 
-static COUNTER: AtomicUsize = AtomicUsize::new(0);
-
-/// A new empty folder under the system's temporary folder.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
-    let dir = std::env::temp_dir().join(format!("arlight-test-{}-{name}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A new empty folder under the system's temporary folder, removed (with what the test wrote
+/// in it) when the returned guard is dropped, also when the test fails. Keep the guard alive
+/// while the folder is used: `let tmp = temp_dir("x"); let dir = tmp.path();`.
+pub fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("arlight-test-{name}-"))
+        .tempdir()
+        .expect("a temporary folder")
 }
 
 /// Runs the arlight binary with validation on; returns (exit code, stdout, stderr).
@@ -69,4 +69,43 @@ pub fn read_json(path: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON: {e}", path.display()))
+}
+
+/// A host buffer holding `data` and a device buffer (with its texel view) of the same length.
+pub fn upload<T: bytemuck::Pod + TexelFormat>(
+    ctx: &Arc<Context>,
+    data: &[T],
+) -> (Buffer<T>, Buffer<T>) {
+    let up = Buffer::from_slice(ctx, "test.upload", data).unwrap();
+    let dev = Buffer::new(ctx, "test.device", data.len(), Memory::Device)
+        .unwrap()
+        .with_texels()
+        .unwrap();
+    (up, dev)
+}
+
+/// The contents of a device buffer, through a readback copy.
+pub fn read_back<T: bytemuck::Pod>(ctx: &Arc<Context>, src: &Buffer<T>) -> Vec<T> {
+    let rb = Buffer::<T>::new(ctx, "test.read", src.len(), Memory::Readback).unwrap();
+    ctx.submit(None, |rec| {
+        rec.copy(src, &rb);
+        Ok(())
+    })
+    .unwrap();
+    rb.read().unwrap().to_vec()
+}
+
+/// The largest |a - b| over two slices.
+pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
+}
+
+/// Packs RGB8 as the source stage does (RGBA8, r in the low byte).
+pub fn pack_rgb(rgb: &[u8]) -> Vec<u32> {
+    rgb.chunks_exact(3)
+        .map(|c| c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000)
+        .collect()
 }
