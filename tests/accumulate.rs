@@ -192,8 +192,10 @@ fn accumulate_warp_keeps_the_surfaces_in_place() {
     // Taking each point's own z instead gave median 255 um, 90th percentile 6.4 mm, 25.6 % over
     // 1 mm. What stays over 1 mm is mostly the image's 2-pixel border, which has no normals.
     assert!(e.len() > n * 3 / 4, "{} pixels compared", e.len());
+    // Lavapipe (a8debe3): median 0.2 um (f32's step at 2 m is 0.24 um: a floor, bound 1 um),
+    // 90th percentile 14.7 um, 3.8 % over 1 mm (bounds +35 % and +30 %).
     assert!(
-        median < 1e-5 && p90 < 1e-4,
+        median < 1e-6 && p90 < 20e-6,
         "median {median} m, p90 {p90} m"
     );
     assert!(over_1mm < 0.05, "{over_1mm} over 1 mm");

@@ -184,8 +184,9 @@ fn addressing_follows_the_cube_map_table() {
 #[test]
 fn synthetic_room_lights_are_its_emitters() {
     // The whole run, with the room's ground-truth poses: every emitter has a light within
-    // 15 cm of its surface, every light is within 15 cm of an emitter, and neither distractor
-    // (the white paper, rejected by distance only; the red box, by saturation only) yields one.
+    // 15 cm of its surface, every light is within 3 mm of an emitter, and neither distractor
+    // (the white paper, rejected by distance only; the red box, by saturation only) yields
+    // one within 15 cm.
     let out_tmp = common::temp_dir("synthetic-lights");
     let out = out_tmp.path();
     let (code, _, err) = common::arlight(&[
@@ -235,7 +236,8 @@ fn synthetic_room_lights_are_its_emitters() {
             .iter()
             .map(|e| dist(l, e))
             .fold(f64::INFINITY, f64::min);
-        assert!(e < 0.15, "light at {l:?} is {e} m from every emitter");
+        // Lavapipe (a8debe3): 168 lights, median 0 m, the largest 2.2 mm; bound +35 %.
+        assert!(e < 0.003, "light at {l:?} is {e} m from every emitter");
         errors.push(e);
     }
     for e in &emitters {
@@ -252,9 +254,10 @@ fn synthetic_room_lights_are_its_emitters() {
     }
     errors.sort_by(f64::total_cmp);
     println!(
-        "{} lights; median distance to the nearest emitter {:.4} m",
+        "{} lights; distance to the nearest emitter: median {:.4} m, largest {:.4} m",
         lights.len(),
-        errors[errors.len() / 2]
+        errors[errors.len() / 2],
+        errors[errors.len() - 1]
     );
     let report = common::read_json(&out.join("report.json"));
     assert_eq!(report["lights"].as_u64().unwrap() as usize, lights.len());
@@ -477,7 +480,8 @@ fn envbox_takes_the_colour_at_the_depth_time() {
     );
     assert!(observed.len() > 1000, "{} texels observed", observed.len());
     assert!(ep > 0.005, "the motion should change the colours ({ep})");
-    assert!(ew < 0.2 * ep, "warped {ew} against unwarped {ep}");
+    // Lavapipe (a8debe3): warped 0.0022, unwarped 0.0260, a ratio of 0.085; bound +30 %.
+    assert!(ew < 0.11 * ep, "warped {ew} against unwarped {ep}");
     // Against the CPU reference: the colour at the depth's time, then eq. 2.
     let rgb = arlight::cpu::envbox::colour_at_depth_time(
         &fb.colour,

@@ -93,8 +93,8 @@ fn buffers_and_images_round_trip() {
     common::assert_no_validation_messages(&ctx);
 }
 
-/// Copies `src` into `image` (in its GENERAL layout) with a command buffer recorded by hand, as
-/// the recorder has no buffer-to-image copy yet; waits for the copy.
+/// Copies `src` into `image` with a command buffer recorded by hand (the recorder has no
+/// buffer-to-image copy yet), through TRANSFER_DST_OPTIMAL and back to GENERAL; waits for it.
 fn write_image_by_hand(ctx: &arlight::gpu::Context, src: &Buffer<u32>, image: &Image) {
     use ash::vk;
     let d = &ctx.device;
@@ -126,13 +126,39 @@ fn write_image_by_hand(ctx: &arlight::gpu::Context, src: &Buffer<u32>, image: &I
                 height: image.height,
                 depth: 1,
             })];
-        d.cmd_copy_buffer_to_image(
-            cmd,
-            src.raw(),
-            image.raw(),
-            vk::ImageLayout::GENERAL,
-            &region,
+        type Use = (vk::PipelineStageFlags2, vk::AccessFlags2);
+        let layout = |old, new, (src_stage, src_access): Use, (dst_stage, dst_access): Use| {
+            let barrier = [vk::ImageMemoryBarrier2::default()
+                .src_stage_mask(src_stage)
+                .src_access_mask(src_access)
+                .dst_stage_mask(dst_stage)
+                .dst_access_mask(dst_access)
+                .old_layout(old)
+                .new_layout(new)
+                .image(image.raw())
+                .subresource_range(
+                    vk::ImageSubresourceRange::default()
+                        .aspect_mask(vk::ImageAspectFlags::COLOR)
+                        .level_count(1)
+                        .layer_count(1),
+                )];
+            d.cmd_pipeline_barrier2(
+                cmd,
+                &vk::DependencyInfo::default().image_memory_barriers(&barrier),
+            );
+        };
+        let all = (
+            vk::PipelineStageFlags2::ALL_COMMANDS,
+            vk::AccessFlags2::MEMORY_READ | vk::AccessFlags2::MEMORY_WRITE,
         );
+        let copy = (
+            vk::PipelineStageFlags2::COPY,
+            vk::AccessFlags2::TRANSFER_WRITE,
+        );
+        let dst = vk::ImageLayout::TRANSFER_DST_OPTIMAL;
+        layout(vk::ImageLayout::GENERAL, dst, all, copy);
+        d.cmd_copy_buffer_to_image(cmd, src.raw(), image.raw(), dst, &region);
+        layout(dst, vk::ImageLayout::GENERAL, copy, all);
         d.end_command_buffer(cmd).unwrap();
         let fence = d
             .create_fence(&vk::FenceCreateInfo::default(), None)

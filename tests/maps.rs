@@ -72,12 +72,13 @@ fn maps_match_cpu_reference_at(ctx: &Arc<Context>, w: u32, h: u32) {
         println!(
             "{w}x{h} level {l}: max |gpu - cpu| depth {ed:e} m, intensity {ei:e}, normal {en:e}"
         );
-        // Float rounding only (fused multiply-adds, division order): 2 um for depth, 1e-5 for
-        // intensity, 1e-3 for unit normals (a cross product of differences of nearby points
-        // amplifies the rounding).
+        // Float rounding only (fused multiply-adds, division order), which another device
+        // rounds its own way: 2 um for depth, 1e-5 for intensity (lavapipe, a8debe3: both 0).
+        // Normals: lavapipe at most 5.8e-5, within the packing (packed_normals_round_trip:
+        // 6.2e-5 rad, half a step); 1.5e-4 lets a rounding tip a normal into the next code.
         assert!(ed < 2e-6, "level {l}: depth {ed}");
         assert!(ei < 1e-5, "level {l}: intensity {ei}");
-        assert!(en < 1e-3, "level {l}: normal {en}");
+        assert!(en < 1.5e-4, "level {l}: normal {en}");
         assert!(
             c.2.iter().filter(|&&b| b != 0).count() > c.3 * c.4 / 4,
             "level {l}: the test should have valid normals"
@@ -138,8 +139,9 @@ fn colour_warp_matches_cpu_reference() {
         "warped intensity: max |gpu - cpu| {e:e}; {moved} of {} pixels changed by the warp",
         cpu.len()
     );
-    // Float rounding only (the projection, the bilinear weights).
-    assert!(e < 1e-4, "max difference {e}");
+    // Float rounding only (the projection, the bilinear weights): lavapipe 5.2e-6 (a8debe3);
+    // 4 times that for another device's rounding.
+    assert!(e < 2e-5, "max difference {e}");
     assert!(moved > cpu.len() / 4, "the warp should move most pixels");
     common::assert_no_validation_messages(&ctx);
 }
@@ -186,7 +188,8 @@ fn colour_warp_restores_the_intensity_at_the_depth_time() {
         ep > 0.01,
         "the motion should change the colour image ({ep})"
     );
-    assert!(ew < 0.2 * ep, "warped {ew} against unwarped {ep}");
+    // Lavapipe (a8debe3): warped 0.0017, unwarped 0.0207, a ratio of 0.082; bound +30 %.
+    assert!(ew < 0.11 * ep, "warped {ew} against unwarped {ep}");
     common::assert_no_validation_messages(&ctx);
 }
 
@@ -218,6 +221,7 @@ fn packed_normals_round_trip() {
         worst = worst.max(unpack_normal(bits).cross(n).length());
     }
     println!("worst packed normal error {worst:e} rad");
-    assert!(worst < 1e-4, "{worst}");
+    // Measured 6.22e-5 rad (CPU code, the same everywhere); bound +30 %.
+    assert!(worst < 8e-5, "{worst}");
     assert_eq!(pack_normal(Vec3::Z), 0);
 }

@@ -153,12 +153,13 @@ fn undistort_registers_a_colour_taken_through_a_lens() {
     };
     let (registered, raw) = (mean_err(&colour), mean_err(&lens.colour));
     println!("lens colour against the pinhole's: mean |error| {registered:.2} registered, {raw:.2} as taken (of 255)");
+    // Lavapipe (a8debe3): 0.33 registered, 7.22 as taken (a ratio of 0.046); bounds +30 %.
     assert!(
-        registered < 1.0,
+        registered < 0.43,
         "registered colour error {registered:.2} / 255"
     );
     assert!(
-        registered < 0.1 * raw,
+        registered < 0.06 * raw,
         "registration gains too little: {registered:.2} against {raw:.2}"
     );
     // Cleared depth: where the lens images the pixel's ray outside the colour image (a margin

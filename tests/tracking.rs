@@ -232,8 +232,10 @@ fn photometric_jacobian_matches_finite_differences() {
          {mw:.4}, {mo:.4} without the colour warp's term"
     );
     assert!(n > 500, "{n} pixels compared");
-    assert!(mw < 0.02, "median relative error {mw}");
-    assert!(mo > 10.0 * mw, "without the colour term: {mo}, with: {mw}");
+    // Measured on lavapipe (a8debe3): 2519 pixels, median 0.0083 with the colour warp's term,
+    // 0.7310 without. Bounds: +30 %, and a gain of at least 60 (measured 88).
+    assert!(mw < 0.011, "median relative error {mw}");
+    assert!(mo > 60.0 * mw, "without the colour term: {mo}, with: {mw}");
 }
 
 fn level(c: &CpuLevel) -> cpu::tracking::LevelMaps<'_> {
@@ -304,7 +306,18 @@ fn recovers_a_known_rigid_motion() {
             dt * 1e3,
             o1.tracking.health
         );
-        assert!(dt < 1e-3 && dr < 0.1, "weight {weight}: {dt} m, {dr} deg");
+        // Measured on lavapipe (a8debe3): depth only 0.030 mm, 0.0005 deg (f32 rounding: a
+        // floor, not a margin, for another device); with the photometric term 0.695 mm,
+        // 0.0103 deg, with or without Anderson. Bounds: the depth-only floor, and +30 %.
+        let (max_dt, max_dr) = if weight == 0.0 {
+            (0.1e-3, 0.002)
+        } else {
+            (0.9e-3, 0.0134)
+        };
+        assert!(
+            dt < max_dt && dr < max_dr,
+            "weight {weight}: {dt} m, {dr} deg"
+        );
     }
     common::assert_no_validation_messages(&ctx);
 }
@@ -355,9 +368,11 @@ fn tracks_a_colour_taken_at_another_time() {
         worst.push(e_max);
     }
     let (with, without) = (worst[0], worst[1]);
-    assert!(with.0 < 1e-3 && with.1 < 0.1, "with the warp: {with:?}");
+    // Measured on lavapipe (a8debe3): with the warp 0.800 mm, 0.0228 deg; without 2.634 mm,
+    // 0.2508 deg. Bounds: +25 % and +30 %; the gain of the warp (0.30 of the error) + 30 %.
+    assert!(with.0 < 1e-3 && with.1 < 0.03, "with the warp: {with:?}");
     assert!(
-        with.0 < 0.5 * without.0,
+        with.0 < 0.4 * without.0,
         "with {with:?}, without {without:?}"
     );
     common::assert_no_validation_messages(&ctx);
@@ -427,7 +442,12 @@ fn degenerate_input_is_lost_without_nan() {
         .process(&render(Scene::Corner, &back, w, h, &k, 2), None, false)
         .unwrap();
     assert_eq!(o.tracking.state, TrackingState::Ok);
-    assert!((o.pose().w_axis.truncate() - back.w_axis.truncate()).length() < 2e-3);
+    let e = (o.pose().w_axis.truncate() - back.w_axis.truncate()).length();
+    println!(
+        "depth back after a frame without: position error {:.4} mm",
+        e * 1e3
+    );
+    assert!(e < 2e-3, "position error {e} m");
     common::assert_no_validation_messages(&ctx);
 }
 
@@ -510,7 +530,7 @@ fn ate_of_run(input: &str, groundtruth: Option<&std::path::Path>, extra: &[&str]
     assert_eq!(json["frames"]["lost"].as_u64(), Some(lost as u64));
     assert!(json["tracking"]["rejected"]["distance"].is_u64());
     println!(
-        "{input}: ATE RMSE {:.4} m over {} matched frames, {lost} lost",
+        "{input}: ATE RMSE {:.6} m over {} matched frames, {lost} lost",
         report.ate.rmse, report.matched
     );
     report.ate.rmse
@@ -561,14 +581,13 @@ fn every_nth_depth_frame(seq: &str, name: &str, step: usize) -> tempfile::TempDi
     dir_tmp
 }
 
-// The same bounds at a lower frame rate. Measured: fr1 at half rate 0.0055 m (Open3D 0.20
-// PointToPlane on the same frames 0.0051 m, Hybrid 0.0148 m); fr3 at a third 0.00245 m
-// (Open3D PointToPlane 0.042 m, Hybrid 0.045 m).
+// The same sequences at a lower frame rate (Open3D 0.20 on the same frames: fr1 at half rate
+// PointToPlane 0.0051 m, Hybrid 0.0148 m; fr3 at a third PointToPlane 0.042 m, Hybrid 0.045 m).
 #[test]
 fn tum_fr1_at_half_and_fr3_at_a_third_of_the_frame_rate() {
     for (seq, name, step, bound) in [
-        ("tum_fr1_xyz_37", "fr1-half-rate", 2, ATE_FR1),
-        ("tum_fr3_teddy_48", "fr3-third-rate", 3, ATE_FR3),
+        ("tum_fr1_xyz_37", "fr1-half-rate", 2, ATE_FR1_HALF_RATE),
+        ("tum_fr3_teddy_48", "fr3-third-rate", 3, ATE_FR3_THIRD_RATE),
     ] {
         let dir_tmp = every_nth_depth_frame(seq, name, step);
         let dir = dir_tmp.path();
@@ -584,16 +603,20 @@ fn synthetic_room_trajectory_ate() {
     assert!(ate <= ATE_SYNTHETIC, "synthetic room ATE {ate} m");
 }
 
-// The bounds the tests hold the tracker to, in metres. Issue 11's targets are 0.004 (fr1),
-// 0.010 (fr3) and 0.01 (synthetic). fr1 misses it: measured 0.00546 m with the defaults (the
-// depth-noise weight, photometric weight 0.005, the colour sampled at the depth's time in the
-// tracking kernel and registered through freiburg1's lens; 0.00556 m without the noise weight
-// at photometric weight 0.05; 0.0052 m depth-only); the bound here is a regression guard at
-// the measured value plus margin, not the target. fr3: 0.0025 m (0.00365 m without the noise
-// weight); the synthetic room 0.0026 m.
-const ATE_FR1: f64 = 0.0062;
-const ATE_FR3: f64 = 0.010;
-const ATE_SYNTHETIC: f64 = 0.01;
+// The bounds the tests hold the tracker to, in metres: regression guards at the measured ATE
+// RMSE plus 15 %, rounded up to 0.1 mm, so that a regression of a fifth fails. Measured on
+// lavapipe (deterministic for a given input; 2 shared cores, validation on) at a8debe3 with
+// the defaults (the depth-noise weight, photometric weight 0.005, the colour sampled at the
+// depth's time and registered through freiburg1's lens): fr1/xyz 0.005462 m, fr3/teddy
+// 0.002490 m, the synthetic room 0.002605 m, fr1 at half rate 0.005491 m, fr3 at a third
+// 0.002445 m. Issue 11's targets are 0.004 (fr1), 0.010 (fr3) and 0.01 (synthetic): fr1 misses
+// its target (0.00556 m without the noise weight at photometric weight 0.05; 0.0052 m
+// depth-only); fr3 measured 0.00365 m without the noise weight.
+const ATE_FR1: f64 = 0.0063;
+const ATE_FR3: f64 = 0.0029;
+const ATE_SYNTHETIC: f64 = 0.0030;
+const ATE_FR1_HALF_RATE: f64 = 0.0064;
+const ATE_FR3_THIRD_RATE: f64 = 0.0029;
 
 #[test]
 fn constant_velocity_scales_with_the_frame_interval() {
@@ -665,8 +688,8 @@ fn anderson_speeds_up_a_linearly_converging_iteration() {
         "the model should converge slowly without mixing: {plain}"
     );
     assert!(
-        2 * mixed <= plain,
-        "Anderson {mixed} updates against {plain} plain"
+        mixed <= 18,
+        "Anderson {mixed} updates against {plain} plain (measured 14 against 58: +30 %)"
     );
 }
 
