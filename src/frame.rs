@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use glam::DMat4;
 
+use crate::camera::Intrinsics;
 use crate::capture::Capture;
 
 use crate::config::{Config, VirtualObject};
@@ -20,7 +21,7 @@ use crate::stages::envbox::Envbox;
 use crate::stages::lights::{Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
 use crate::stages::source::Source;
-use crate::stages::tracking::{Tracking, TrackingResult, TrackingState};
+use crate::stages::tracking::{Begin, Tracking, TrackingResult, TrackingState};
 
 /// Profiler scopes in one frame besides tracking's one per Gauss-Newton iteration (7 stages
 /// now, with room to spare).
@@ -119,26 +120,68 @@ impl Engine {
         &self.ctx
     }
 
-    /// Runs every stage on `frame`. With `given` (a `--poses` pose, camera to world), the pose
-    /// replaces tracking; otherwise the frame is tracked against the accumulated model. Reads
-    /// back the filtered depth when `read_depth`.
+    /// Runs every stage on `frame`, in DESIGN.md's order: [`Engine::prepare`],
+    /// [`Engine::track`], [`Engine::integrate`]. With `given` (a `--poses` pose, camera to
+    /// world), the pose replaces tracking; otherwise the frame is tracked against the
+    /// accumulated model. Reads back the filtered depth when `read_depth`.
     pub fn process(
         &mut self,
         frame: &Capture,
         given: Option<&DMat4>,
         read_depth: bool,
     ) -> Result<FrameOutput> {
-        self.source.stage(frame)?;
+        self.source.upload(frame)?;
         self.profiler.begin_frame();
-        let (w, h) = (self.width, self.height);
         let k = frame.intrinsics;
         let track = given.is_none();
-        let has_model = track && self.tracking.has_model();
+        // The model's pose before this frame moves it: the camera its maps are seen from.
+        let model_pose = self.tracking.state.model_pose();
+        self.prepare(frame, track, read_depth)?;
+        let result = match given {
+            Some(pose) => TrackingResult {
+                pose: *pose,
+                state: TrackingState::Given,
+                health: None,
+                reinitialised: false,
+                colour_from_depth: None,
+            },
+            None => self.track(frame)?,
+        };
+        // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
+        // boxes take every frame whose pose is trusted, never a lost one.
+        let merge = match (track, result.state, result.reinitialised) {
+            (true, _, true) => Some(None),
+            (true, TrackingState::Ok, false) => Some(Some(result.pose.inverse() * model_pose)),
+            _ => None,
+        };
+        let update_boxes = result.state != TrackingState::Lost;
+        self.integrate(&result, merge, update_boxes, &k)?;
+        let timings = self.profiler.end_frame()?;
+        let filtered_depth = if read_depth {
+            Some(self.filtered_read.read()?.to_vec())
+        } else {
+            None
+        };
+        let lights = match self.boxes.as_mut() {
+            Some((envbox, lights)) if update_boxes => lights.update(frame.index, envbox)?,
+            Some((_, lights)) => lights.last().to_vec(),
+            None => Vec::new(),
+        };
+        Ok(FrameOutput {
+            timings,
+            readback: Readback { filtered_depth },
+            tracking: result,
+            lights,
+        })
+    }
+
+    /// Submit 1: `source` (the upload's resampling), `bilateral` and, when tracking, `maps` of
+    /// the frame and of the model.
+    fn prepare(&mut self, frame: &Capture, track: bool, read_depth: bool) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        let k = frame.intrinsics;
+        let has_model = track && self.tracking.state.has_model();
         let lens = self.config.source.colour_lens(frame.colour_distortion).0;
-        // The colour's time against the depth's, when tracking is to correct for it.
-        let colour_dt = frame.colour_timestamp - frame.timestamp;
-        let colour_dt =
-            (self.config.maps.colour_time_warp && colour_dt != 0.0).then_some(colour_dt);
         let Engine {
             ctx,
             profiler,
@@ -170,42 +213,52 @@ impl Engine {
                 rec.copy(filtered, filtered_read);
             }
             Ok(())
-        })?;
-        let model_pose = self.tracking.model_pose();
-        let result = match given {
-            Some(pose) => TrackingResult {
-                pose: *pose,
-                state: TrackingState::Given,
-                health: None,
-                reinitialised: false,
-                colour_from_depth: None,
-            },
-            None => {
-                let Engine {
-                    tracking,
-                    profiler,
-                    frame_maps,
-                    model_maps,
-                    ..
-                } = self;
-                tracking.track(
-                    profiler,
-                    frame_maps,
-                    model_maps,
-                    &k,
-                    frame.timestamp,
-                    colour_dt,
-                )?
-            }
+        })
+    }
+
+    /// Submits 2 to n: `tracking`, one submit per Gauss-Newton iteration (each reads its 6x6
+    /// system back), coarse to fine.
+    fn track(&mut self, frame: &Capture) -> Result<TrackingResult> {
+        let k = frame.intrinsics;
+        // The colour's time against the depth's, when tracking is to correct for it.
+        let colour_dt = frame.colour_timestamp - frame.timestamp;
+        let colour_dt =
+            (self.config.maps.colour_time_warp && colour_dt != 0.0).then_some(colour_dt);
+        let Engine {
+            ctx,
+            profiler,
+            tracking,
+            frame_maps,
+            model_maps,
+            ..
+        } = self;
+        let mut solve = match tracking.begin(frame_maps, model_maps, frame.timestamp, colour_dt) {
+            Begin::Started(result) => return Ok(result),
+            Begin::Solve(solve) => solve,
         };
-        // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
-        // boxes take every frame whose pose is trusted, never a lost one.
-        let merge = match (track, result.state, result.reinitialised) {
-            (true, _, true) => Some(None),
-            (true, TrackingState::Ok, false) => Some(Some(result.pose.inverse() * model_pose)),
-            _ => None,
-        };
-        let update_boxes = result.state != TrackingState::Lost;
+        while let Some(it) = solve.next_iteration() {
+            ctx.submit(Some(profiler), |rec| {
+                rec.scope("tracking", |rec| {
+                    tracking.record_iteration(rec, &it, frame_maps, model_maps, &k)
+                });
+                Ok(())
+            })?;
+            solve.update(tracking.read_system()?);
+        }
+        Ok(tracking.finish(&solve, frame.timestamp))
+    }
+
+    /// The last submit: `accumulate` (eq. 1, when `merge`: `Some(None)` starts the model,
+    /// `Some(Some(t_cm))` merges at the current -> model camera motion), then `envbox` and
+    /// `lights` of every object when `update_boxes`.
+    fn integrate(
+        &mut self,
+        result: &TrackingResult,
+        merge: Option<Option<DMat4>>,
+        update_boxes: bool,
+        k: &Intrinsics,
+    ) -> Result<()> {
+        let (w, h) = (self.width, self.height);
         let Engine {
             ctx,
             profiler,
@@ -216,40 +269,24 @@ impl Engine {
             boxes,
             ..
         } = self;
-        if merge.is_some() || (update_boxes && boxes.is_some()) {
-            let l0 = &frame_maps.levels[0];
-            ctx.submit(Some(profiler), |rec| {
-                if let Some(t_cm) = merge {
-                    // The model takes the intensity at the depth's time, by the tracked motion.
-                    let motion = t_cm.as_ref().map(|t| (t, &model_maps.levels[0].normal));
-                    let colour = result.colour_from_depth.as_ref();
-                    accumulate.record(rec, &l0.depth, &l0.intensity, motion, colour, &k);
-                }
-                if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
-                    let colour = result.colour_from_depth.as_ref();
-                    let (depth, pose) = (&l0.depth, &result.pose);
-                    envbox.record(rec, depth, &source.colour, colour, pose, &k, (w, h));
-                    lights.record(rec, envbox);
-                }
-                Ok(())
-            })?;
+        if merge.is_none() && !(update_boxes && boxes.is_some()) {
+            return Ok(());
         }
-        let timings = self.profiler.end_frame()?;
-        let filtered_depth = if read_depth {
-            Some(self.filtered_read.read()?.to_vec())
-        } else {
-            None
-        };
-        let lights = match self.boxes.as_mut() {
-            Some((envbox, lights)) if update_boxes => lights.update(frame.index, envbox)?,
-            Some((_, lights)) => lights.last().to_vec(),
-            None => Vec::new(),
-        };
-        Ok(FrameOutput {
-            timings,
-            readback: Readback { filtered_depth },
-            tracking: result,
-            lights,
+        let l0 = &frame_maps.levels[0];
+        ctx.submit(Some(profiler), |rec| {
+            if let Some(t_cm) = merge {
+                // The model takes the intensity at the depth's time, by the tracked motion.
+                let motion = t_cm.as_ref().map(|t| (t, &model_maps.levels[0].normal));
+                let colour = result.colour_from_depth.as_ref();
+                accumulate.record(rec, &l0.depth, &l0.intensity, motion, colour, k);
+            }
+            if let Some((envbox, lights)) = boxes.as_ref().filter(|_| update_boxes) {
+                let colour = result.colour_from_depth.as_ref();
+                let (depth, pose) = (&l0.depth, &result.pose);
+                envbox.record(rec, depth, &source.colour, colour, pose, k, (w, h));
+                lights.record(rec, envbox);
+            }
+            Ok(())
         })
     }
 }

@@ -13,6 +13,7 @@ pub mod gpu;
 pub mod io;
 #[cfg(feature = "openni")]
 pub mod openni;
+pub mod pose;
 pub mod report;
 pub mod run;
 pub mod stages;

@@ -58,7 +58,7 @@ fn run_small() -> Small {
     let centre = Vec3::from(object.centre.map(|x| x as f32));
     while let Some(f) = frames.next_frame().unwrap() {
         let pose = f.ground_truth.unwrap();
-        source.stage(&f).unwrap();
+        source.upload(&f).unwrap();
         ctx.submit(None, |rec| {
             source.record(rec, &f.intrinsics, f.colour_distortion.as_ref());
             envbox.record(

@@ -16,11 +16,12 @@ use arlight::config::{
 use arlight::cpu;
 use arlight::frame::Engine;
 use arlight::gpu::{Buffer, Context, Memory, TexelFormat};
+use arlight::pose::update_matrix;
 use arlight::stages::accumulate::Accumulate;
 use arlight::stages::envbox::Envbox;
 use arlight::stages::maps::{MapSet, Maps};
 use arlight::stages::source::Source;
-use arlight::stages::tracking::{update_matrix, ColourWarp, System, Tracking, TrackingState};
+use arlight::stages::tracking::{ColourWarp, System, Tracking, TrackingState};
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
 // ---------------------------------------------------------------------------------------------
@@ -379,7 +380,7 @@ const FR1_LENS: Distortion = Distortion {
 /// The source stage on the GPU: the registered depth and colour (RGB8) of `frame` with `lens`.
 fn gpu_source(ctx: &Arc<Context>, frame: &Capture, lens: &Distortion) -> (Vec<f32>, Vec<u8>) {
     let mut source = Source::new(ctx, frame.width, frame.height).unwrap();
-    source.stage(frame).unwrap();
+    source.upload(frame).unwrap();
     ctx.submit(None, |rec| {
         source.record(rec, &frame.intrinsics, Some(lens));
         Ok(())
@@ -1478,7 +1479,7 @@ const ATE_SYNTHETIC: f64 = 0.01;
 
 #[test]
 fn constant_velocity_scales_with_the_frame_interval() {
-    use arlight::stages::tracking::{motion_scale, scale_motion};
+    use arlight::pose::{motion_scale, scale_motion};
     let rotation = DMat4::from_axis_angle(DVec3::new(0.3, -0.8, 0.5).normalize(), 0.04);
     let motion = DMat4::from_translation(DVec3::new(0.01, -0.02, 0.005)) * rotation;
     let close = |a: &DMat4, b: &DMat4| a.abs_diff_eq(*b, 1e-12);

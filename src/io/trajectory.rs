@@ -11,9 +11,10 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat3, DMat4, DQuat, DVec3};
+use glam::{DMat4, DQuat, DVec3};
 
 use crate::error::{Error, Result};
+use crate::pose::{interpolate, rotation_of};
 
 /// The largest position coordinate a trajectory may hold, metres (geo-referenced ones fit).
 pub const MAX_POSITION: f64 = 1e9;
@@ -189,20 +190,6 @@ impl Trajectory {
     pub fn positions(&self) -> Vec<DVec3> {
         self.poses.iter().map(|p| p.w_axis.truncate()).collect()
     }
-}
-
-/// Interpolates two rigid poses at `s` in [0, 1]: translation linearly, rotation by slerp.
-pub fn interpolate(a: &DMat4, b: &DMat4, s: f64) -> DMat4 {
-    let qa = rotation_of(a);
-    let qb = rotation_of(b);
-    let ta = a.w_axis.truncate();
-    let tb = b.w_axis.truncate();
-    DMat4::from_rotation_translation(qa.slerp(qb, s).normalize(), ta.lerp(tb, s))
-}
-
-/// The unit quaternion of a pose's rotation block.
-fn rotation_of(m: &DMat4) -> DQuat {
-    DQuat::from_mat3(&DMat3::from_mat4(*m)).normalize()
 }
 
 /// One TUM line for pose `T_wc` at `timestamp` (seconds), without the newline: the timestamp

@@ -54,7 +54,7 @@ impl Source {
     }
 
     /// Writes `frame` into the staging buffers (host side; before the frame's submit).
-    pub fn stage(&mut self, frame: &Capture) -> Result<()> {
+    pub fn upload(&mut self, frame: &Capture) -> Result<()> {
         let n = (self.width * self.height) as usize;
         if frame.width != self.width
             || frame.height != self.height

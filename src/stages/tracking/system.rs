@@ -1,0 +1,101 @@
+//! One reduced Gauss-Newton system of `glsl/tracking_reduce.comp`, as the host reads it back:
+//! its terms unpacked, its health figures, and its solution.
+
+use crate::pose;
+
+/// One reduced Gauss-Newton system with its statistics (the layout of `tracking.glsl`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct System {
+    /// J^T W J, rotation (radians) first, then translation (metres).
+    pub h: [[f64; 6]; 6],
+    /// J^T W r.
+    pub b: [f64; 6],
+    /// Sum of the weighted squared point-to-plane residuals, m^2.
+    pub residual_depth: f64,
+    /// Sum of the weighted squared photometric residuals (times the weight).
+    pub residual_photo: f64,
+    pub inliers: f64,
+    pub rejected_distance: f64,
+    pub rejected_angle: f64,
+    pub rejected_invalid: f64,
+    /// Current pixels with depth in range.
+    pub source: f64,
+    /// Sum of the inliers' depths in the model camera, m.
+    pub depth_sum: f64,
+    pub photo_pairs: f64,
+}
+
+impl System {
+    /// Unpacks the reduced terms.
+    pub fn from_terms(t: &[f64]) -> System {
+        let mut s = System::default();
+        let mut k = 0;
+        for a in 0..6 {
+            for b in a..6 {
+                s.h[a][b] = t[k];
+                s.h[b][a] = t[k];
+                k += 1;
+            }
+        }
+        s.b.copy_from_slice(&t[21..27]);
+        s.residual_depth = t[27];
+        s.residual_photo = t[28];
+        s.inliers = t[29];
+        s.rejected_distance = t[30];
+        s.rejected_angle = t[31];
+        s.rejected_invalid = t[32];
+        s.source = t[33];
+        s.depth_sum = t[34];
+        s.photo_pairs = t[35];
+        s
+    }
+
+    /// The share of usable current pixels that found a pair (0 when none is usable).
+    pub fn inlier_share(&self) -> f64 {
+        if self.source > 0.0 {
+            self.inliers / self.source
+        } else {
+            0.0
+        }
+    }
+
+    /// RMS of the point-to-plane residual over the inliers, in metres (0 without inliers).
+    pub fn rms_residual(&self) -> f64 {
+        if self.inliers > 0.0 {
+            (self.residual_depth.max(0.0) / self.inliers).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// The condition number of H with the translation scaled by the inliers' mean depth
+    /// (DESIGN.md stage 4); `f64::INFINITY` for a singular or empty system.
+    pub fn condition(&self) -> f64 {
+        if self.inliers < 1.0 {
+            return f64::INFINITY;
+        }
+        let d = self.depth_sum / self.inliers;
+        let mut m = self.h;
+        for (a, row) in m.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate() {
+                let sa = if a >= 3 { d } else { 1.0 };
+                let sb = if b >= 3 { d } else { 1.0 };
+                *v *= sa * sb;
+            }
+        }
+        let (e, _) = pose::symmetric_eigen(m);
+        let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+        if lo.is_nan() || lo <= 0.0 || !hi.is_finite() {
+            f64::INFINITY
+        } else {
+            hi / lo
+        }
+    }
+
+    /// Solves H x = -b ([`pose::solve_spd`]); `None` when H is not positive definite.
+    pub fn solve(&self) -> Option<[f64; 6]> {
+        pose::solve_spd(&self.h, &self.b)
+    }
+}
