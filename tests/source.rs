@@ -26,7 +26,7 @@ const FR1_LENS: Distortion = Distortion {
 /// The source stage on the GPU: the registered depth and colour (RGB8) of `frame` with `lens`.
 fn gpu_source(ctx: &Arc<Context>, frame: &Capture, lens: &Distortion) -> (Vec<f32>, Vec<u8>) {
     let mut source = Source::new(ctx, frame.width, frame.height).unwrap();
-    source.stage(frame).unwrap();
+    source.upload(frame).unwrap();
     ctx.submit(None, |rec| {
         source.record(rec, &frame.intrinsics, Some(lens));
         Ok(())

@@ -13,8 +13,9 @@ use arlight::config::{Config, MapsConfig, TrackingConfig};
 use arlight::cpu;
 use arlight::frame::Engine;
 use arlight::gpu::{Buffer, Context};
+use arlight::pose::update_matrix;
 use arlight::stages::maps::MapSet;
-use arlight::stages::tracking::{update_matrix, ColourWarp, System, Tracking, TrackingState};
+use arlight::stages::tracking::{ColourWarp, System, Tracking, TrackingState};
 use common::scene::{cpu_maps, intrinsics, pose, render, rough_frame, CpuLevel, Scene};
 use glam::{DMat3, DMat4, DQuat, DVec3};
 
@@ -620,7 +621,7 @@ const ATE_FR3_THIRD_RATE: f64 = 0.0029;
 
 #[test]
 fn constant_velocity_scales_with_the_frame_interval() {
-    use arlight::stages::tracking::{motion_scale, scale_motion};
+    use arlight::pose::{motion_scale, scale_motion};
     let rotation = DMat4::from_axis_angle(DVec3::new(0.3, -0.8, 0.5).normalize(), 0.04);
     let motion = DMat4::from_translation(DVec3::new(0.01, -0.02, 0.005)) * rotation;
     let close = |a: &DMat4, b: &DMat4| a.abs_diff_eq(*b, 1e-12);
