@@ -448,7 +448,8 @@ fn degenerate_input_is_lost_without_nan() {
         "depth back after a frame without: position error {:.4} mm",
         e * 1e3
     );
-    assert!(e < 2e-3, "position error {e} m");
+    // Lavapipe (6ad9f34): 0.556 mm; bound +35 %.
+    assert!(e < 0.75e-3, "position error {e} m");
     common::assert_no_validation_messages(&ctx);
 }
 
@@ -606,9 +607,10 @@ fn synthetic_room_trajectory_ate() {
 
 // The bounds the tests hold the tracker to, in metres: regression guards at the measured ATE
 // RMSE plus 15 %, rounded up to 0.1 mm, so that a regression of a fifth fails. Measured on
-// lavapipe (deterministic for a given input; 2 shared cores, validation on) at a8debe3 with
-// the defaults (the depth-noise weight, photometric weight 0.005, the colour sampled at the
-// depth's time and registered through freiburg1's lens): fr1/xyz 0.005462 m, fr3/teddy
+// lavapipe (deterministic for a given input; 2 shared cores, validation on) at a8debe3, the
+// same to the digit at 6ad9f34, with the defaults (the depth-noise weight, photometric
+// weight 0.005, the colour sampled at the depth's time and registered through freiburg1's
+// lens): fr1/xyz 0.005462 m, fr3/teddy
 // 0.002490 m, the synthetic room 0.002605 m, fr1 at half rate 0.005491 m, fr3 at a third
 // 0.002445 m. Issue 11's targets are 0.004 (fr1), 0.010 (fr3) and 0.01 (synthetic): fr1 misses
 // its target (0.00556 m without the noise weight at photometric weight 0.05; 0.0052 m

@@ -126,6 +126,8 @@ pub struct PoseState {
 
 /// How a frame's tracking begins: the first frame starts the model (nothing to track against);
 /// any other is solved.
+// Returned once a frame and matched at once (frame.rs): boxing `Solve` would add an allocation.
+#[allow(clippy::large_enum_variant)]
 pub enum Begin {
     Started(TrackingResult),
     Solve(Solve),
