@@ -194,6 +194,20 @@ fn default_radius() -> f64 {
     0.05
 }
 
+/// The largest object coordinate and radius accepted, in metres: the bound trajectories have
+/// (`io::trajectory::MAX_POSITION`), well inside f32, which the GPU uses.
+pub const MAX_OBJECT_EXTENT: f64 = 1e9;
+
+/// Whether `x` is a coordinate an object may have (finite, within [`MAX_OBJECT_EXTENT`]).
+fn object_coordinate(x: f64) -> bool {
+    x.is_finite() && x.abs() <= MAX_OBJECT_EXTENT
+}
+
+/// Whether `r` is a radius an object may have (positive, within [`MAX_OBJECT_EXTENT`]).
+fn object_radius(r: f64) -> bool {
+    r.is_finite() && r > 0.0 && r <= MAX_OBJECT_EXTENT
+}
+
 impl VirtualObject {
     /// Parses `KIND@X,Y,Z[:RADIUS][:MATERIAL]`.
     pub fn parse(text: &str) -> std::result::Result<VirtualObject, String> {
@@ -217,6 +231,11 @@ impl VirtualObject {
         if xyz.len() != 3 {
             return Err(format!("'{text}': {expected}"));
         }
+        if !xyz.iter().all(|&x| object_coordinate(x)) {
+            return Err(format!(
+                "'{text}': a coordinate is beyond {MAX_OBJECT_EXTENT:e} m; expected world metres within it"
+            ));
+        }
         let mut object = VirtualObject {
             kind,
             centre: [xyz[0], xyz[1], xyz[2]],
@@ -232,9 +251,9 @@ impl VirtualObject {
                     object.radius = r
                         .parse::<f64>()
                         .ok()
-                        .filter(|r| r.is_finite() && *r > 0.0)
+                        .filter(|r| object_radius(*r))
                         .ok_or(format!(
-                        "'{text}': '{r}' is neither a positive radius nor a material; {expected}"
+                        "'{text}': '{r}' is neither a positive radius of at most {MAX_OBJECT_EXTENT:e} m nor a material; {expected}"
                     ))?
                 }
             }
@@ -405,14 +424,13 @@ pub const MAX_ITERATIONS: u32 = 100;
 pub const MAX_SYNTHETIC_FRAMES: usize = 100_000;
 
 impl Config {
-    /// Reads a TOML config file; absent keys keep their defaults. Like [`Config::set`], it does
-    /// not check the values' ranges, so that later `--set`s can still change values that must
-    /// agree (`maps.levels` and `tracking.iterations`): call [`Config::validate`] once all
-    /// are in.
-    pub fn from_file(path: &std::path::Path) -> Result<Config> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::file(path, format!("cannot read config: {e}")))?;
-        let config: Config = toml::from_str(&text).map_err(|e| {
+    /// Parses the text of a TOML config file (`path` only names it in errors); absent keys
+    /// keep their defaults. Like [`Config::set`], it does not check the values' ranges, so that
+    /// later `--set`s can still change values that must agree (`maps.levels` and
+    /// `tracking.iterations`): call [`Config::validate`] once all are in. The CLI reads the
+    /// file with `io::files::read_text`: regular files only, of at most 1 MiB.
+    pub fn from_toml(text: &str, path: &std::path::Path) -> Result<Config> {
+        let config: Config = toml::from_str(text).map_err(|e| {
             Error::file(
                 path,
                 format!("not a valid config: {}", one_line(&e.to_string())),
@@ -586,9 +604,11 @@ impl Config {
             );
         }
         for o in &self.objects {
-            if !(o.radius > 0.0 && o.radius.is_finite()) || o.centre.iter().any(|c| !c.is_finite())
-            {
-                return bad("object", "a finite centre and a positive radius");
+            if !object_radius(o.radius) || !o.centre.iter().all(|&c| object_coordinate(c)) {
+                return bad(
+                    "object",
+                    "a centre within 1e9 m of the origin and a positive radius of at most 1e9 m",
+                );
             }
         }
         if !positive(self.output.depth_png_max as f64) {

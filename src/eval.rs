@@ -124,34 +124,11 @@ fn is_zero(v: &f64) -> bool {
 /// at most once. Returns `(est index, gt index)` pairs sorted by the estimated index. Both
 /// trajectories must be sorted by timestamp (as [`Trajectory::read`] leaves them).
 pub fn associate(est: &Trajectory, gt: &Trajectory, max_dt: f64) -> Vec<(usize, usize)> {
-    let mut candidates: Vec<(f64, usize, usize)> = Vec::new();
-    for (i, &te) in est.stamps.iter().enumerate() {
-        let start = gt.stamps.partition_point(|&s| s <= te - max_dt);
-        for (j, &tg) in gt.stamps.iter().enumerate().skip(start) {
-            let dt = (tg - te).abs();
-            if tg >= te + max_dt {
-                break;
-            }
-            if dt < max_dt {
-                candidates.push((dt, j, i));
-            }
-        }
-    }
-    candidates.sort_by(|a, b| {
-        a.0.total_cmp(&b.0)
-            .then(gt.stamps[a.1].total_cmp(&gt.stamps[b.1]))
-            .then(est.stamps[a.2].total_cmp(&est.stamps[b.2]))
-    });
-    let mut est_used = vec![false; est.len()];
-    let mut gt_used = vec![false; gt.len()];
-    let mut matches = Vec::new();
-    for (_, j, i) in candidates {
-        if !est_used[i] && !gt_used[j] {
-            est_used[i] = true;
-            gt_used[j] = true;
-            matches.push((i, j));
-        }
-    }
+    let mut matches: Vec<(usize, usize)> =
+        crate::io::pairing::associate(&gt.stamps, &est.stamps, max_dt)
+            .into_iter()
+            .map(|(j, i)| (i, j))
+            .collect();
     matches.sort_unstable();
     matches
 }

@@ -1,7 +1,12 @@
-//! The arlight command line: run, devices, bench, eval.
+//! The arlight command line: run, devices, bench, eval, record.
+//!
+//! Everything printed on stdout goes through [`out!`]: a closed stdout (`| true`,
+//! `> /dev/full`) is not an error of the command, whose outputs are finished all the same.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use clap::{Args, Parser, Subcommand};
 
@@ -11,6 +16,18 @@ use arlight::config::{Config, VirtualObject};
 
 use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
+
+/// Writes one line to stdout, ignoring a stdout that is closed or full: the command's work
+/// does not depend on anyone reading it.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// The exit code of a run stopped by SIGINT or SIGTERM (128 + SIGINT, as shells report it).
+const EXIT_INTERRUPTED: u8 = 130;
 
 #[derive(Parser)]
 #[command(
@@ -157,7 +174,10 @@ fn depth_scale(text: &str) -> std::result::Result<f64, String> {
 
 fn load_config(common: &Common) -> Result<Config> {
     let mut config = match &common.config {
-        Some(path) => Config::from_file(path)?,
+        Some(path) => Config::from_toml(
+            &arlight::io::files::read_text(path, arlight::io::files::MAX_SMALL_BYTES, "a config")?,
+            path,
+        )?,
         None => Config::default(),
     };
     for s in &common.set {
@@ -172,26 +192,30 @@ fn load_config(common: &Common) -> Result<Config> {
 
 #[cfg(feature = "openni")]
 fn openni_devices() {
-    match arlight::openni::list_devices() {
+    match arlight::io::list_sensors() {
         Ok(list) if list.is_empty() => {
-            println!("OpenNI2 sensors: none (check lsusb and the device's permissions)")
+            out!("OpenNI2 sensors: none (check lsusb and the device's permissions)")
         }
         Ok(list) => {
-            println!("OpenNI2 sensors:");
+            out!("OpenNI2 sensors:");
             for d in list {
-                println!(
+                out!(
                     "  {} ({}, USB {:04x}:{:04x}) uri {}",
-                    d.name, d.vendor, d.usb_vendor_id, d.usb_product_id, d.uri
+                    d.name,
+                    d.vendor,
+                    d.usb_vendor_id,
+                    d.usb_product_id,
+                    d.uri
                 );
             }
         }
-        Err(e) => println!("OpenNI2 sensors: {e}"),
+        Err(e) => out!("OpenNI2 sensors: {e}"),
     }
 }
 
 #[cfg(not(feature = "openni"))]
 fn openni_devices() {
-    println!("OpenNI2 sensors: not built in (built with --no-default-features)");
+    out!("OpenNI2 sensors: not built in (built with --no-default-features)");
 }
 
 fn record(
@@ -207,7 +231,7 @@ fn record(
     }
     let mut source = arlight::run::open_openni(input, intrinsics)?;
     let n = arlight::io::record::record(source.as_mut(), out, frames)?;
-    println!(
+    out!(
         "arlight: recorded {n} frames -> {} (replay with --input tum:{})",
         out.display(),
         out.display()
@@ -219,24 +243,51 @@ fn devices() -> Result<()> {
     // OpenNI2 first: once a recording is open it stays in OpenNI2's device list.
     openni_devices();
     let list = arlight::gpu::list_devices()?;
-    println!("Vulkan devices:");
+    out!("Vulkan devices:");
     for d in &list {
         let usable = match &d.usable {
             Ok(()) => "usable".to_string(),
             Err(why) => format!("not usable: {why}"),
         };
-        println!(
+        out!(
             "  {} ({}, Vulkan {}, {}) - {usable}",
-            d.name, d.kind, d.api, d.driver
+            d.name,
+            d.kind,
+            d.api,
+            d.driver
         );
     }
     if list.is_empty() {
-        println!("  none");
+        out!("  none");
     }
     Ok(())
 }
 
-fn run(cli: Cli) -> Result<()> {
+/// How a command ended, when it did not fail.
+enum Outcome {
+    Done,
+    /// `run` stopped by SIGINT or SIGTERM, its outputs finished.
+    Interrupted,
+}
+
+/// A flag that SIGINT and SIGTERM set (a second signal ends the process at once, exit 130).
+fn stop_on_signal() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let handler = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(EXIT_INTERRUPTED as i32);
+        }
+    });
+    if let Err(e) = handler {
+        log::warn!(
+            "cannot catch SIGINT/SIGTERM ({e}): an interrupted run leaves its outputs unfinished"
+        );
+    }
+    stop
+}
+
+fn run(cli: Cli) -> Result<Outcome> {
     match cli.command {
         Command::Run {
             common,
@@ -251,8 +302,11 @@ fn run(cli: Cli) -> Result<()> {
             let mut config = load_config(&common)?;
             config.objects.extend(objects);
             if print_config {
-                print!("{}", config.to_toml());
-                return Ok(());
+                {
+                    use std::io::Write as _;
+                    let _ = write!(std::io::stdout(), "{}", config.to_toml());
+                }
+                return Ok(Outcome::Done);
             }
             if present {
                 return Err(Error::input(
@@ -267,24 +321,33 @@ fn run(cli: Cli) -> Result<()> {
                 intrinsics: common.intrinsics,
                 poses,
                 progress: true,
+                stop: Some(stop_on_signal()),
             };
             let summary = arlight::run::run(&options)?;
-            println!(
+            if summary.interrupted {
+                eprintln!(
+                    "arlight: interrupted after {} frames; the outputs in {} hold them (report.json status \"interrupted\")",
+                    summary.frames.processed,
+                    summary.out.display()
+                );
+                return Ok(Outcome::Interrupted);
+            }
+            out!(
                 "arlight: {} frames on {}, {} lights -> {} (report.json, frames.csv, timings.csv, trace.json, lights.json, envbox/, depth/)",
                 summary.frames.processed,
                 summary.device.name,
                 summary.lights,
                 summary.out.display()
             );
-            Ok(())
+            Ok(Outcome::Done)
         }
-        Command::Devices => devices(),
+        Command::Devices => devices().map(|()| Outcome::Done),
         Command::Record {
             input,
             out,
             frames,
             intrinsics,
-        } => record(&input, &out, frames, intrinsics),
+        } => record(&input, &out, frames, intrinsics).map(|()| Outcome::Done),
         Command::Eval {
             trajectory,
             groundtruth,
@@ -295,28 +358,33 @@ fn run(cli: Cli) -> Result<()> {
             let r =
                 arlight::eval::evaluate_files(&trajectory, &groundtruth, offset, plot.as_deref())?;
             if json {
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&r).map_err(|e| Error::Internal(e.to_string()))?
                 );
             } else {
                 if r.offset_s != 0.0 {
-                    println!("ground truth shifted by {:+.4} s", r.offset_s);
+                    out!("ground truth shifted by {:+.4} s", r.offset_s);
                 }
-                println!("frames {}, matched {}", r.frames, r.matched);
-                println!(
+                out!("frames {}, matched {}", r.frames, r.matched);
+                out!(
                     "ATE  rmse {:.4} m  mean {:.4} m  median {:.4} m  max {:.4} m",
-                    r.ate.rmse, r.ate.mean, r.ate.median, r.ate.max
+                    r.ate.rmse,
+                    r.ate.mean,
+                    r.ate.median,
+                    r.ate.max
                 );
-                println!(
+                out!(
                     "RPE over {:.2} s  trans rmse {:.4} m  rot rmse {:.3} deg",
-                    r.rpe_1s.interval_s, r.rpe_1s.trans_rmse, r.rpe_1s.rot_rmse_deg
+                    r.rpe_1s.interval_s,
+                    r.rpe_1s.trans_rmse,
+                    r.rpe_1s.rot_rmse_deg
                 );
             }
             if let Some(p) = plot {
-                println!("plot: {}", p.display());
+                out!("plot: {}", p.display());
             }
-            Ok(())
+            Ok(Outcome::Done)
         }
         Command::Bench {
             common,
@@ -333,13 +401,13 @@ fn run(cli: Cli) -> Result<()> {
             };
             let report = arlight::run::bench(&options)?;
             if json {
-                println!(
+                out!(
                     "{}",
                     serde_json::to_string_pretty(&report)
                         .map_err(|e| Error::Internal(e.to_string()))?
                 );
             } else {
-                println!(
+                out!(
                     "{} ({}), {} {}x{}, {} frames after {} warm-up:",
                     report.device.name,
                     report.device.driver,
@@ -350,18 +418,21 @@ fn run(cli: Cli) -> Result<()> {
                     report.warmup
                 );
                 for (name, s) in &report.stages {
-                    println!(
+                    out!(
                         "  {name:<12} median {:8.3} ms   p10 {:8.3}   p90 {:8.3}",
-                        s.median_ms, s.p10_ms, s.p90_ms
+                        s.median_ms,
+                        s.p10_ms,
+                        s.p90_ms
                     );
                 }
-                println!("  {:<12} median {:8.3} ms", "frame", report.frame_median_ms);
-                println!(
+                out!("  {:<12} median {:8.3} ms", "frame", report.frame_median_ms);
+                out!(
                     "  tracking: {:.1} Gauss-Newton iterations per frame, {:.1} at full size",
-                    report.tracking_iterations_mean, report.tracking_full_iterations_mean
+                    report.tracking_iterations_mean,
+                    report.tracking_full_iterations_mean
                 );
             }
-            Ok(())
+            Ok(Outcome::Done)
         }
     }
 }
@@ -404,7 +475,8 @@ fn main() -> ExitCode {
         }
     };
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(Outcome::Done) => ExitCode::SUCCESS,
+        Ok(Outcome::Interrupted) => ExitCode::from(EXIT_INTERRUPTED),
         Err(e) => {
             eprintln!("arlight: {}", e.to_string().replace('\n', " "));
             ExitCode::from(e.exit_code() as u8)

@@ -1,5 +1,7 @@
-//! Run outputs: report.json, timings.csv (flushed per frame) and trace.json (Chrome
-//! trace-event format, opens in Perfetto: GPU stages on one track, host work on another).
+//! Run outputs: report.json (with the run's status), timings.csv and frames.csv (flushed per
+//! frame) and trace.json (Chrome trace-event format, opens in Perfetto: GPU stages on one
+//! track, host work on another; streamed to disk as the frames go, and closed into valid JSON
+//! at the end of any run, an interrupted or failed one too).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -76,8 +78,95 @@ struct TrackingSummary {
     rejected: Rejected,
 }
 
+/// Where a run stands, in `report.json`'s `"status"` (and `"error"`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunStatus {
+    /// Written at the start: a report that still says this is from a run that did not end
+    /// (killed, or still going).
+    Running,
+    Complete,
+    /// Stopped by SIGINT or SIGTERM; the outputs hold the frames processed until then.
+    Interrupted,
+    /// Stopped by an error (its one line).
+    Error(String),
+}
+
+impl RunStatus {
+    /// The `"status"` value.
+    pub fn name(&self) -> &'static str {
+        match self {
+            RunStatus::Running => "running",
+            RunStatus::Complete => "complete",
+            RunStatus::Interrupted => "interrupted",
+            RunStatus::Error(_) => "error",
+        }
+    }
+
+    fn error(&self) -> Option<&str> {
+        match self {
+            RunStatus::Error(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// Every file and folder `arlight run` writes into its `--out` folder: the ones cleared at the
+/// start of a run (nothing else there is touched).
+pub const RUN_OUTPUTS: &[&str] = &[
+    "report.json",
+    "frames.csv",
+    "timings.csv",
+    "trace.json",
+    "lights.json",
+    "trajectory.txt",
+    "groundtruth.txt",
+    "scene.json",
+    "envbox",
+    "depth",
+];
+
+/// Removes the outputs of an earlier run from `out` ([`RUN_OUTPUTS`] and the temporary files
+/// of [`write_json`]), so that none of them can be read as this run's.
+pub fn clear_outputs(out: &Path) -> Result<()> {
+    for name in RUN_OUTPUTS {
+        let path = out.join(name);
+        let Ok(meta) = std::fs::symlink_metadata(&path) else {
+            continue;
+        };
+        let removed = if meta.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        removed.map_err(|e| {
+            Error::file(
+                &path,
+                format!("cannot remove the earlier run's output: {e}"),
+            )
+        })?;
+        let tmp = temp_path(&path);
+        if tmp.is_file() {
+            let _ = std::fs::remove_file(tmp);
+        }
+    }
+    Ok(())
+}
+
+/// Writes a report.json holding only `status` and `input`: the report of a run before its
+/// outputs start (at the start, and after an error before them).
+pub fn write_bare_report(out: &Path, input: &str, status: &RunStatus) -> Result<()> {
+    let mut report = serde_json::json!({"status": status.name(), "input": input});
+    if let Some(e) = status.error() {
+        report["error"] = e.into();
+    }
+    write_json(&out.join("report.json"), &report)
+}
+
 #[derive(Serialize)]
 struct Report<'a> {
+    status: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<&'a str>,
     input: &'a str,
     device: &'a DeviceInfo,
     frames: &'a FrameCounts,
@@ -87,26 +176,70 @@ struct Report<'a> {
     coverage: &'a BTreeMap<String, &'a Coverage>,
 }
 
-struct TraceEvent {
-    name: String,
-    track: u32,
-    start_us: f64,
-    dur_us: f64,
+/// trace.json, streamed: the header now, one event per line as they come (flushed with each
+/// frame), the closing brackets at [`TraceWriter::close`].
+struct TraceWriter {
+    path: PathBuf,
+    file: BufWriter<File>,
 }
 
-/// Collects a run's timings and writes its reports.
-pub struct RunRecorder {
+impl TraceWriter {
+    fn create(path: PathBuf) -> Result<TraceWriter> {
+        let file =
+            File::create(&path).map_err(|e| Error::file(&path, format!("cannot create: {e}")))?;
+        let mut t = TraceWriter {
+            path,
+            file: BufWriter::new(file),
+        };
+        t.write_raw("{\"displayTimeUnit\": \"ms\", \"traceEvents\": [\n")?;
+        let tracks = [(1, "GPU stages"), (2, "host")];
+        for (k, (tid, name)) in tracks.iter().enumerate() {
+            let event = serde_json::json!({"name": "thread_name", "ph": "M", "pid": 1, "tid": tid, "args": {"name": name}});
+            t.write_raw(&format!("{}{event}", if k == 0 { "" } else { ",\n" }))?;
+        }
+        Ok(t)
+    }
+
+    fn event(&mut self, name: &str, track: u32, start_us: f64, dur_us: f64) -> Result<()> {
+        let event = serde_json::json!({"name": name, "ph": "X", "pid": 1, "tid": track, "ts": start_us, "dur": dur_us});
+        self.write_raw(&format!(",\n{event}"))
+    }
+
+    fn write_raw(&mut self, text: &str) -> Result<()> {
+        self.file
+            .write_all(text.as_bytes())
+            .map_err(|e| Error::file(&self.path, format!("cannot write: {e}")))
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.file
+            .flush()
+            .map_err(|e| Error::file(&self.path, format!("cannot write: {e}")))
+    }
+
+    fn close(&mut self) -> Result<()> {
+        self.write_raw("\n]}\n")?;
+        self.flush()
+    }
+}
+
+/// A run's outputs in its `--out` folder: report.json, timings.csv, frames.csv and trace.json,
+/// written as the frames go.
+pub struct RunOutputs {
     out: PathBuf,
     timings_csv: BufWriter<File>,
     frames_csv: BufWriter<File>,
     per_stage: BTreeMap<&'static str, Vec<f64>>,
-    trace: Vec<TraceEvent>,
+    trace: TraceWriter,
+    /// A host span that failed to reach trace.json (reported with the next frame).
+    trace_error: Option<Error>,
     start: std::time::Instant,
     rejected: Rejected,
 }
 
-impl RunRecorder {
-    /// Starts the reports in `out` (timings.csv gets its header now).
+impl RunOutputs {
+    /// Starts the outputs in `out` (timings.csv, frames.csv and trace.json get their headers
+    /// now). The caller has cleared the earlier run's ([`clear_outputs`]).
     pub fn new(out: &Path) -> Result<Self> {
         let path = out.join("timings.csv");
         let file =
@@ -123,12 +256,13 @@ impl RunRecorder {
             "frame,timestamp,state,inlier_share,residual,condition,coverage"
         )
         .map_err(|e| Error::file(&path, e.to_string()))?;
-        Ok(RunRecorder {
+        Ok(RunOutputs {
             out: out.to_path_buf(),
             timings_csv,
             frames_csv,
             per_stage: BTreeMap::new(),
-            trace: Vec::new(),
+            trace: TraceWriter::create(out.join("trace.json"))?,
+            trace_error: None,
             start: std::time::Instant::now(),
             rejected: Rejected::default(),
         })
@@ -142,12 +276,9 @@ impl RunRecorder {
     /// A span of host work (`name`) from `start_us` to now, on the trace's host track.
     pub fn host_span(&mut self, name: &str, start_us: f64) {
         let end = self.now_us();
-        self.trace.push(TraceEvent {
-            name: name.to_string(),
-            track: 2,
-            start_us,
-            dur_us: end - start_us,
-        });
+        if let Err(e) = self.trace.event(name, 2, start_us, end - start_us) {
+            self.trace_error.get_or_insert(e);
+        }
     }
 
     /// Records frame `index`'s GPU timings; `submit_us` is when its work was submitted.
@@ -161,15 +292,18 @@ impl RunRecorder {
         self.timings_csv
             .flush()
             .map_err(|e| Error::file(&path, e.to_string()))?;
-        for s in &timings.scopes {
-            self.trace.push(TraceEvent {
-                name: s.name.to_string(),
-                track: 1,
-                start_us: submit_us + s.start_ns / 1e3,
-                dur_us: (s.end_ns - s.start_ns) / 1e3,
-            });
+        if let Some(e) = self.trace_error.take() {
+            return Err(e);
         }
-        Ok(())
+        for s in &timings.scopes {
+            self.trace.event(
+                s.name,
+                1,
+                submit_us + s.start_ns / 1e3,
+                (s.end_ns - s.start_ns) / 1e3,
+            )?;
+        }
+        self.trace.flush()
     }
 
     /// One row of frames.csv (flushed): the state (ok, lost or given), the tracking health
@@ -182,14 +316,25 @@ impl RunRecorder {
         t: &TrackingResult,
         coverage: f64,
     ) -> Result<()> {
+        // A value that is not finite (the condition of a lost frame's singular system) is left
+        // empty, as a missing one.
+        let finite = |x: f64| {
+            if x.is_finite() {
+                format!("{x:.6e}")
+            } else {
+                String::new()
+            }
+        };
         let health = match &t.health {
             Some(h) => {
                 self.rejected.distance += h.rejected_distance;
                 self.rejected.angle += h.rejected_angle;
                 self.rejected.invalid += h.rejected_invalid;
                 format!(
-                    "{:.6},{:.6e},{:.6e}",
-                    h.inlier_share, h.residual, h.condition
+                    "{:.6},{},{}",
+                    h.inlier_share,
+                    finite(h.residual),
+                    finite(h.condition)
                 )
             }
             None => ",,".to_string(),
@@ -209,15 +354,17 @@ impl RunRecorder {
         &self.per_stage
     }
 
-    /// Writes report.json and trace.json.
+    /// Closes trace.json and writes report.json with `status` (both whatever the status).
     pub fn finish(
-        &self,
+        &mut self,
+        status: &RunStatus,
         input: &str,
         device: &DeviceInfo,
         frames: &FrameCounts,
         lights: usize,
         coverage: &BTreeMap<String, &Coverage>,
     ) -> Result<()> {
+        let trace = self.trace.close();
         let stages = self
             .per_stage
             .iter()
@@ -231,6 +378,8 @@ impl RunRecorder {
             })
             .collect();
         let report = Report {
+            status: status.name(),
+            error: status.error(),
             input,
             device,
             frames,
@@ -242,22 +391,34 @@ impl RunRecorder {
             coverage,
         };
         write_json(&self.out.join("report.json"), &report)?;
-        let events: Vec<serde_json::Value> = [(1, "GPU stages"), (2, "host")]
-            .iter()
-            .map(|(tid, name)| serde_json::json!({"name": "thread_name", "ph": "M", "pid": 1, "tid": tid, "args": {"name": name}}))
-            .chain(self.trace.iter().map(|e| {
-                serde_json::json!({"name": e.name, "ph": "X", "pid": 1, "tid": e.track, "ts": e.start_us, "dur": e.dur_us})
-            }))
-            .collect();
-        write_json(
-            &self.out.join("trace.json"),
-            &serde_json::json!({ "traceEvents": events, "displayTimeUnit": "ms" }),
-        )
+        trace
     }
 }
 
-/// Writes `value` as pretty JSON to `path`.
+/// The temporary file [`write_json`] writes before renaming it to `path`.
+fn temp_path(path: &Path) -> PathBuf {
+    let mut name = std::ffi::OsString::from(".");
+    name.push(path.file_name().unwrap_or_default());
+    name.push(".tmp");
+    path.with_file_name(name)
+}
+
+/// Writes `value` as pretty JSON to `path`, through a temporary file beside it and a rename,
+/// so that `path` holds either its earlier contents or all of the new ones (never a part, as
+/// a full disk would leave).
 pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
     let text = serde_json::to_string_pretty(value).map_err(|e| Error::Internal(e.to_string()))?;
-    std::fs::write(path, text + "\n").map_err(|e| Error::file(path, format!("cannot write: {e}")))
+    let tmp = temp_path(path);
+    let written = File::create(&tmp).and_then(|mut f| {
+        f.write_all(text.as_bytes())?;
+        f.write_all(b"\n")?;
+        f.sync_all()
+    });
+    match written.and_then(|()| std::fs::rename(&tmp, path)) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(Error::file(path, format!("cannot write: {e}")))
+        }
+    }
 }

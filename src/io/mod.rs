@@ -39,6 +39,19 @@ pub trait FrameSource {
 
 #[cfg(feature = "openni")]
 pub mod oni;
+
+/// An OpenNI2 sensor, as `arlight devices` lists it.
+#[cfg(feature = "openni")]
+pub use crate::openni::DeviceInfo as Sensor;
+
+/// The OpenNI2 sensors plugged in (recordings and the DummyDevice left out). The CLI lists
+/// them through here: only io opens OpenNI2.
+#[cfg(feature = "openni")]
+pub fn list_sensors() -> Result<Vec<Sensor>> {
+    crate::openni::list_devices()
+}
+pub mod files;
+pub mod pairing;
 pub mod png;
 pub mod record;
 pub mod synthetic;

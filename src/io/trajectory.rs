@@ -43,8 +43,7 @@ impl Trajectory {
     /// are sorted by timestamp.
     pub fn read(path: impl AsRef<Path>) -> Result<Trajectory> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::file(path, format!("cannot read trajectory: {e}")))?;
+        let text = super::files::read_text(path, super::files::MAX_LIST_BYTES, "a trajectory")?;
         Self::parse(&text, path)
     }
 

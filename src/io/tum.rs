@@ -4,6 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
+use super::files;
+use super::pairing::associate;
 use super::trajectory::Trajectory;
 
 use super::{FrameSource, PairingStats};
@@ -25,10 +27,11 @@ pub struct ListEntry {
     pub file: String,
 }
 
-/// Reads a TUM list file (`timestamp filename` per line, `#` comments).
+/// Reads a TUM list file (`timestamp filename` per line, `#` comments; a regular file of at
+/// most [`files::MAX_LIST_BYTES`]). Every filename must stay inside the folder: relative, with
+/// no `..` (TUM's lists are relative to their folder).
 pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let text = files::read_text(path, files::MAX_LIST_BYTES, "a TUM list")?;
     let mut out = Vec::new();
     let mut lines = Vec::new();
     for (n, line) in text.lines().enumerate() {
@@ -43,6 +46,15 @@ pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
                 format!("line {}: expected 'timestamp filename'", n + 1),
             ));
         };
+        if !files::stays_inside(Path::new(f)) {
+            return Err(Error::file(
+                path,
+                format!(
+                    "line {}: '{f}' leaves the folder; expected a path relative to it, without '..'",
+                    n + 1
+                ),
+            ));
+        }
         let timestamp: f64 = t
             .parse()
             .ok()
@@ -73,40 +85,6 @@ pub fn read_list(path: &Path) -> Result<Vec<ListEntry>> {
         ));
     }
     Ok(out)
-}
-
-/// Pairs `a` and `b` by timestamp as TUM's associate.py: every pair with |dt| < `max_dt`,
-/// taken greedily from the smallest |dt|, each entry used once. Returns index pairs sorted by
-/// `a`'s timestamp.
-pub fn associate(a: &[f64], b: &[f64], max_dt: f64) -> Vec<(usize, usize)> {
-    let mut order: Vec<usize> = (0..b.len()).collect();
-    order.sort_by(|&i, &j| b[i].total_cmp(&b[j]));
-    let sorted_b: Vec<f64> = order.iter().map(|&i| b[i]).collect();
-    let mut candidates = Vec::new();
-    for (i, &ta) in a.iter().enumerate() {
-        let start = sorted_b.partition_point(|&tb| tb <= ta - max_dt);
-        for (k, &tb) in sorted_b.iter().enumerate().skip(start) {
-            if tb >= ta + max_dt {
-                break;
-            }
-            let dt = (ta - tb).abs();
-            if dt < max_dt {
-                candidates.push((dt, i, order[k]));
-            }
-        }
-    }
-    candidates.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
-    let (mut used_a, mut used_b) = (vec![false; a.len()], vec![false; b.len()]);
-    let mut pairs = Vec::new();
-    for (_, i, j) in candidates {
-        if !used_a[i] && !used_b[j] {
-            used_a[i] = true;
-            used_b[j] = true;
-            pairs.push((i, j));
-        }
-    }
-    pairs.sort_by(|x, y| a[x.0].total_cmp(&a[y.0]));
-    pairs
 }
 
 /// A TUM camera preset: its intrinsics and its colour camera's lens distortion (TUM's
@@ -153,8 +131,7 @@ pub fn preset_for(dir: &Path) -> Option<Preset> {
 
 /// Reads `intrinsics.txt` (`fx fy cx cy` on one line).
 pub fn read_intrinsics_file(path: &Path) -> Result<Intrinsics> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let text = files::read_text(path, files::MAX_SMALL_BYTES, "intrinsics")?;
     let line = text
         .lines()
         .map(str::trim)
@@ -163,10 +140,9 @@ pub fn read_intrinsics_file(path: &Path) -> Result<Intrinsics> {
     Intrinsics::parse(line).map_err(|e| Error::file(path, format!("expected 'fx fy cx cy': {e}")))
 }
 
-/// Reads a 16-bit depth PNG into metres (`scale` units per metre; 0 stays 0 = missing).
+/// Reads a 16-bit depth PNG (at most [`files::MAX_IMAGE_SIDE`] a side) into metres (`scale` units per metre; 0 stays 0 = missing).
 pub fn read_depth_png(path: &Path, scale: f64) -> Result<(u32, u32, Vec<f32>)> {
-    let img =
-        image::open(path).map_err(|e| Error::file(path, format!("cannot read depth PNG: {e}")))?;
+    let img = files::read_image(path, "depth PNG")?;
     let (w, h) = (img.width(), img.height());
     let raw = match img {
         image::DynamicImage::ImageLuma16(i) => i.into_raw(),
@@ -186,8 +162,7 @@ pub fn read_depth_png(path: &Path, scale: f64) -> Result<(u32, u32, Vec<f32>)> {
 
 /// Reads a colour image (PNG or JPEG) as RGB8.
 pub fn read_colour(path: &Path) -> Result<(u32, u32, Vec<u8>)> {
-    let img = image::open(path)
-        .map_err(|e| Error::file(path, format!("cannot read colour image: {e}")))?;
+    let img = files::read_image(path, "colour image")?;
     let rgb = img.into_rgb8();
     Ok((rgb.width(), rgb.height(), rgb.into_raw()))
 }

@@ -44,6 +44,16 @@ pub fn check_colour_format(format: PixelFormat) -> Result<()> {
     }
 }
 
+/// Refuses a frame of no pixels (a recording with a corrupted video mode delivers them).
+fn check_frame_size(width: u32, height: u32, what: &str) -> Result<()> {
+    if width == 0 || height == 0 {
+        return Err(Error::input(format!(
+            "OpenNI2 {what} frame is {width}x{height}; expected a frame with pixels"
+        )));
+    }
+    Ok(())
+}
+
 /// Checks that a frame holds `width` x `height` pixels of `bpp` bytes, and returns its stride.
 fn frame_layout(
     frame: &VideoFrame<'_>,
@@ -52,6 +62,7 @@ fn frame_layout(
     bpp: usize,
     what: &str,
 ) -> Result<usize> {
+    check_frame_size(frame.width(), frame.height(), what)?;
     if frame.width() != width || frame.height() != height {
         return Err(Error::input(format!(
             "OpenNI2 {what} frame is {}x{}, expected {width}x{height}",
@@ -117,6 +128,8 @@ pub fn colour_to_rgb(
     flip: bool,
 ) -> Result<Vec<u8>> {
     let (fw, fh) = (frame.width(), frame.height());
+    check_frame_size(fw, fh, "colour")?;
+    check_frame_size(width, height, "depth")?;
     let (w, h) = (fw as usize, fh as usize);
     let rgb: Vec<u8> = match frame.format() {
         PixelFormat::Rgb888 => {
@@ -217,6 +230,13 @@ mod tests {
     fn yuv_grey_is_grey() {
         assert_eq!(yuv_to_rgb(100, 128, 128), [100, 100, 100]);
         assert_eq!(yuv_to_rgb(255, 128, 128), [255, 255, 255]);
+    }
+
+    #[test]
+    fn frames_without_pixels_are_refused() {
+        assert!(check_frame_size(0, 480, "colour").is_err());
+        assert!(check_frame_size(640, 0, "colour").is_err());
+        assert!(check_frame_size(640, 480, "colour").is_ok());
     }
 
     #[test]

@@ -1,0 +1,96 @@
+//! What a run writes besides the reports (report.rs): the synthetic room's ground truth, the
+//! per-frame depth PNGs, the last frame's lights.json and environment boxes, and the coverage
+//! lines printed for a live sensor.
+
+use std::path::Path;
+
+use glam::DVec3;
+
+use crate::capture::Capture;
+use crate::config::{Config, VirtualObject};
+use crate::error::{Error, Result};
+use crate::frame::Engine;
+use crate::report::write_json;
+use crate::stages::lights::{Light, ObjectLights};
+
+/// Writes the synthetic room's ground truth (TUM) and `scene.json` into `out`.
+pub(super) fn write_synthetic_truth(config: &Config, out: &Path) -> Result<()> {
+    let text: String = crate::io::synthetic::ground_truth(config.synthetic.frames)
+        .iter()
+        .map(|(t, pose)| crate::io::trajectory::format_line(*t, pose) + "\n")
+        .collect();
+    let path = out.join("groundtruth.txt");
+    std::fs::write(
+        &path,
+        format!("# ground truth of the synthetic room: timestamp tx ty tz qx qy qz qw\n{text}"),
+    )
+    .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
+    write_json(
+        &out.join("scene.json"),
+        &crate::io::synthetic::Scene::room(),
+    )
+}
+
+/// Writes `depth/<index>.png`: the frame's depth beside the filtered depth, in false colour.
+pub(super) fn write_depth_png(
+    depth_dir: &Path,
+    frame: &Capture,
+    filtered: &[f32],
+    config: &Config,
+) -> Result<()> {
+    let path = depth_dir.join(format!("{:06}.png", frame.index));
+    crate::io::png::write_depth_side_by_side(
+        &path,
+        &[&frame.depth, filtered],
+        frame.width,
+        frame.height,
+        config.output.depth_png_max,
+    )
+}
+
+/// For a live sensor: each object's coverage and where to look next, on stderr.
+pub(super) fn print_coverage(objects: &[VirtualObject], lights: &[ObjectLights]) {
+    for (i, l) in lights.iter().enumerate() {
+        if let Some(d) = l.coverage.look_here_next {
+            eprintln!(
+                "{}: coverage {:.0} %, look here next: direction ({:.2}, {:.2}, {:.2})",
+                objects[i].name(i),
+                100.0 * l.coverage.overall,
+                d[0],
+                d[1],
+                d[2]
+            );
+        }
+    }
+}
+
+/// Writes the last processed frame's `lights.json` and each object's `envbox/<name>/`.
+pub(super) fn write_lights_and_boxes(
+    out: &Path,
+    engine: &Engine,
+    frame: usize,
+    lights: &[&Light],
+) -> Result<()> {
+    write_json(
+        &out.join("lights.json"),
+        &serde_json::json!({"frame": frame, "frame_of_reference": "world", "lights": lights}),
+    )?;
+    if let Some(envbox) = engine.envbox() {
+        for (i, b) in envbox.boxes.iter().enumerate() {
+            let contents = envbox.read(i)?;
+            let directions: Vec<glam::Vec3> = lights
+                .iter()
+                .filter(|l| l.object == b.name)
+                .map(|l| (DVec3::from(l.position) - b.centre).normalize().as_vec3())
+                .collect();
+            crate::io::png::write_envbox(
+                &out.join("envbox").join(&b.name),
+                &contents.texels,
+                &contents.counts,
+                envbox.config().face_size,
+                &directions,
+            )?;
+        }
+    }
+    Ok(())
+}
