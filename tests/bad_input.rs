@@ -298,6 +298,11 @@ fn a_frame_without_depth_is_lost_not_fatal() {
         !trajectory.contains("NaN") && !trajectory.contains("inf"),
         "{trajectory}"
     );
+    // A lost frame's condition (of a singular system) is left empty, never `inf`.
+    assert!(
+        !frames.contains("inf") && !frames.contains("NaN"),
+        "{frames}"
+    );
     let poses = out.join("trajectory.txt");
     let given = common::temp_dir("no-depth-frame-given");
     let (code, _, err) = common::arlight(&[
@@ -313,4 +318,262 @@ fn a_frame_without_depth_is_lost_not_fatal() {
     assert_eq!(code, 0, "{err}");
     let report = common::read_json(&given.join("report.json"));
     assert_eq!(report["frames"]["processed"], report["frames"]["paired"]);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Defects found by trying bad input as a new user would (issue 21).
+
+/// A copy of kinect_window.oni in `dir` with the byte at `offset` changed from `from` to `to`.
+#[cfg(feature = "openni")]
+fn patched_oni(dir: &Path, offset: usize, from: u8, to: u8) -> PathBuf {
+    let mut bytes =
+        std::fs::read(common::data_dir().join("oni_kinect_window/kinect_window.oni")).unwrap();
+    assert_eq!(bytes[offset], from, "the recording changed: byte {offset}");
+    bytes[offset] = to;
+    let path = dir.join(format!("patched-{offset}.oni"));
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+#[cfg(feature = "openni")]
+#[test]
+fn a_corrupted_oni_record_is_refused_not_a_crash() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A property record's name (SIGSEGV inside OpenNI2's file player), and a video-mode
+    // property's name (colour frames of size 0, then a panic).
+    for (offset, from, to) in [(26316, 0x69, 0xf2), (31012, 0x4f, 0x13)] {
+        let oni = patched_oni(tmp.path(), offset, from, to);
+        let input = format!("oni:{}", oni.display());
+        expect_bad(&["--input", &input], "corrupt or truncated");
+        let out = tmp.path().join(format!("record-{offset}"));
+        expect_bad_command(
+            &["record", "--input", &input, "--out", out.to_str().unwrap()],
+            oni.to_str().unwrap(),
+        );
+    }
+}
+
+/// Runs arlight with stdout on `/dev/full`; returns (exit code, stderr).
+fn with_stdout_full(args: &[&str]) -> (i32, String) {
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_arlight"))
+        .args(args)
+        .env("ARLIGHT_VALIDATION", "1")
+        .stdout(full)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_closed_or_full_stdout_is_not_an_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = out.to_str().unwrap();
+    let run = ["run", "--headless", "--frames", "3", "--out", o];
+    let (code, err) = with_stdout_full(&run);
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(
+        common::read_json(&out.join("report.json"))["status"],
+        "complete"
+    );
+    // `| true`: the pipe's reader is gone before anything is written.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_arlight"))
+        .args(run)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let traj = out.join("trajectory.txt");
+    let t = traj.to_str().unwrap();
+    for args in [
+        &["run", "--print-config"][..],
+        &["devices"][..],
+        &["eval", "--trajectory", t, "--groundtruth", t][..],
+        &["eval", "--json", "--trajectory", t, "--groundtruth", t][..],
+    ] {
+        let (code, err) = with_stdout_full(args);
+        assert_eq!(code, 0, "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// A PNG file that declares `w` x `h` 16-bit grey pixels and holds none (its header is valid,
+/// its image data is not): only a reader that decodes it would find out.
+fn png_header_only(path: &Path, w: u32, h: u32) {
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = 0xffff_ffffu32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 {
+                    0xedb8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
+    }
+    let chunk = |kind: &[u8], data: &[u8]| {
+        let mut body = kind.to_vec();
+        body.extend_from_slice(data);
+        let mut c = (data.len() as u32).to_be_bytes().to_vec();
+        c.extend_from_slice(&body);
+        c.extend_from_slice(&crc32(&body).to_be_bytes());
+        c
+    };
+    let mut ihdr = w.to_be_bytes().to_vec();
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(chunk(b"IHDR", &ihdr));
+    png.extend(chunk(
+        b"IDAT",
+        &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+    ));
+    png.extend(chunk(b"IEND", &[]));
+    std::fs::write(path, png).unwrap();
+}
+
+#[test]
+fn an_image_larger_than_4096_a_side_is_refused_before_decoding() {
+    let dir = small_tum("huge", 2);
+    png_header_only(&first_depth_file(&dir), 11500, 11500);
+    let input = format!("tum:{}", dir.display());
+    expect_bad(&["--input", &input], "at most 4096 pixels a side");
+}
+
+/// Runs `arlight` on `args` and fails if it has not ended within 60 s (killed then).
+fn arlight_within_a_minute(args: &[&str]) -> (i32, String) {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_arlight"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut err = String::new();
+            use std::io::Read;
+            child
+                .stderr
+                .take()
+                .unwrap()
+                .read_to_string(&mut err)
+                .unwrap();
+            return (status.code().unwrap_or(-1), err);
+        }
+        if start.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{args:?} did not end within 60 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+fn mkfifo(path: &Path) {
+    let ok = std::process::Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "mkfifo {}", path.display());
+}
+
+#[test]
+fn only_regular_files_of_a_bounded_size_are_read() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = out.to_str().unwrap();
+    let fifo = tmp.path().join("fifo");
+    mkfifo(&fifo);
+    let f = fifo.to_str().unwrap();
+    let big = tmp.path().join("big.toml");
+    std::fs::write(&big, "# padding\n".repeat(200_000)).unwrap();
+    for (config, needle) in [
+        ("/dev/zero", "not a regular file"),
+        (f, "not a regular file"),
+        (big.to_str().unwrap(), "more than"),
+    ] {
+        let args = ["run", "--headless", "--config", config, "--out", o];
+        let (code, err) = arlight_within_a_minute(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    // rgb.txt that is /dev/zero, and a depth PNG that is a FIFO.
+    let dir = small_tum("zero-list", 2);
+    std::fs::remove_file(dir.join("rgb.txt")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", dir.join("rgb.txt")).unwrap();
+    let input = format!("tum:{}", dir.display());
+    let (code, err) =
+        arlight_within_a_minute(&["run", "--headless", "--input", &input, "--out", o]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("rgb.txt") && err.contains("not a regular file"),
+        "{err}"
+    );
+    let dir = small_tum("fifo-png", 2);
+    let png = first_depth_file(&dir);
+    std::fs::remove_file(&png).unwrap();
+    mkfifo(&png);
+    let input = format!("tum:{}", dir.display());
+    let (code, err) =
+        arlight_within_a_minute(&["run", "--headless", "--input", &input, "--out", o]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("not a regular file"), "{err}");
+}
+
+#[test]
+fn objects_beyond_1e9_m_are_refused() {
+    expect_bad(&["--object", "sphere@1e39,0,1"], "sphere@1e39,0,1");
+    expect_bad(&["--object", "sphere@0,0,1:1e39"], "1e39");
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("far.toml");
+    std::fs::write(
+        &config,
+        "[[object]]\nkind = \"sphere\"\ncentre = [0.0, 1e39, 1.0]\n",
+    )
+    .unwrap();
+    expect_bad(&["--config", config.to_str().unwrap()], "object");
+}
+
+#[test]
+fn list_paths_that_leave_the_folder_are_refused() {
+    for (name, path) in [("parent", "../x.png"), ("absolute", "/etc/passwd")] {
+        let dir = small_tum(name, 2);
+        let text = std::fs::read_to_string(dir.join("depth.txt")).unwrap();
+        let first = text
+            .lines()
+            .next()
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap();
+        std::fs::write(
+            dir.join("depth.txt"),
+            format!(
+                "{first} {path}\n{}",
+                text.lines().skip(1).collect::<Vec<_>>().join("\n")
+            ),
+        )
+        .unwrap();
+        let input = format!("tum:{}", dir.display());
+        expect_bad(&["--input", &input], "leaves the folder");
+    }
 }

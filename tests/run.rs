@@ -82,6 +82,8 @@ fn main_job_writes_its_outputs() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "complete");
+    assert!(report.get("error").is_none(), "{report}");
     assert_eq!(report["input"], "synthetic");
     assert_eq!(report["frames"]["processed"], 3);
     assert!(report["stages"]["bilateral"]["median_ms"].as_f64().unwrap() > 0.0);
@@ -158,5 +160,177 @@ fn bench_json_reports_every_stage_and_the_iterations() {
     assert!(
         (3.0..=19.0).contains(&all) && (1.0..=10.0).contains(&full) && full < all,
         "{r}"
+    );
+}
+
+#[test]
+fn a_reused_out_folder_is_cleared_and_a_failed_run_says_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    // An earlier run's outputs, and a file of the user's.
+    std::fs::create_dir_all(out.join("depth")).unwrap();
+    std::fs::create_dir_all(out.join("envbox/sphere7")).unwrap();
+    for f in [
+        "depth/000099.png",
+        "envbox/sphere7/preview.png",
+        "lights.json",
+        "trace.json",
+        "scene.json",
+        "groundtruth.txt",
+        "notes.txt",
+    ] {
+        std::fs::write(out.join(f), "earlier").unwrap();
+    }
+    std::fs::write(out.join("report.json"), "{\"lights\": 3}").unwrap();
+    // A TUM folder whose second depth PNG is broken: the run fails at frame 1.
+    let src = common::data_dir().join("tum_fr1_xyz_37");
+    let dir = tmp.path().join("fr1");
+    std::fs::create_dir_all(&dir).unwrap();
+    for list in ["rgb.txt", "depth.txt"] {
+        let text = std::fs::read_to_string(src.join(list)).unwrap();
+        let lines: Vec<&str> = text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .take(2)
+            .collect();
+        for (k, l) in lines.iter().enumerate() {
+            let file = l.split_whitespace().nth(1).unwrap();
+            std::fs::create_dir_all(dir.join(file).parent().unwrap()).unwrap();
+            if list == "depth.txt" && k == 1 {
+                std::fs::write(dir.join(file), "not a png").unwrap();
+            } else {
+                std::fs::copy(src.join(file), dir.join(file)).unwrap();
+            }
+        }
+        std::fs::write(dir.join(list), lines.join("\n") + "\n").unwrap();
+    }
+    let input = format!("tum:{}", dir.display());
+    let o = out.to_str().unwrap();
+    let (code, _, err) = common::arlight(&["run", "--headless", "--input", &input, "--out", o]);
+    assert_eq!(code, 2, "{err}");
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "error", "{report}");
+    let line = report["error"].as_str().unwrap();
+    assert!(
+        err.contains(line),
+        "report.json's error '{line}' is not the printed one: {err}"
+    );
+    assert_eq!(report["frames"]["processed"], 1, "{report}");
+    for gone in [
+        "depth/000099.png",
+        "envbox/sphere7",
+        "scene.json",
+        "groundtruth.txt",
+    ] {
+        assert!(
+            !out.join(gone).exists(),
+            "{gone} of the earlier run is still there"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "earlier"
+    );
+    // The frame processed before the error has its outputs, valid.
+    common::read_json(&out.join("trace.json"));
+    common::read_json(&out.join("lights.json"));
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+
+    // Failing before any frame: the report says so too.
+    let (code, _, err) = common::arlight(&[
+        "run",
+        "--headless",
+        "--input",
+        "tum:/nonexistent",
+        "--out",
+        o,
+    ]);
+    assert_eq!(code, 2, "{err}");
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "error", "{report}");
+    assert!(
+        report["error"].as_str().unwrap().contains("/nonexistent"),
+        "{report}"
+    );
+    assert!(!out.join("lights.json").exists());
+}
+
+/// Waits up to `secs` seconds for `done`, polling.
+fn wait_for(secs: u64, what: &str, mut done: impl FnMut() -> bool) {
+    let start = std::time::Instant::now();
+    while !done() {
+        assert!(
+            start.elapsed().as_secs() < secs,
+            "{what}: not within {secs} s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn an_interrupted_run_finishes_its_outputs_and_exits_130() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_arlight"))
+        .args([
+            "run",
+            "--headless",
+            "--frames",
+            "1000",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("ARLIGHT_VALIDATION", "1")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let rows = || {
+        std::fs::read_to_string(out.join("frames.csv"))
+            .map(|t| t.lines().count().saturating_sub(1))
+            .unwrap_or(0)
+    };
+    wait_for(300, "two frames", || rows() >= 2);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "running", "{report}");
+    // trace.json is on disk as the frames go, not held until the end.
+    let trace = std::fs::read_to_string(out.join("trace.json")).unwrap();
+    assert!(trace.contains("\"ph\":\"X\""), "{trace}");
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let mut code = None;
+    wait_for(300, "exit after SIGINT", || {
+        code = child.try_wait().unwrap();
+        code.is_some()
+    });
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(code.unwrap().code(), Some(130), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "interrupted", "{report}");
+    let processed = report["frames"]["processed"].as_u64().unwrap() as usize;
+    assert!((2..1000).contains(&processed), "{report}");
+    assert_eq!(rows(), processed);
+    let trace = common::read_json(&out.join("trace.json"));
+    assert!(trace["traceEvents"].as_array().unwrap().len() > 2);
+    common::read_json(&out.join("lights.json"));
+    let trajectory = std::fs::read_to_string(out.join("trajectory.txt")).unwrap();
+    assert_eq!(
+        trajectory.lines().filter(|l| !l.starts_with('#')).count(),
+        processed
     );
 }

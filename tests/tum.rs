@@ -174,13 +174,31 @@ fn lens_distortion_is_opencvs() {
 
 #[test]
 fn associate_is_greedy_on_the_smallest_dt() {
-    use arlight::io::tum::associate;
+    // The one association (TUM folders, .oni recordings and `arlight eval` call it).
+    use arlight::io::pairing::associate;
     // b[0] is nearest to both a[0] and a[1]; the closer a[1] gets it, a[0] takes b[1].
     let a = [0.000, 0.010];
     let b = [0.011, -0.012];
     assert_eq!(associate(&a, &b, 0.02), vec![(0, 1), (1, 0)]);
-    // Nothing within 20 ms: nothing pairs.
+    // Nothing within 20 ms: nothing pairs; 20 ms exactly is too far.
     assert!(associate(&[0.0], &[0.021], 0.02).is_empty());
+    assert!(associate(&[0.5], &[0.25], 0.25).is_empty());
+    // Depth 11.7 ms after colour, as in kinect_window.oni: one to one, in order.
+    let d: Vec<f64> = (0..12).map(|i| 0.01168 + i as f64 * 0.033369).collect();
+    let c: Vec<f64> = (0..12).map(|i| i as f64 * 0.033338).collect();
+    assert_eq!(
+        associate(&d, &c, 0.02),
+        (0..12).map(|i| (i, i)).collect::<Vec<_>>()
+    );
+    // Two near one: the nearer wins, the other stays unpaired.
+    assert_eq!(associate(&[1.0, 1.015], &[1.012], 0.02), vec![(1, 0)]);
+    // Equal differences go to the earlier timestamp of `a`, whatever the order of the list.
+    assert_eq!(associate(&[2.0, 1.0], &[1.5], 0.6), vec![(1, 0)]);
+    // Pairs come sorted by a's timestamp.
+    assert_eq!(
+        associate(&[3.0, 1.0, 2.0], &[1.001, 2.002, 3.003], 0.02),
+        vec![(1, 0), (2, 1), (0, 2)]
+    );
 }
 
 /// Frames with given (depth, colour) timestamps: 4x4, flat depth 1 m, grey colour.
