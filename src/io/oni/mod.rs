@@ -18,6 +18,11 @@
 //!   frames' colour timestamps are then given on the depth's clock, with that offset removed. A live
 //!   sensor is paired on the fly: each depth frame takes the nearest colour frame within 20 ms
 //!   once a colour frame at or after it has arrived.
+//! - **Records** of a recording are checked before OpenNI2 sees the file (`check.rs`): its
+//!   file player trusts them, and one changed byte crashed the process.
+//! - **Files**: this file holds the source and the intrinsics; `check.rs` the record checker,
+//!   `streams.rs` the opened streams and their conversion, `file.rs` the recording reader
+//!   (scan, pairing plan, second read), `live.rs` live capture.
 //! - **Intrinsics** (DESIGN.md, Interface): `--intrinsics`; for a live sensor, the colour
 //!   stream's field of view (the depth stream's only when depth is not registered to colour);
 //!   otherwise the Kinect v1 default with a warning. A recording always warns without
@@ -74,7 +79,7 @@ pub struct OniSource {
     mode: Mode,
 }
 
-/// A paired frame before it becomes a [`Frame`]: depth and colour timestamps in microseconds
+/// A paired frame before it becomes a [`Capture`]: depth and colour timestamps in microseconds
 /// (the colour's is the depth's where there is no colour; on the depth's clock it can be
 /// before 0), depth in metres, RGB8 colour.
 pub(super) type RawPair = (u64, i64, Vec<f32>, Vec<u8>);
