@@ -4,7 +4,6 @@
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Distortion;
-
 use crate::error::{Error, Result};
 
 /// Frame source settings (stage 1, `source`).

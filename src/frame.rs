@@ -10,11 +10,9 @@ use glam::DMat4;
 
 use crate::camera::Intrinsics;
 use crate::capture::Capture;
-
 use crate::config::{Config, VirtualObject};
 use crate::error::Result;
 use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler};
-
 use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
 use crate::stages::envbox::Envbox;

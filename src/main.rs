@@ -6,9 +6,7 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 
 use arlight::camera::Intrinsics;
-
 use arlight::config::{Config, VirtualObject};
-
 use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
 

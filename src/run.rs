@@ -10,9 +10,7 @@ use serde::Serialize;
 use glam::{DMat4, DVec3};
 
 use crate::camera::Intrinsics;
-
 use crate::capture::Capture;
-
 use crate::config::{Config, Material, ObjectKind, VirtualObject};
 use crate::error::{Error, Result};
 use crate::frame::Engine;
@@ -20,9 +18,7 @@ use crate::gpu::{Context, ContextOptions, DeviceInfo};
 use crate::io::synthetic::SyntheticSource;
 use crate::io::trajectory::Trajectory;
 use crate::io::tum::TumSource;
-
 use crate::io::FrameSource;
-
 use crate::report::{percentile, write_json, FrameCounts, RunRecorder};
 use crate::stages::lights::{Coverage, Light, ObjectLights};
 use crate::stages::tracking::TrackingState;

@@ -2,12 +2,10 @@
 
 use glam::{Mat3, Mat4, Vec2, Vec4Swizzles};
 
-use crate::camera::Intrinsics;
-
-use crate::config::AccumulateConfig;
-
 use crate::abi::camera::back_project;
 use crate::abi::packing::unpack_normal;
+use crate::camera::Intrinsics;
+use crate::config::AccumulateConfig;
 use crate::cpu::maps::{bilinear, intensity_at_depth_time};
 
 /// Warps the accumulated `model_depth` (at the model camera) by `motion` = (`t_cm`, model

@@ -4,13 +4,11 @@
 use glam::{DMat4, Mat4, Vec3};
 
 use super::colour::{bilinear_rgb, rgb_planes};
-use crate::camera::Intrinsics;
-
-use crate::config::EnvboxConfig;
-
 use crate::abi::camera::back_project;
 use crate::abi::colour::srgb_to_linear;
 use crate::abi::envbox::{cube_face, cube_texel};
+use crate::camera::Intrinsics;
+use crate::config::EnvboxConfig;
 use crate::cpu::maps::colour_position;
 
 /// The colour `rgb` (RGB8, at its own time) at the depth's time, as `envbox_update.comp` takes

@@ -3,7 +3,6 @@
 use glam::Vec2;
 
 use crate::camera::{Distortion, Intrinsics};
-
 use crate::cpu::colour::{bilinear_rgb, rgb_planes};
 
 /// Where pixel `(x, y)` of the pinhole camera `k` is in the `w` x `h` colour image that the

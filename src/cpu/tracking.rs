@@ -4,12 +4,11 @@
 
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4Swizzles};
 
-use crate::camera::Intrinsics;
-
 use crate::abi::camera::back_project;
 use crate::abi::depth_noise::depth_noise_weight;
 use crate::abi::packing::unpack_normal;
 use crate::abi::tracking::TERMS;
+use crate::camera::Intrinsics;
 use crate::config::TrackingConfig;
 
 /// One level's maps as `cpu::maps` makes them (normals packed).

@@ -1,9 +1,7 @@
 //! Frame sources (synthetic, tum, oni, openni) and writers (png, csv, json, tum).
 
 use crate::camera::{Distortion, Intrinsics};
-
 use crate::capture::Capture;
-
 use crate::error::Result;
 
 /// How the source paired its depth and colour streams (for `report.json`).

@@ -27,11 +27,8 @@ use std::collections::{HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 
 use super::{FrameSource, PairingStats};
-
 use crate::camera::Intrinsics;
-
 use crate::capture::Capture;
-
 use crate::error::{Error, Result};
 use crate::openni::convert::{
     check_colour_format, check_depth_format, colour_to_rgb, depth_to_metres, COLOUR_FORMATS,

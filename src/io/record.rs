@@ -30,9 +30,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use super::FrameSource;
-
 use crate::capture::Capture;
-
 use crate::error::{Error, Result};
 
 /// TUM's depth scale: PNG units per metre.

@@ -9,16 +9,12 @@ use std::sync::Arc;
 use glam::{DMat3, DMat4, DVec3, Vec4};
 
 use super::{FrameSource, PairingStats};
-
+use crate::abi::synthetic::{SceneBox, SyntheticPush};
 use crate::camera::Intrinsics;
-
 use crate::capture::Capture;
-
 use crate::config::SyntheticConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory};
-
-use crate::abi::synthetic::{SceneBox, SyntheticPush};
 use crate::spirv;
 
 /// A named axis-aligned box of the room, in world metres.

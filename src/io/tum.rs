@@ -5,13 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use super::trajectory::Trajectory;
-
 use super::{FrameSource, PairingStats};
-
 use crate::camera::{Distortion, Intrinsics};
-
 use crate::capture::Capture;
-
 use crate::config::SourceConfig;
 use crate::error::{Error, Result};
 

@@ -8,14 +8,12 @@ use std::sync::Arc;
 
 use glam::DMat4;
 
+use crate::abi::accumulate::{AccumulatePush, EMPTY};
+use crate::abi::tracking::ColourPush;
 use crate::camera::Intrinsics;
-
 use crate::config::AccumulateConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-
-use crate::abi::accumulate::{AccumulatePush, EMPTY};
-use crate::abi::tracking::ColourPush;
 use crate::spirv;
 
 /// The accumulate stage: its kernels and the accumulated map (two copies, read and written in

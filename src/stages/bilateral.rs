@@ -2,11 +2,10 @@
 
 use std::sync::Arc;
 
+use crate::abi::bilateral::BilateralPush;
 use crate::config::BilateralConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Recorder};
-
-use crate::abi::bilateral::BilateralPush;
 use crate::spirv;
 
 /// The bilateral stage.

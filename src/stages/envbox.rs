@@ -9,14 +9,12 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 use glam::{DMat4, DVec3};
 
+use crate::abi::envbox_params::EnvboxPush;
+use crate::abi::tracking::ColourPush;
 use crate::camera::Intrinsics;
-
 use crate::config::{EnvboxConfig, VirtualObject};
 use crate::error::{Error, Result};
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-
-use crate::abi::envbox_params::EnvboxPush;
-use crate::abi::tracking::ColourPush;
 use crate::spirv;
 
 /// Twin of `UpdatePush` in `glsl/envbox_update.comp`.
@@ -241,5 +239,33 @@ impl Envbox {
             texels: texels.read()?.to_vec(),
             counts: counts.read()?.to_vec(),
         })
+    }
+}
+
+impl EnvboxPush {
+    /// The push constants of a frame seen from `t_wc` for the box at `centre` (half `half`).
+    pub fn new(
+        cfg: &EnvboxConfig,
+        t_wc: &DMat4,
+        k: &Intrinsics,
+        centre: DVec3,
+        half: f64,
+        size: (u32, u32),
+    ) -> Self {
+        EnvboxPush {
+            t_wc: t_wc.as_mat4().to_cols_array(),
+            intrinsics: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            centre: [
+                centre.x as f32,
+                centre.y as f32,
+                centre.z as f32,
+                half as f32,
+            ],
+            width: size.0,
+            height: size.1,
+            face_size: cfg.face_size,
+            alpha: cfg.alpha,
+            beta: cfg.beta,
+        }
     }
 }

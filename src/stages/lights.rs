@@ -9,14 +9,12 @@ use glam::DVec3;
 use serde::Serialize;
 
 use super::envbox::Envbox;
-use crate::config::LightsConfig;
-
-use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-
 use crate::abi::colour::srgb_to_linear;
 use crate::abi::envbox::{face_direction, FACES};
 use crate::abi::lights::{CellSums, LightsPush};
+use crate::config::LightsConfig;
+use crate::error::Result;
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
 use crate::spirv;
 
 /// A detected light (world frame), as `lights.json` lists it.

@@ -10,13 +10,11 @@
 
 use std::sync::Arc;
 
+use crate::abi::maps::MapsPush;
 use crate::camera::{level_intrinsics, level_size, Intrinsics};
-
 use crate::config::MapsConfig;
 use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-
-use crate::abi::maps::MapsPush;
 use crate::spirv;
 
 /// One level of a [`MapSet`]: every map is `width` x `height`, row-major.

@@ -4,14 +4,11 @@
 
 use std::sync::Arc;
 
+use crate::abi::source::UndistortPush;
 use crate::camera::{Distortion, Intrinsics};
-
 use crate::capture::Capture;
-
 use crate::error::{Error, Result};
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-
-use crate::abi::source::UndistortPush;
 use crate::spirv;
 
 /// The uploaded frame: device buffers and their staging twins.
