@@ -11,9 +11,7 @@ use std::sync::Arc;
 use clap::{Args, Parser, Subcommand};
 
 use arlight::camera::Intrinsics;
-
 use arlight::config::{Config, VirtualObject};
-
 use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
 

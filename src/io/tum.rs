@@ -7,13 +7,9 @@ use std::path::{Path, PathBuf};
 use super::files;
 use super::pairing::associate;
 use super::trajectory::Trajectory;
-
 use super::{FrameSource, PairingStats};
-
 use crate::camera::{Distortion, Intrinsics};
-
 use crate::capture::Capture;
-
 use crate::config::SourceConfig;
 use crate::error::{Error, Result};
 

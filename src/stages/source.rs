@@ -4,14 +4,11 @@
 
 use std::sync::Arc;
 
+use crate::abi::source::UndistortPush;
 use crate::camera::{Distortion, Intrinsics};
-
 use crate::capture::Capture;
-
 use crate::error::{Error, Result};
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
-
-use crate::abi::source::UndistortPush;
 use crate::spirv;
 
 /// The uploaded frame: device buffers and their staging twins.
@@ -54,7 +51,7 @@ impl Source {
     }
 
     /// Writes `frame` into the staging buffers (host side; before the frame's submit).
-    pub fn stage(&mut self, frame: &Capture) -> Result<()> {
+    pub fn upload(&mut self, frame: &Capture) -> Result<()> {
         let n = (self.width * self.height) as usize;
         if frame.width != self.width
             || frame.height != self.height
