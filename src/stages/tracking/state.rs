@@ -126,6 +126,7 @@ pub struct PoseState {
 
 /// How a frame's tracking begins: the first frame starts the model (nothing to track against);
 /// any other is solved.
+#[allow(clippy::large_enum_variant)] // one per frame, moved once: boxing buys nothing
 pub enum Begin {
     Started(TrackingResult),
     Solve(Solve),
