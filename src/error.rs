@@ -21,6 +21,12 @@ pub enum Error {
         context: String,
         result: ash::vk::Result,
     },
+    /// A kernel's shader does not match what the host declares for it (found at start-up).
+    #[error("kernel {kernel}: {mismatch}")]
+    Kernel {
+        kernel: &'static str,
+        mismatch: crate::gpu::Mismatch,
+    },
     /// An internal failure (exit code 1).
     #[error("{0}")]
     Internal(String),
@@ -44,7 +50,7 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input(_) | Error::File { .. } | Error::NoDevice(_) => 2,
-            Error::Vulkan { .. } | Error::Internal(_) => 1,
+            Error::Vulkan { .. } | Error::Kernel { .. } | Error::Internal(_) => 1,
         }
     }
 }

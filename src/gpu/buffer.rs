@@ -8,6 +8,7 @@ use bytemuck::Pod;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
+use super::context::Retired;
 use super::{Bind, Bindable, Context, Texels};
 use crate::error::{Error, Result, VkContext};
 
@@ -49,17 +50,30 @@ pub struct Buffer<T: Pod> {
     memory: Memory,
     /// The storage texel buffer view over the whole buffer, once [`Buffer::with_texels`] made it.
     texel_view: vk::BufferView,
+    name: String,
     _t: PhantomData<T>,
 }
 
 impl<T: Pod> Buffer<T> {
-    /// Creates a buffer of `len` elements (at least one). `name` appears in errors.
+    /// Creates a buffer of `len` elements (at least one). `name` is its debug name
+    /// (validation messages name it) and appears in errors.
     pub fn new(ctx: &Arc<Context>, name: &str, len: usize, memory: Memory) -> Result<Self> {
+        Self::new_with_usage(ctx, name, len, memory, vk::BufferUsageFlags::empty())
+    }
+
+    fn new_with_usage(
+        ctx: &Arc<Context>,
+        name: &str,
+        len: usize,
+        memory: Memory,
+        extra: vk::BufferUsageFlags,
+    ) -> Result<Self> {
         let size = (len.max(1) * std::mem::size_of::<T>()) as u64;
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER
             | vk::BufferUsageFlags::STORAGE_TEXEL_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
-            | vk::BufferUsageFlags::TRANSFER_DST;
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | extra;
         let info = vk::BufferCreateInfo::default()
             .size(size)
             .usage(usage)
@@ -72,6 +86,7 @@ impl<T: Pod> Buffer<T> {
         // SAFETY: valid device and create info.
         let raw = unsafe { ctx.device.create_buffer(&info, None) }
             .vk(&format!("vkCreateBuffer({name})"))?;
+        ctx.set_name(raw, name);
         // SAFETY: raw is a valid buffer.
         let requirements = unsafe { ctx.device.get_buffer_memory_requirements(raw) };
         let allocation = ctx
@@ -95,21 +110,23 @@ impl<T: Pod> Buffer<T> {
                 )));
             }
         };
-        // SAFETY: memory and offset come from the allocator for this buffer.
-        unsafe {
-            ctx.device
-                .bind_buffer_memory(raw, allocation.memory(), allocation.offset())
-        }
-        .vk(&format!("vkBindBufferMemory({name})"))?;
-        Ok(Buffer {
+        // SAFETY: the memory stays allocated while the buffer holds the allocation.
+        let (device_memory, offset) = (unsafe { allocation.memory() }, allocation.offset());
+        // From here on the buffer's Drop frees what was made, on every error path.
+        let buffer = Buffer {
             ctx: ctx.clone(),
             raw,
             allocation: Some(allocation),
             len: len.max(1),
             memory,
             texel_view: vk::BufferView::null(),
+            name: name.to_string(),
             _t: PhantomData,
-        })
+        };
+        // SAFETY: memory and offset come from the allocator for this buffer.
+        unsafe { ctx.device.bind_buffer_memory(raw, device_memory, offset) }
+            .vk(&format!("vkBindBufferMemory({name})"))?;
+        Ok(buffer)
     }
 
     /// The buffer with a storage texel buffer view over it, one texel of `T`'s format per
@@ -131,15 +148,16 @@ impl<T: Pod> Buffer<T> {
             .offset(0)
             .range(vk::WHOLE_SIZE);
         // SAFETY: the buffer is valid and has STORAGE_TEXEL_BUFFER usage.
-        self.texel_view =
-            unsafe { self.ctx.device.create_buffer_view(&info, None) }.vk("vkCreateBufferView")?;
+        self.texel_view = unsafe { self.ctx.device.create_buffer_view(&info, None) }
+            .vk(&format!("vkCreateBufferView({})", self.name))?;
+        self.ctx.set_name(self.texel_view, &self.name);
         Ok(self)
     }
 
     /// The buffer as a storage texel buffer, for a [`super::Binding::Texels`] slot (a null
     /// view, which a dispatch refuses, without [`Buffer::with_texels`]).
     pub fn texels(&self) -> Texels {
-        Texels(self.texel_view)
+        Texels(self.texel_view, self.raw)
     }
 
     /// A host-visible buffer holding a copy of `data`.
@@ -220,17 +238,49 @@ impl<T: Pod> Drop for Buffer<T> {
         if std::thread::panicking() {
             return;
         }
-        if let Some(a) = self.allocation.take() {
-            if let Ok(mut alloc) = self.ctx.allocator.lock() {
-                let _ = alloc.free(a);
-            }
-        }
-        // SAFETY: the submit that used this buffer has completed (every submit waits).
-        unsafe {
-            if self.texel_view != vk::BufferView::null() {
-                self.ctx.device.destroy_buffer_view(self.texel_view, None);
-            }
-            self.ctx.device.destroy_buffer(self.raw, None)
-        };
+        // Freed now if no submit in flight uses it, else once the timeline passes the last
+        // submit that did.
+        self.ctx.retire(Retired::Buffer {
+            raw: self.raw,
+            view: self.texel_view,
+            allocation: self.allocation.take(),
+        });
+    }
+}
+
+/// A uniform buffer of one `T` (per-frame constants beyond the 128 push-constant bytes),
+/// host-visible: written by the host before the submit that reads it.
+pub struct Uniform<T: Pod> {
+    buffer: Buffer<T>,
+}
+
+impl<T: Pod> Uniform<T> {
+    /// A uniform buffer holding `value`. `T` is `#[repr(C)]` with std140 layout.
+    pub fn new(ctx: &Arc<Context>, name: &str, value: &T) -> Result<Self> {
+        let mut buffer = Buffer::new_with_usage(
+            ctx,
+            name,
+            1,
+            Memory::Upload,
+            vk::BufferUsageFlags::UNIFORM_BUFFER,
+        )?;
+        buffer.write(std::slice::from_ref(value))?;
+        Ok(Uniform { buffer })
+    }
+
+    /// Replaces the constants (no submit reading them may be in flight).
+    pub fn set(&mut self, value: &T) -> Result<()> {
+        self.buffer.write(std::slice::from_ref(value))
+    }
+
+    /// The constants as last written.
+    pub fn get(&self) -> Result<T> {
+        Ok(self.buffer.read()?[0])
+    }
+}
+
+impl<T: Pod> Bindable for Uniform<T> {
+    fn bind(&self) -> Bind {
+        Bind::Uniform(self.buffer.raw, self.buffer.size_bytes())
     }
 }

@@ -1,6 +1,17 @@
-//! Command recording: dispatches with push descriptors and push constants, copies, fills, and
-//! the barriers between them. Every command is separated from the one before it by a global
-//! compute/transfer memory barrier: the stage order is fixed, so no graph is needed.
+//! Command recording: dispatches with push descriptors and push constants, copies, fills,
+//! image copies, blits and layout transitions, and the barriers between them.
+//!
+//! Barriers come from declared use: every command says which buffers and images it reads and
+//! writes, at which stage, with which access (a dispatch's from its kernel's reflected
+//! `readonly` / `writeonly` bindings; a copy's from its source and destination). The recorder
+//! keeps, per resource, the last write of this command buffer and the stages that read it
+//! since, and puts a barrier before a command only where a hazard is (read after write, write
+//! after read, write after write, or a layout change), one `vkCmdPipelineBarrier2` per command
+//! with every resource's barrier in it. Commands that touch different resources follow each
+//! other without one. Whatever was submitted before (and host writes) is ordered by one
+//! global barrier at the start; the host sees every write through one at the end.
+
+use std::collections::HashMap;
 
 use ash::vk;
 use bytemuck::Pod;
@@ -9,24 +20,105 @@ use super::profiler::Profiler;
 use super::{Bind, Bindable, Binding, Buffer, Context, Image, Kernel};
 use crate::error::{Error, Result};
 
-const WORK: vk::PipelineStageFlags2 = vk::PipelineStageFlags2::from_raw(
-    vk::PipelineStageFlags2::COMPUTE_SHADER.as_raw()
-        | vk::PipelineStageFlags2::ALL_TRANSFER.as_raw(),
+type Stage = vk::PipelineStageFlags2;
+type Access = vk::AccessFlags2;
+
+const WORK: Stage = Stage::from_raw(Stage::COMPUTE_SHADER.as_raw() | Stage::ALL_TRANSFER.as_raw());
+const WORK_ACCESS: Access = Access::from_raw(
+    Access::SHADER_STORAGE_READ.as_raw()
+        | Access::SHADER_STORAGE_WRITE.as_raw()
+        | Access::SHADER_SAMPLED_READ.as_raw()
+        | Access::UNIFORM_READ.as_raw()
+        | Access::TRANSFER_READ.as_raw()
+        | Access::TRANSFER_WRITE.as_raw(),
 );
-const WORK_ACCESS: vk::AccessFlags2 = vk::AccessFlags2::from_raw(
-    vk::AccessFlags2::SHADER_STORAGE_READ.as_raw()
-        | vk::AccessFlags2::SHADER_STORAGE_WRITE.as_raw()
-        | vk::AccessFlags2::TRANSFER_READ.as_raw()
-        | vk::AccessFlags2::TRANSFER_WRITE.as_raw(),
+const WRITES: Access = Access::from_raw(
+    Access::SHADER_STORAGE_WRITE.as_raw() | Access::TRANSFER_WRITE.as_raw(),
 );
+
+/// What a command touches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+enum Resource {
+    Buffer(vk::Buffer),
+    Image(vk::Image),
+}
+
+/// How a command touches a resource.
+#[derive(Clone, Copy, Debug)]
+struct Use {
+    stage: Stage,
+    access: Access,
+    /// The layout an image must be in (UNDEFINED for buffers).
+    layout: vk::ImageLayout,
+}
+
+impl Use {
+    fn writes(&self) -> bool {
+        self.access.intersects(WRITES)
+    }
+}
+
+/// An image's whole subresource range and the layout it rests in between submits (what a
+/// [`Bind`](super::Bind) of an image carries).
+#[derive(Clone, Copy, Debug)]
+pub struct ImageInfo {
+    pub raw: vk::Image,
+    pub layers: u32,
+    pub levels: u32,
+    pub rest: vk::ImageLayout,
+}
+
+/// What the recorder knows of one resource in this command buffer.
+#[derive(Clone, Copy, Debug)]
+struct Track {
+    /// The stages and access of the last write (or layout transition), if any.
+    write: Option<(Stage, Access)>,
+    /// Stages that read since the last write.
+    read_stages: Stage,
+    /// The stages and access the last write was made visible to.
+    visible_stages: Stage,
+    visible_access: Access,
+    /// Images: the current layout, and the range and resting layout.
+    layout: vk::ImageLayout,
+    image: Option<ImageInfo>,
+}
+
+impl Track {
+    fn new(layout: vk::ImageLayout, image: Option<ImageInfo>) -> Self {
+        Track {
+            write: None,
+            read_stages: Stage::NONE,
+            visible_stages: Stage::NONE,
+            visible_access: Access::NONE,
+            layout,
+            image,
+        }
+    }
+}
+
+/// One hazard's barrier, before it is recorded.
+struct Pending {
+    resource: Resource,
+    src_stage: Stage,
+    src_access: Access,
+    dst_stage: Stage,
+    dst_access: Access,
+    old_layout: vk::ImageLayout,
+    new_layout: vk::ImageLayout,
+}
 
 /// Records into one command buffer. Made by [`Context::submit`].
 pub struct Recorder<'a> {
     ctx: &'a Context,
     cmd: vk::CommandBuffer,
     profiler: Option<&'a mut Profiler>,
-    /// Whether a command was recorded since the last barrier.
-    dirty: bool,
+    tracks: HashMap<Resource, Track>,
+    /// Pipeline barrier commands recorded (each may hold several resources' barriers).
+    barriers: u32,
+    /// Commands recorded (dispatches, copies, fills, blits).
+    commands: u32,
+    /// The profiler scopes opened in this command buffer (named when the device is lost).
+    scopes: Vec<&'static str>,
     error: Option<Error>,
 }
 
@@ -40,13 +132,33 @@ impl<'a> Recorder<'a> {
             ctx,
             cmd,
             profiler,
-            dirty: false,
+            tracks: HashMap::new(),
+            barriers: 0,
+            commands: 0,
+            scopes: Vec::new(),
             error: None,
         }
     }
 
-    pub(crate) fn finish(self) -> Result<Option<&'a mut Profiler>> {
-        if let Some(e) = self.error {
+    /// The profiler scopes opened in this command buffer.
+    pub(crate) fn scopes(&self) -> Vec<&'static str> {
+        self.scopes.clone()
+    }
+
+    /// The raw handles of every buffer and image this command buffer uses.
+    pub(crate) fn used(&self) -> Vec<u64> {
+        use vk::Handle;
+        self.tracks
+            .keys()
+            .map(|r| match r {
+                Resource::Buffer(b) => b.as_raw(),
+                Resource::Image(i) => i.as_raw(),
+            })
+            .collect()
+    }
+
+    pub(crate) fn finish(mut self) -> Result<(Option<&'a mut Profiler>, u32, u32)> {
+        if let Some(e) = self.error.take() {
             return Err(e);
         }
         if let Some(p) = &self.profiler {
@@ -56,16 +168,18 @@ impl<'a> Recorder<'a> {
                 )));
             }
         }
-        Ok(self.profiler)
+        self.restore_layouts();
+        self.barrier_to_host();
+        Ok((self.profiler, self.commands, self.barriers))
     }
 
-    fn memory_barrier(
-        &mut self,
-        src: vk::PipelineStageFlags2,
-        src_access: vk::AccessFlags2,
-        dst: vk::PipelineStageFlags2,
-        dst_access: vk::AccessFlags2,
-    ) {
+    /// Pipeline barrier commands recorded so far in this command buffer, the one at its
+    /// start ([`Recorder::barrier_from_previous`]) included.
+    pub fn barriers(&self) -> u32 {
+        self.barriers
+    }
+
+    fn memory_barrier(&mut self, src: Stage, src_access: Access, dst: Stage, dst_access: Access) {
         let barrier = [vk::MemoryBarrier2::default()
             .src_stage_mask(src)
             .src_access_mask(src_access)
@@ -74,43 +188,196 @@ impl<'a> Recorder<'a> {
         let dep = vk::DependencyInfo::default().memory_barriers(&barrier);
         // SAFETY: recording into a command buffer in the recording state.
         unsafe { self.ctx.device.cmd_pipeline_barrier2(self.cmd, &dep) };
+        self.barriers += 1;
     }
 
     /// Orders this command buffer after everything submitted before it, and after host writes.
     pub(crate) fn barrier_from_previous(&mut self) {
         self.memory_barrier(
-            vk::PipelineStageFlags2::ALL_COMMANDS,
-            vk::AccessFlags2::MEMORY_WRITE,
+            Stage::ALL_COMMANDS,
+            Access::MEMORY_WRITE,
             WORK,
             WORK_ACCESS,
         );
     }
 
-    /// Makes every write of this command buffer visible to the host.
-    pub(crate) fn barrier_to_host(&mut self) {
-        self.memory_barrier(
-            WORK,
-            vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE,
-            vk::PipelineStageFlags2::HOST,
-            vk::AccessFlags2::HOST_READ,
-        );
+    /// Makes every write of this command buffer visible to the host (and to later submits,
+    /// which begin with [`Recorder::barrier_from_previous`]).
+    fn barrier_to_host(&mut self) {
+        self.memory_barrier(WORK, WRITES, Stage::HOST, Access::HOST_READ);
     }
 
-    /// A barrier before the next command when a command was recorded since the last one.
-    fn before_command(&mut self) {
-        if self.dirty {
-            self.memory_barrier(
-                WORK,
-                vk::AccessFlags2::SHADER_STORAGE_WRITE | vk::AccessFlags2::TRANSFER_WRITE,
-                WORK,
-                WORK_ACCESS,
-            );
+    /// Moves every image this command buffer touched back to its resting layout.
+    fn restore_layouts(&mut self) {
+        let back: Vec<(Resource, Use)> = self
+            .tracks
+            .iter()
+            .filter_map(|(r, t)| {
+                let info = t.image?;
+                (t.layout != info.rest).then_some((
+                    *r,
+                    Use {
+                        stage: WORK,
+                        access: Access::NONE,
+                        layout: info.rest,
+                    },
+                ))
+            })
+            .collect();
+        if !back.is_empty() {
+            self.uses(&back);
         }
-        self.dirty = true;
+    }
+
+    /// Registers an image before its first use in this command buffer.
+    fn image(&mut self, info: ImageInfo, current: vk::ImageLayout) {
+        self.tracks
+            .entry(Resource::Image(info.raw))
+            .or_insert_with(|| Track::new(current, Some(info)));
+    }
+
+    /// Declares the uses of the next command and records the barriers its hazards need.
+    fn uses(&mut self, uses: &[(Resource, Use)]) {
+        // One use per resource: a buffer bound twice is read and written by the command.
+        let mut merged: Vec<(Resource, Use)> = Vec::with_capacity(uses.len());
+        for (r, u) in uses {
+            match merged.iter_mut().find(|(m, _)| m == r) {
+                Some((_, m)) => {
+                    m.stage |= u.stage;
+                    m.access |= u.access;
+                    if u.layout != vk::ImageLayout::UNDEFINED {
+                        m.layout = u.layout;
+                    }
+                }
+                None => merged.push((*r, *u)),
+            }
+        }
+        let mut pending = Vec::new();
+        for (r, u) in merged {
+            let t = self
+                .tracks
+                .entry(r)
+                .or_insert_with(|| Track::new(vk::ImageLayout::UNDEFINED, None));
+            let transition = t.image.is_some() && u.layout != t.layout;
+            let barrier = |t: &Track, src_access: Access| Pending {
+                resource: r,
+                // With no earlier use in this command buffer, the source is the global barrier
+                // at its start (which ends at WORK).
+                src_stage: match t.write.map(|w| w.0).unwrap_or(Stage::NONE) | t.read_stages {
+                    s if s.is_empty() => WORK,
+                    s => s,
+                },
+                src_access,
+                dst_stage: u.stage,
+                dst_access: u.access,
+                old_layout: if transition { t.layout } else { u.layout },
+                new_layout: u.layout,
+            };
+            if u.writes() || transition {
+                let hazard = t.write.is_some() || !t.read_stages.is_empty() || transition;
+                if hazard {
+                    let src_access = t.write.map_or(Access::NONE, |w| w.1);
+                    pending.push(barrier(t, src_access));
+                }
+                t.write = Some((u.stage, u.access & WRITES));
+                t.read_stages = if u.writes() { Stage::NONE } else { u.stage };
+                t.visible_stages = if hazard { u.stage } else { Stage::NONE };
+                t.visible_access = if hazard { u.access } else { Access::NONE };
+                // A layout transition alone is a write without access bits: what follows
+                // waits for its stage.
+                t.layout = u.layout;
+            } else {
+                if let Some((_, w_access)) = t.write {
+                    let covered =
+                        t.visible_stages.contains(u.stage) && t.visible_access.contains(u.access);
+                    if !covered {
+                        let mut p = barrier(t, w_access);
+                        p.src_stage = t.write.map(|w| w.0).unwrap_or(WORK);
+                        pending.push(p);
+                        t.visible_stages |= u.stage;
+                        t.visible_access |= u.access;
+                    }
+                }
+                t.read_stages |= u.stage;
+            }
+        }
+        if pending.is_empty() {
+            return;
+        }
+        let mut buffers = Vec::new();
+        let mut images = Vec::new();
+        for p in &pending {
+            match p.resource {
+                Resource::Buffer(b) => buffers.push(
+                    vk::BufferMemoryBarrier2::default()
+                        .src_stage_mask(p.src_stage)
+                        .src_access_mask(p.src_access)
+                        .dst_stage_mask(p.dst_stage)
+                        .dst_access_mask(p.dst_access)
+                        .buffer(b)
+                        .offset(0)
+                        .size(vk::WHOLE_SIZE),
+                ),
+                Resource::Image(i) => {
+                    let info = self.tracks[&p.resource].image.expect("an image's track");
+                    images.push(
+                        vk::ImageMemoryBarrier2::default()
+                            .src_stage_mask(p.src_stage)
+                            .src_access_mask(p.src_access)
+                            .dst_stage_mask(p.dst_stage)
+                            .dst_access_mask(p.dst_access)
+                            .old_layout(p.old_layout)
+                            .new_layout(p.new_layout)
+                            .image(i)
+                            .subresource_range(
+                                vk::ImageSubresourceRange::default()
+                                    .aspect_mask(vk::ImageAspectFlags::COLOR)
+                                    .level_count(info.levels)
+                                    .layer_count(info.layers),
+                            ),
+                    )
+                }
+            }
+        }
+        let dep = vk::DependencyInfo::default()
+            .buffer_memory_barriers(&buffers)
+            .image_memory_barriers(&images);
+        // SAFETY: recording state; every image is in its old layout (tracked above).
+        unsafe { self.ctx.device.cmd_pipeline_barrier2(self.cmd, &dep) };
+        self.barriers += 1;
+    }
+
+    fn buffer_use(buffer: vk::Buffer, stage: Stage, access: Access) -> (Resource, Use) {
+        (
+            Resource::Buffer(buffer),
+            Use {
+                stage,
+                access,
+                layout: vk::ImageLayout::UNDEFINED,
+            },
+        )
+    }
+
+    fn image_use(
+        &mut self,
+        image: &Image,
+        stage: Stage,
+        access: Access,
+        layout: vk::ImageLayout,
+    ) -> (Resource, Use) {
+        self.image(image.info(), image.rest_layout());
+        (
+            Resource::Image(image.raw()),
+            Use {
+                stage,
+                access,
+                layout,
+            },
+        )
     }
 
     /// Dispatches `kernel` over `groups` workgroups with `bind[i]` at binding i and `push` as
-    /// its push constants.
+    /// its push constants. Each binding is read and/or written as the shader declares it.
     pub fn dispatch<P: Pod>(
         &mut self,
         kernel: &Kernel,
@@ -118,17 +385,17 @@ impl<'a> Recorder<'a> {
         push: &P,
         groups: [u32; 3],
     ) {
-        if bind.len() != kernel.bindings.len()
-            || std::mem::size_of::<P>() as u32 != kernel.push_size
-        {
+        if bind.len() != kernel.bindings.len() {
             self.error.get_or_insert(Error::Internal(format!(
-                "dispatch of {}: {} bindings and {} push bytes given, {} and {} expected",
+                "dispatch of {}: {} bindings given, {} expected",
                 kernel.name,
                 bind.len(),
-                std::mem::size_of::<P>(),
                 kernel.bindings.len(),
-                kernel.push_size
             )));
+            return;
+        }
+        if let Err(e) = kernel.check_push::<P>() {
+            self.error.get_or_insert(Error::Internal(e));
             return;
         }
         if groups.contains(&0) {
@@ -139,39 +406,94 @@ impl<'a> Recorder<'a> {
             matches!(
                 (b, k),
                 (Bind::Buffer(..), Binding::Buffer)
-                    | (Bind::Image(_), Binding::Image)
-                    | (Bind::Texels(_), Binding::Texels)
+                    | (Bind::Image(..), Binding::Image)
+                    | (Bind::Texels(..), Binding::Texels)
+                    | (Bind::Uniform(..), Binding::Uniform)
+                    | (Bind::Sampled(..), Binding::Sampled)
             )
         });
         let views_made = binds
             .iter()
-            .all(|b| !matches!(b, Bind::Texels(v) if *v == vk::BufferView::null()));
+            .all(|b| match b {
+                Bind::Texels(v, _) => *v != vk::BufferView::null(),
+                Bind::Image(v, _) => *v != vk::ImageView::null(),
+                _ => true,
+            });
         if !kinds_match || !views_made {
             self.error.get_or_insert(Error::Internal(format!(
-                "dispatch of {}: a binding of the wrong kind (buffer, image or texel buffer), or a buffer without its texel view",
+                "dispatch of {}: a binding of the wrong kind (buffer, image, texel buffer, uniform or sampled image), or a buffer without its texel view",
                 kernel.name
             )));
             return;
         }
-        self.before_command();
+        let cs = Stage::COMPUTE_SHADER;
+        let mut uses = Vec::with_capacity(binds.len());
+        for (b, access) in binds.iter().zip(&kernel.access) {
+            let mut a = Access::NONE;
+            if access.reads() {
+                a |= Access::SHADER_STORAGE_READ;
+            }
+            if access.writes() {
+                a |= Access::SHADER_STORAGE_WRITE;
+            }
+            match b {
+                Bind::Buffer(buf, _) | Bind::Texels(_, buf) => {
+                    uses.push(Self::buffer_use(*buf, cs, a));
+                }
+                Bind::Uniform(buf, _) => {
+                    uses.push(Self::buffer_use(*buf, cs, Access::UNIFORM_READ));
+                }
+                Bind::Image(_, info) => {
+                    self.image(*info, info.rest);
+                    uses.push((
+                        Resource::Image(info.raw),
+                        Use {
+                            stage: cs,
+                            access: a,
+                            layout: vk::ImageLayout::GENERAL,
+                        },
+                    ));
+                }
+                Bind::Sampled(_, _, info) => {
+                    self.image(*info, info.rest);
+                    uses.push((
+                        Resource::Image(info.raw),
+                        Use {
+                            stage: cs,
+                            access: Access::SHADER_SAMPLED_READ,
+                            layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+                        },
+                    ));
+                }
+            }
+        }
+        self.uses(&uses);
+        self.commands += 1;
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = binds
             .iter()
             .map(|b| match b {
-                Bind::Buffer(buf, size) => [vk::DescriptorBufferInfo {
-                    buffer: *buf,
-                    offset: 0,
-                    range: *size,
-                }],
+                Bind::Buffer(buf, size) | Bind::Uniform(buf, size) => {
+                    [vk::DescriptorBufferInfo {
+                        buffer: *buf,
+                        offset: 0,
+                        range: *size,
+                    }]
+                }
                 _ => [vk::DescriptorBufferInfo::default()],
             })
             .collect();
         let image_infos: Vec<[vk::DescriptorImageInfo; 1]> = binds
             .iter()
             .map(|b| match b {
-                Bind::Image(view) => [vk::DescriptorImageInfo {
+                Bind::Image(view, _) => [vk::DescriptorImageInfo {
                     sampler: vk::Sampler::null(),
                     image_view: *view,
                     image_layout: vk::ImageLayout::GENERAL,
+                }],
+                Bind::Sampled(view, sampler, _) => [vk::DescriptorImageInfo {
+                    sampler: *sampler,
+                    image_view: *view,
+                    image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
                 }],
                 _ => [vk::DescriptorImageInfo::default()],
             })
@@ -179,25 +501,22 @@ impl<'a> Recorder<'a> {
         let texel_views: Vec<[vk::BufferView; 1]> = binds
             .iter()
             .map(|b| match b {
-                Bind::Texels(view) => [*view],
+                Bind::Texels(view, _) => [*view],
                 _ => [vk::BufferView::null()],
             })
             .collect();
         let writes: Vec<vk::WriteDescriptorSet> = binds
             .iter()
+            .zip(&kernel.bindings)
             .enumerate()
-            .map(|(i, b)| {
-                let w = vk::WriteDescriptorSet::default().dst_binding(i as u32);
+            .map(|(i, (b, k))| {
+                let w = vk::WriteDescriptorSet::default()
+                    .dst_binding(i as u32)
+                    .descriptor_type(k.descriptor_type());
                 match b {
-                    Bind::Image(_) => w
-                        .descriptor_type(vk::DescriptorType::STORAGE_IMAGE)
-                        .image_info(&image_infos[i]),
-                    Bind::Buffer(..) => w
-                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                        .buffer_info(&buffer_infos[i]),
-                    Bind::Texels(_) => w
-                        .descriptor_type(vk::DescriptorType::STORAGE_TEXEL_BUFFER)
-                        .texel_buffer_view(&texel_views[i]),
+                    Bind::Image(..) | Bind::Sampled(..) => w.image_info(&image_infos[i]),
+                    Bind::Buffer(..) | Bind::Uniform(..) => w.buffer_info(&buffer_infos[i]),
+                    Bind::Texels(..) => w.texel_buffer_view(&texel_views[i]),
                 }
             })
             .collect();
@@ -228,7 +547,12 @@ impl<'a> Recorder<'a> {
     /// Copies all of `src` into the start of `dst` (`dst` at least as long).
     pub fn copy<T: Pod>(&mut self, src: &Buffer<T>, dst: &Buffer<T>) {
         let size = src.size_bytes().min(dst.size_bytes());
-        self.before_command();
+        let t = Stage::COPY;
+        self.uses(&[
+            Self::buffer_use(src.raw(), t, Access::TRANSFER_READ),
+            Self::buffer_use(dst.raw(), t, Access::TRANSFER_WRITE),
+        ]);
+        self.commands += 1;
         let region = [vk::BufferCopy {
             src_offset: 0,
             dst_offset: 0,
@@ -247,7 +571,8 @@ impl<'a> Recorder<'a> {
         self.fill_range(dst, 0..dst.len(), value);
     }
 
-    /// Fills elements `range` of `dst` with the 32-bit pattern `value` (`T` a multiple of 4 bytes).
+    /// Fills elements `range` of `dst` with the 32-bit pattern `value` (`T` a multiple of 4
+    /// bytes). The barriers treat it as a write of the whole buffer.
     pub fn fill_range<T: Pod>(
         &mut self,
         dst: &Buffer<T>,
@@ -255,7 +580,12 @@ impl<'a> Recorder<'a> {
         value: u32,
     ) {
         let size = std::mem::size_of::<T>() as u64;
-        self.before_command();
+        self.uses(&[Self::buffer_use(
+            dst.raw(),
+            Stage::CLEAR,
+            Access::TRANSFER_WRITE,
+        )]);
+        self.commands += 1;
         // SAFETY: the range lies inside the buffer; offsets and sizes are multiples of 4.
         unsafe {
             self.ctx.device.cmd_fill_buffer(
@@ -268,60 +598,45 @@ impl<'a> Recorder<'a> {
         };
     }
 
-    fn image_layout(&mut self, image: &Image, old: vk::ImageLayout, new: vk::ImageLayout) {
-        let range = vk::ImageSubresourceRange::default()
+    /// Moves `image` to `layout` now (a barrier after its last use). Later uses move it on as
+    /// they need; at the end of the command buffer it goes back to its resting layout.
+    pub fn transition(&mut self, image: &Image, layout: vk::ImageLayout) {
+        let u = self.image_use(image, WORK, Access::NONE, layout);
+        self.uses(&[u]);
+    }
+
+    /// Moves a new image from UNDEFINED to its resting layout (once, at creation).
+    pub(crate) fn image_init(&mut self, image: &Image) {
+        self.image(image.info(), vk::ImageLayout::UNDEFINED);
+        let rest = image.rest_layout();
+        let u = self.image_use(image, WORK, Access::NONE, rest);
+        self.uses(&[u]);
+    }
+
+    fn image_layers(image: &Image) -> vk::ImageSubresourceLayers {
+        vk::ImageSubresourceLayers::default()
             .aspect_mask(vk::ImageAspectFlags::COLOR)
-            .level_count(1)
-            .layer_count(1);
-        let src = if old == vk::ImageLayout::UNDEFINED {
-            vk::PipelineStageFlags2::NONE
-        } else {
-            WORK
-        };
-        let src_access = if old == vk::ImageLayout::UNDEFINED {
-            vk::AccessFlags2::NONE
-        } else {
-            WORK_ACCESS
-        };
-        let barrier = [vk::ImageMemoryBarrier2::default()
-            .src_stage_mask(src)
-            .src_access_mask(src_access)
-            .dst_stage_mask(WORK)
-            .dst_access_mask(WORK_ACCESS)
-            .old_layout(old)
-            .new_layout(new)
-            .image(image.raw())
-            .subresource_range(range)];
-        let dep = vk::DependencyInfo::default().image_memory_barriers(&barrier);
-        // SAFETY: recording state; the image is in `old`.
-        unsafe { self.ctx.device.cmd_pipeline_barrier2(self.cmd, &dep) };
+            .mip_level(0)
+            .base_array_layer(0)
+            .layer_count(image.layers)
     }
 
-    /// Moves `image` from UNDEFINED to GENERAL (once, at creation).
-    pub(crate) fn image_to_general(&mut self, image: &Image) {
-        self.image_layout(image, vk::ImageLayout::UNDEFINED, vk::ImageLayout::GENERAL);
-    }
-
-    /// Copies a storage image into a tightly packed buffer (through TRANSFER_SRC_OPTIMAL and
-    /// back to GENERAL).
+    /// Copies every layer of `image` into a tightly packed buffer (layer after layer).
     pub fn copy_image_to_buffer<T: Pod>(&mut self, image: &Image, dst: &Buffer<T>) {
-        self.before_command();
-        self.image_layout(
+        let src = self.image_use(
             image,
-            vk::ImageLayout::GENERAL,
+            Stage::COPY,
+            Access::TRANSFER_READ,
             vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
         );
+        self.uses(&[
+            src,
+            Self::buffer_use(dst.raw(), Stage::COPY, Access::TRANSFER_WRITE),
+        ]);
+        self.commands += 1;
         let region = [vk::BufferImageCopy::default()
-            .image_subresource(
-                vk::ImageSubresourceLayers::default()
-                    .aspect_mask(vk::ImageAspectFlags::COLOR)
-                    .layer_count(1),
-            )
-            .image_extent(vk::Extent3D {
-                width: image.width,
-                height: image.height,
-                depth: 1,
-            })];
+            .image_subresource(Self::image_layers(image))
+            .image_extent(image.extent())];
         // SAFETY: the image is in TRANSFER_SRC_OPTIMAL and has TRANSFER_SRC usage.
         unsafe {
             self.ctx.device.cmd_copy_image_to_buffer(
@@ -332,15 +647,91 @@ impl<'a> Recorder<'a> {
                 &region,
             )
         };
-        self.image_layout(
+    }
+
+    /// Copies a tightly packed buffer (layer after layer) into every layer of `image`.
+    pub fn copy_buffer_to_image<T: Pod>(&mut self, src: &Buffer<T>, image: &Image) {
+        let dst = self.image_use(
             image,
-            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
-            vk::ImageLayout::GENERAL,
+            Stage::COPY,
+            Access::TRANSFER_WRITE,
+            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
         );
+        self.uses(&[
+            Self::buffer_use(src.raw(), Stage::COPY, Access::TRANSFER_READ),
+            dst,
+        ]);
+        self.commands += 1;
+        let region = [vk::BufferImageCopy::default()
+            .image_subresource(Self::image_layers(image))
+            .image_extent(image.extent())];
+        // SAFETY: the image is in TRANSFER_DST_OPTIMAL and has TRANSFER_DST usage.
+        unsafe {
+            self.ctx.device.cmd_copy_buffer_to_image(
+                self.cmd,
+                src.raw(),
+                image.raw(),
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &region,
+            )
+        };
+    }
+
+    /// Blits every layer of `src` onto `dst` (same layer count), scaling with `filter`.
+    pub fn blit(&mut self, src: &Image, dst: &Image, filter: vk::Filter) {
+        if src.layers != dst.layers || src.raw() == dst.raw() {
+            self.error.get_or_insert(Error::Internal(format!(
+                "blit of {} layers onto {} (or onto itself)",
+                src.layers, dst.layers
+            )));
+            return;
+        }
+        let s = self.image_use(
+            src,
+            Stage::BLIT,
+            Access::TRANSFER_READ,
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+        );
+        let d = self.image_use(
+            dst,
+            Stage::BLIT,
+            Access::TRANSFER_WRITE,
+            vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+        );
+        self.uses(&[s, d]);
+        self.commands += 1;
+        let corner = |i: &Image| {
+            [
+                vk::Offset3D::default(),
+                vk::Offset3D {
+                    x: i.width as i32,
+                    y: i.height as i32,
+                    z: 1,
+                },
+            ]
+        };
+        let region = [vk::ImageBlit::default()
+            .src_subresource(Self::image_layers(src))
+            .src_offsets(corner(src))
+            .dst_subresource(Self::image_layers(dst))
+            .dst_offsets(corner(dst))];
+        // SAFETY: both images are in the layouts named, with TRANSFER usage.
+        unsafe {
+            self.ctx.device.cmd_blit_image(
+                self.cmd,
+                src.raw(),
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+                dst.raw(),
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &region,
+                filter,
+            )
+        };
     }
 
     /// Opens the profiler scope `name` (a stage name): its GPU time is measured by timestamps.
     pub fn begin_scope(&mut self, name: &'static str) {
+        self.scopes.push(name);
         if let Some(p) = self.profiler.as_deref_mut() {
             if let Err(e) = p.begin(&self.ctx.device, self.cmd, name) {
                 self.error.get_or_insert(e);

@@ -3,6 +3,8 @@
 
 use std::ffi::{c_void, CStr, CString};
 use std::mem::ManuallyDrop;
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -68,6 +70,8 @@ pub struct Context {
     pub entry: ash::Entry,
     pub instance: ash::Instance,
     debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    /// Debug names of buffers, images and pipelines (with the validation layer).
+    names: Option<ash::ext::debug_utils::Device>,
     messages: *mut Messages,
     pub physical: vk::PhysicalDevice,
     pub device: ash::Device,
@@ -76,7 +80,112 @@ pub struct Context {
     pub queue_family: u32,
     pub info: DeviceInfo,
     pub(crate) allocator: ManuallyDrop<Mutex<Allocator>>,
-    submit: Mutex<(vk::CommandPool, vk::Fence)>,
+    submit: Mutex<Submits>,
+    /// The timeline semaphore every submit signals (its value counts the submits).
+    timeline: vk::Semaphore,
+    /// Per resource, the timeline value of the last submit that used it.
+    last_use: Mutex<HashMap<u64, u64>>,
+    /// Resources dropped while a submit that used them may be in flight: (value, resource).
+    retired: Mutex<Vec<(u64, Retired)>>,
+    /// Commands and pipeline barriers recorded, over every submit.
+    commands: AtomicU64,
+    barriers: AtomicU64,
+}
+
+/// The command pool and what is in flight on the queue.
+struct Submits {
+    pool: vk::CommandPool,
+    /// The timeline value of the last submit.
+    value: u64,
+    /// Command buffers of submits not waited for: (value, command buffer).
+    in_flight: Vec<(u64, vk::CommandBuffer)>,
+}
+
+/// A resource whose destruction waits for the timeline.
+pub(crate) enum Retired {
+    Buffer {
+        raw: vk::Buffer,
+        view: vk::BufferView,
+        allocation: Option<gpu_allocator::vulkan::Allocation>,
+    },
+    Image {
+        raw: vk::Image,
+        view: vk::ImageView,
+        allocation: Option<gpu_allocator::vulkan::Allocation>,
+    },
+}
+
+impl Retired {
+    fn key(&self) -> u64 {
+        use vk::Handle;
+        match self {
+            Retired::Buffer { raw, .. } => raw.as_raw(),
+            Retired::Image { raw, .. } => raw.as_raw(),
+        }
+    }
+}
+
+/// How [`Context::submit_with`] submits.
+#[derive(Clone, Debug, Default)]
+pub struct SubmitOptions {
+    /// Semaphores to wait on before the commands run: (semaphore, value for a timeline one,
+    /// ignored for a binary one, stages that wait).
+    pub wait: Vec<(vk::Semaphore, u64, vk::PipelineStageFlags2)>,
+    /// Semaphores to signal when the commands end: (semaphore, value for a timeline one).
+    pub signal: Vec<(vk::Semaphore, u64)>,
+    /// Return at once, without waiting for the commands to end: the caller waits for the
+    /// returned timeline value ([`Context::wait_for`]) before reading what they wrote.
+    pub no_wait: bool,
+}
+
+/// A Vulkan instance, made before the device so that a surface can be made from it and
+/// constrain the device's queue family ([`Context::with_instance`]).
+pub struct Instance {
+    pub entry: ash::Entry,
+    pub instance: ash::Instance,
+    debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    messages: *mut Messages,
+}
+
+impl Instance {
+    /// Creates the instance (with the validation layer and synchronization validation when
+    /// `validation`).
+    pub fn new(validation: bool) -> Result<Instance> {
+        let entry = load_entry()?;
+        let messages: *mut Messages = Box::into_raw(Box::new(Mutex::new(Vec::new())));
+        match create_instance(&entry, validation, messages) {
+            Ok((instance, debug)) => Ok(Instance {
+                entry,
+                instance,
+                debug,
+                messages,
+            }),
+            Err(e) => {
+                // SAFETY: no messenger refers to the messages (the instance failed).
+                drop(unsafe { Box::from_raw(messages) });
+                Err(e)
+            }
+        }
+    }
+
+    /// The physical devices and, per device, its queue families (for a "can present" test).
+    pub fn physical_devices(&self) -> Result<Vec<vk::PhysicalDevice>> {
+        // SAFETY: valid instance.
+        unsafe { self.instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")
+    }
+}
+
+impl Drop for Instance {
+    fn drop(&mut self) {
+        // SAFETY: nothing made from the instance is alive (a Context takes the instance over).
+        unsafe {
+            if let Some((loader, m)) = self.debug.take() {
+                loader.destroy_debug_utils_messenger(m, None);
+            }
+            self.instance.destroy_instance(None);
+            drop(Box::from_raw(self.messages));
+        }
+    }
 }
 
 // SAFETY: the raw messages pointer is only dereferenced through its Mutex, and every other
@@ -171,7 +280,11 @@ struct Candidate {
     push_descriptor: bool,
 }
 
-fn candidates(instance: &ash::Instance) -> Result<Vec<Candidate>> {
+/// Whether queue family `family` of a physical device can present (to a surface made between
+/// instance and device creation); `None` accepts every family.
+pub type CanPresent<'a> = Option<&'a dyn Fn(vk::PhysicalDevice, u32) -> bool>;
+
+fn candidates(instance: &ash::Instance, can_present: CanPresent) -> Result<Vec<Candidate>> {
     // SAFETY: valid instance.
     let physicals =
         unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
@@ -195,6 +308,7 @@ fn candidates(instance: &ash::Instance) -> Result<Vec<Candidate>> {
                 .iter()
                 .enumerate()
                 .filter(|(_, f)| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
+                .filter(|(i, _)| can_present.is_none_or(|p| p(physical, *i as u32)))
                 .min_by_key(|(_, f)| {
                     (
                         f.timestamp_valid_bits == 0,
@@ -229,7 +343,7 @@ fn unusable_reason(c: &Candidate) -> Option<String> {
         ));
     }
     if c.queue_family.is_none() {
-        return Some("no compute queue".into());
+        return Some("no compute queue (that can present, where asked)".into());
     }
     if !c.push_descriptor {
         return Some("no VK_KHR_push_descriptor".into());
@@ -319,7 +433,7 @@ fn create_instance(
 pub fn list_devices() -> Result<Vec<DeviceListing>> {
     let entry = load_entry()?;
     let (instance, _) = create_instance(&entry, false, std::ptr::null_mut())?;
-    let result = candidates(&instance).map(|cs| {
+    let result = candidates(&instance, None).map(|cs| {
         cs.iter()
             .map(|c| DeviceListing {
                 name: cstr_name(&c.props.device_name),
@@ -344,36 +458,17 @@ impl Context {
     /// Creates the context: the best usable device (discrete > integrated > virtual > CPU,
     /// or the first matching `device_filter`) and its compute queue.
     pub fn new(options: &ContextOptions) -> Result<Arc<Context>> {
-        let entry = load_entry()?;
-        let messages: *mut Messages = Box::into_raw(Box::new(Mutex::new(Vec::new())));
-        let created = Self::create(entry, options, messages);
-        if created.is_err() {
-            // SAFETY: the messenger (if any) was destroyed with the failed instance.
-            drop(unsafe { Box::from_raw(messages) });
-        }
-        created
+        Self::with_instance(Instance::new(options.validation)?, options, None)
     }
 
-    fn create(
-        entry: ash::Entry,
+    /// Creates the device on `instance`: as [`Context::new`], with the queue family limited
+    /// to those `can_present` accepts (a surface made from the instance decides).
+    pub fn with_instance(
+        instance: Instance,
         options: &ContextOptions,
-        messages: *mut Messages,
+        can_present: CanPresent,
     ) -> Result<Arc<Context>> {
-        let (instance, debug) = create_instance(&entry, options.validation, messages)?;
-        let destroy_instance =
-            |debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>| unsafe {
-                if let Some((loader, m)) = debug {
-                    loader.destroy_debug_utils_messenger(m, None);
-                }
-                instance.destroy_instance(None);
-            };
-        let all = match candidates(&instance) {
-            Ok(c) => c,
-            Err(e) => {
-                destroy_instance(debug);
-                return Err(e);
-            }
-        };
+        let all = candidates(&instance.instance, can_present)?;
         let mut usable: Vec<&Candidate> = all
             .iter()
             .filter(|c| unusable_reason(c).is_none())
@@ -406,25 +501,32 @@ impl Context {
                 None if all.is_empty() => format!("no Vulkan device found: {NO_DRIVER}"),
                 None => format!("no usable Vulkan device (need Vulkan 1.3, compute, push descriptors): [{}]; {NO_DRIVER}", names.join(", ")),
             };
-            destroy_instance(debug);
             return Err(Error::NoDevice(msg));
         };
         let physical = chosen.physical;
-        let queue_family = chosen.queue_family.unwrap();
+        let queue_family = chosen.queue_family.expect("a usable device has a queue family");
+        let inst = &instance.instance;
 
         // SAFETY: physical belongs to instance; every pointer outlives its call.
         unsafe {
-            let family_props = instance.get_physical_device_queue_family_properties(physical)
-                [queue_family as usize];
+            let family_props =
+                inst.get_physical_device_queue_family_properties(physical)[queue_family as usize];
             let mut f12_avail = vk::PhysicalDeviceVulkan12Features::default();
             let mut f2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f12_avail);
-            instance.get_physical_device_features2(physical, &mut f2);
+            inst.get_physical_device_features2(physical, &mut f2);
             let base = f2.features;
             let int64_atomics = f12_avail.shader_buffer_int64_atomics == vk::TRUE;
+            if f12_avail.timeline_semaphore != vk::TRUE {
+                return Err(Error::NoDevice(format!(
+                    "{}: no timeline semaphores (Vulkan 1.2 core)",
+                    cstr_name(&chosen.props.device_name)
+                )));
+            }
 
             let mut f13 = vk::PhysicalDeviceVulkan13Features::default().synchronization2(true);
             let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
                 .host_query_reset(true)
+                .timeline_semaphore(true)
                 .shader_buffer_int64_atomics(int64_atomics);
             let features = vk::PhysicalDeviceFeatures::default()
                 .shader_int64(base.shader_int64 == vk::TRUE)
@@ -440,22 +542,27 @@ impl Context {
                 .enabled_features(&features)
                 .push_next(&mut f12)
                 .push_next(&mut f13);
-            let device = match instance.create_device(physical, &info, None) {
-                Ok(d) => d,
-                Err(e) => {
-                    destroy_instance(debug);
-                    return Err(Error::Vulkan {
-                        context: "vkCreateDevice".into(),
-                        result: e,
-                    });
-                }
+            let device = inst
+                .create_device(physical, &info, None)
+                .vk("vkCreateDevice")?;
+            // From here on every error path destroys the device (and what was made on it)
+            // before the instance is dropped.
+            let mut made = Made {
+                device: &device,
+                allocator: None,
+                pool: vk::CommandPool::null(),
+                timeline: vk::Semaphore::null(),
             };
             let queue = device.get_device_queue(queue_family, 0);
-            let push_descriptor = ash::khr::push_descriptor::Device::new(&instance, &device);
+            let push_descriptor = ash::khr::push_descriptor::Device::new(inst, &device);
+            let names = instance
+                .debug
+                .as_ref()
+                .map(|_| ash::ext::debug_utils::Device::new(inst, &device));
 
             let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
             let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
-            instance.get_physical_device_properties2(physical, &mut props2);
+            inst.get_physical_device_properties2(physical, &mut props2);
             let props = props2.properties;
             let info = DeviceInfo {
                 name: cstr_name(&props.device_name),
@@ -469,16 +576,18 @@ impl Context {
                 shader_int64_atomics: int64_atomics,
             };
 
-            let allocator = Allocator::new(&AllocatorCreateDesc {
-                instance: instance.clone(),
-                device: device.clone(),
-                physical_device: physical,
-                debug_settings: Default::default(),
-                buffer_device_address: false,
-                allocation_sizes: Default::default(),
-            })
-            .map_err(|e| Error::Internal(format!("gpu-allocator: {e}")))?;
-            let pool = device
+            made.allocator = Some(
+                Allocator::new(&AllocatorCreateDesc {
+                    instance: inst.clone(),
+                    device: device.clone(),
+                    physical_device: physical,
+                    debug_settings: Default::default(),
+                    buffer_device_address: false,
+                    allocation_sizes: Default::default(),
+                })
+                .map_err(|e| Error::Internal(format!("gpu-allocator: {e}")))?,
+            );
+            made.pool = device
                 .create_command_pool(
                     &vk::CommandPoolCreateInfo::default()
                         .queue_family_index(queue_family)
@@ -489,20 +598,30 @@ impl Context {
                     None,
                 )
                 .vk("vkCreateCommandPool")?;
-            let fence = device
-                .create_fence(&vk::FenceCreateInfo::default(), None)
-                .vk("vkCreateFence")?;
+            let mut timeline_info = vk::SemaphoreTypeCreateInfo::default()
+                .semaphore_type(vk::SemaphoreType::TIMELINE)
+                .initial_value(0);
+            made.timeline = device
+                .create_semaphore(
+                    &vk::SemaphoreCreateInfo::default().push_next(&mut timeline_info),
+                    None,
+                )
+                .vk("vkCreateSemaphore(timeline)")?;
             log::info!(
                 "Vulkan device: {} ({}, {})",
                 info.name,
                 info.kind,
                 info.driver
             );
+            let (allocator, pool, timeline) = made.keep();
+            // The context takes the instance over (its Drop destroys it).
+            let instance = ManuallyDrop::new(instance);
             Ok(Arc::new(Context {
-                entry,
-                instance,
-                debug,
-                messages,
+                entry: std::ptr::read(&instance.entry),
+                instance: std::ptr::read(&instance.instance),
+                debug: std::ptr::read(&instance.debug),
+                names,
+                messages: instance.messages,
                 physical,
                 device,
                 push_descriptor,
@@ -510,7 +629,16 @@ impl Context {
                 queue_family,
                 info,
                 allocator: ManuallyDrop::new(Mutex::new(allocator)),
-                submit: Mutex::new((pool, fence)),
+                submit: Mutex::new(Submits {
+                    pool,
+                    value: 0,
+                    in_flight: Vec::new(),
+                }),
+                timeline,
+                last_use: Mutex::new(HashMap::new()),
+                retired: Mutex::new(Vec::new()),
+                commands: AtomicU64::new(0),
+                barriers: AtomicU64::new(0),
             }))
         }
     }
@@ -531,20 +659,187 @@ impl Context {
         self.debug.is_some()
     }
 
-    /// Records commands with `record`, submits them on the queue and waits for them. Returns
-    /// the host's submit-to-fence time in milliseconds. With a profiler, `record` can open
-    /// scopes; their timestamps are read when the frame ends.
+    /// Gives `handle` its debug name (with the validation layer; validation messages name
+    /// it). A name with a NUL is cut there.
+    pub(crate) fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
+        let Some(names) = &self.names else { return };
+        let name = CString::new(name.split('\0').next().unwrap_or_default()).unwrap_or_default();
+        let info = vk::DebugUtilsObjectNameInfoEXT::default()
+            .object_handle(handle)
+            .object_name(&name);
+        // SAFETY: the handle belongs to this device; the name outlives the call.
+        let _ = unsafe { names.set_debug_utils_object_name(&info) };
+    }
+
+    /// Commands and pipeline barriers recorded so far, over every submit.
+    pub fn recorded(&self) -> (u64, u64) {
+        (
+            self.commands.load(Ordering::Relaxed),
+            self.barriers.load(Ordering::Relaxed),
+        )
+    }
+
+    /// The timeline semaphore that every submit signals (its value is the submit's).
+    pub fn timeline(&self) -> vk::Semaphore {
+        self.timeline
+    }
+
+    /// The timeline value the device has reached.
+    pub fn completed_value(&self) -> Result<u64> {
+        // SAFETY: valid timeline semaphore.
+        unsafe { self.device.get_semaphore_counter_value(self.timeline) }
+            .map_err(|e| self.lost(e, "vkGetSemaphoreCounterValue", &[]))
+    }
+
+    /// Waits until the timeline reaches `value`, then frees what waited for it.
+    pub fn wait_for(&self, value: u64) -> Result<()> {
+        let semaphores = [self.timeline];
+        let values = [value];
+        // SAFETY: valid timeline semaphore.
+        unsafe {
+            self.device.wait_semaphores(
+                &vk::SemaphoreWaitInfo::default()
+                    .semaphores(&semaphores)
+                    .values(&values),
+                u64::MAX,
+            )
+        }
+        .map_err(|e| self.lost(e, "vkWaitSemaphores", &[]))?;
+        self.collect()
+    }
+
+    /// Resources waiting to be destroyed (dropped while a submit using them was in flight).
+    pub fn retired_count(&self) -> usize {
+        self.retired.lock().map(|r| r.len()).unwrap_or(0)
+    }
+
+    fn lost(&self, e: vk::Result, call: &str, scopes: &[&'static str]) -> Error {
+        let context = if e == vk::Result::ERROR_DEVICE_LOST {
+            match scopes {
+                [] => format!("{call}: the device was lost"),
+                s => format!(
+                    "{call}: the device was lost while running the stage {}",
+                    s.join(", ")
+                ),
+            }
+        } else {
+            call.to_string()
+        };
+        Error::Vulkan { context, result: e }
+    }
+
+    /// Destroys `r` now when no submit in flight used it, else once the timeline passes the
+    /// last one that did.
+    pub(crate) fn retire(&self, r: Retired) {
+        let used = self
+            .last_use
+            .lock()
+            .ok()
+            .and_then(|mut m| m.remove(&r.key()))
+            .unwrap_or(0);
+        let done = self.completed_value().unwrap_or(u64::MAX);
+        if used <= done {
+            self.destroy(r);
+        } else if let Ok(mut q) = self.retired.lock() {
+            q.push((used, r));
+        }
+    }
+
+    fn destroy(&self, r: Retired) {
+        let allocation = match r {
+            Retired::Buffer {
+                raw,
+                view,
+                allocation,
+            } => {
+                // SAFETY: no submit in flight uses the buffer.
+                unsafe {
+                    if view != vk::BufferView::null() {
+                        self.device.destroy_buffer_view(view, None);
+                    }
+                    self.device.destroy_buffer(raw, None);
+                }
+                allocation
+            }
+            Retired::Image {
+                raw,
+                view,
+                allocation,
+            } => {
+                // SAFETY: no submit in flight uses the image.
+                unsafe {
+                    if view != vk::ImageView::null() {
+                        self.device.destroy_image_view(view, None);
+                    }
+                    self.device.destroy_image(raw, None);
+                }
+                allocation
+            }
+        };
+        if let Some(a) = allocation {
+            if let Ok(mut alloc) = self.allocator.lock() {
+                let _ = alloc.free(a);
+            }
+        }
+    }
+
+    /// Frees the retired resources and command buffers the timeline has passed.
+    fn collect(&self) -> Result<()> {
+        let done = self.completed_value()?;
+        let ready: Vec<Retired> = match self.retired.lock() {
+            Ok(mut q) => {
+                let (ready, wait): (Vec<_>, Vec<_>) = q.drain(..).partition(|(v, _)| *v <= done);
+                *q = wait;
+                ready.into_iter().map(|(_, r)| r).collect()
+            }
+            Err(_) => Vec::new(),
+        };
+        for r in ready {
+            self.destroy(r);
+        }
+        if let Ok(mut s) = self.submit.lock() {
+            let pool = s.pool;
+            let (ready, wait): (Vec<_>, Vec<_>) =
+                s.in_flight.drain(..).partition(|(v, _)| *v <= done);
+            s.in_flight = wait;
+            let cmds: Vec<vk::CommandBuffer> = ready.into_iter().map(|(_, c)| c).collect();
+            if !cmds.is_empty() {
+                // SAFETY: these command buffers' submits completed.
+                unsafe { self.device.free_command_buffers(pool, &cmds) };
+            }
+        }
+        Ok(())
+    }
+
+    /// Records commands with `record`, submits them on the queue and waits for them. With a
+    /// profiler, `record` can open scopes; their timestamps are read when the frame ends.
     pub fn submit<R>(
         &self,
         profiler: Option<&mut Profiler>,
         record: impl FnOnce(&mut Recorder) -> Result<R>,
     ) -> Result<R> {
-        let guard = self
+        self.submit_with(profiler, &SubmitOptions::default(), record)
+            .map(|(r, _)| r)
+    }
+
+    /// As [`Context::submit`], waiting on and signalling the semaphores of `options`, and
+    /// waiting for the commands unless `options.no_wait`. Returns the submit's timeline value
+    /// too. Resources used by a submit not waited for are kept (when dropped) until the
+    /// timeline passes it.
+    pub fn submit_with<R>(
+        &self,
+        profiler: Option<&mut Profiler>,
+        options: &SubmitOptions,
+        record: impl FnOnce(&mut Recorder) -> Result<R>,
+    ) -> Result<(R, u64)> {
+        let mut guard = self
             .submit
             .lock()
             .map_err(|_| Error::Internal("submit lock poisoned".into()))?;
-        let (pool, fence) = *guard;
-        // SAFETY: the pool is used only under the lock; the command buffer is freed below.
+        let pool = guard.pool;
+        let value = guard.value + 1;
+        // SAFETY: the pool is used only under the lock; the command buffer is freed below or,
+        // when not waited for, once the timeline passes its value.
         unsafe {
             let cmd = self
                 .device
@@ -554,6 +849,7 @@ impl Context {
                         .command_buffer_count(1),
                 )
                 .vk("vkAllocateCommandBuffers")?[0];
+            let mut submitted = false;
             let result = (|| {
                 self.device
                     .begin_command_buffer(
@@ -564,32 +860,128 @@ impl Context {
                     .vk("vkBeginCommandBuffer")?;
                 let mut rec = Recorder::new(self, cmd, profiler);
                 rec.barrier_from_previous();
-                let value = record(&mut rec)?;
-                rec.barrier_to_host();
-                let profiler = rec.finish()?;
+                let out = record(&mut rec)?;
+                let scopes = rec.scopes();
+                let used = rec.used();
+                let (profiler, commands, barriers) = rec.finish()?;
+                self.commands.fetch_add(commands as u64, Ordering::Relaxed);
+                self.barriers.fetch_add(barriers as u64, Ordering::Relaxed);
+                log::debug!("submit {value}: {commands} commands, {barriers} barriers");
                 self.device
                     .end_command_buffer(cmd)
                     .vk("vkEndCommandBuffer")?;
-                let cmds = [cmd];
-                let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
+                let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+                let waits: Vec<vk::SemaphoreSubmitInfo> = options
+                    .wait
+                    .iter()
+                    .map(|&(s, v, stage)| {
+                        vk::SemaphoreSubmitInfo::default()
+                            .semaphore(s)
+                            .value(v)
+                            .stage_mask(stage)
+                    })
+                    .collect();
+                let mut signals: Vec<vk::SemaphoreSubmitInfo> = options
+                    .signal
+                    .iter()
+                    .map(|&(s, v)| {
+                        vk::SemaphoreSubmitInfo::default()
+                            .semaphore(s)
+                            .value(v)
+                            .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
+                    })
+                    .collect();
+                signals.push(
+                    vk::SemaphoreSubmitInfo::default()
+                        .semaphore(self.timeline)
+                        .value(value)
+                        .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS),
+                );
+                let submit = [vk::SubmitInfo2::default()
+                    .command_buffer_infos(&cmds)
+                    .wait_semaphore_infos(&waits)
+                    .signal_semaphore_infos(&signals)];
                 let start = Instant::now();
                 self.device
-                    .queue_submit(self.queue, &submit, fence)
-                    .vk("vkQueueSubmit")?;
-                let waited = self
-                    .device
-                    .wait_for_fences(&[fence], true, u64::MAX)
-                    .vk("vkWaitForFences");
-                let host_ms = start.elapsed().as_secs_f64() * 1e3;
-                self.device.reset_fences(&[fence]).vk("vkResetFences")?;
-                waited?;
-                if let Some(p) = profiler {
-                    p.add_host_submit_ms(host_ms);
+                    .queue_submit2(self.queue, &submit, vk::Fence::null())
+                    .map_err(|e| self.lost(e, "vkQueueSubmit2", &scopes))?;
+                submitted = true;
+                if let Ok(mut m) = self.last_use.lock() {
+                    for key in used {
+                        m.insert(key, value);
+                    }
                 }
-                Ok(value)
+                if options.no_wait {
+                    return Ok(out);
+                }
+                let semaphores = [self.timeline];
+                let values = [value];
+                self.device
+                    .wait_semaphores(
+                        &vk::SemaphoreWaitInfo::default()
+                            .semaphores(&semaphores)
+                            .values(&values),
+                        u64::MAX,
+                    )
+                    .map_err(|e| self.lost(e, "vkWaitSemaphores", &scopes))?;
+                if let Some(p) = profiler {
+                    p.add_host_submit_ms(start.elapsed().as_secs_f64() * 1e3);
+                }
+                Ok(out)
             })();
-            self.device.free_command_buffers(pool, &[cmd]);
-            result
+            if submitted {
+                guard.value = value;
+            }
+            if submitted && options.no_wait && result.is_ok() {
+                guard.in_flight.push((value, cmd));
+            } else if !submitted || result.is_ok() {
+                self.device.free_command_buffers(pool, &[cmd]);
+            } else {
+                // Submitted, and waiting failed (the device is lost): free it with the pool.
+                guard.in_flight.push((value, cmd));
+            }
+            drop(guard);
+            let out = result?;
+            self.collect()?;
+            Ok((out, value))
+        }
+    }
+}
+
+/// What device creation made so far, destroyed unless kept (on an error path).
+struct Made<'a> {
+    device: &'a ash::Device,
+    allocator: Option<Allocator>,
+    pool: vk::CommandPool,
+    timeline: vk::Semaphore,
+}
+
+impl Made<'_> {
+    fn keep(mut self) -> (Allocator, vk::CommandPool, vk::Semaphore) {
+        let out = (
+            self.allocator.take().expect("the allocator was made"),
+            self.pool,
+            self.timeline,
+        );
+        self.pool = vk::CommandPool::null();
+        self.timeline = vk::Semaphore::null();
+        std::mem::forget(self);
+        out
+    }
+}
+
+impl Drop for Made<'_> {
+    fn drop(&mut self) {
+        // SAFETY: nothing made on the device is in use (creation failed before any submit).
+        unsafe {
+            if self.timeline != vk::Semaphore::null() {
+                self.device.destroy_semaphore(self.timeline, None);
+            }
+            if self.pool != vk::CommandPool::null() {
+                self.device.destroy_command_pool(self.pool, None);
+            }
+            drop(self.allocator.take());
+            self.device.destroy_device(None);
         }
     }
 }
@@ -599,10 +991,18 @@ impl Drop for Context {
         // SAFETY: every resource holding an Arc<Context> is gone, so nothing uses the device.
         unsafe {
             let _ = self.device.device_wait_idle();
-            if let Ok(guard) = self.submit.lock() {
-                self.device.destroy_fence(guard.1, None);
-                self.device.destroy_command_pool(guard.0, None);
+            let retired: Vec<Retired> = self
+                .retired
+                .lock()
+                .map(|mut q| q.drain(..).map(|(_, r)| r).collect())
+                .unwrap_or_default();
+            for r in retired {
+                self.destroy(r);
             }
+            if let Ok(guard) = self.submit.lock() {
+                self.device.destroy_command_pool(guard.pool, None);
+            }
+            self.device.destroy_semaphore(self.timeline, None);
             ManuallyDrop::drop(&mut self.allocator);
             self.device.destroy_device(None);
             if let Some((loader, messenger)) = self.debug.take() {

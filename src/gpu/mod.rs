@@ -1,6 +1,6 @@
 //! Vulkan through ash: the context (instance, device, queue, allocator), buffers and images
 //! that free themselves, compute kernels checked against their SPIR-V, command recording with
-//! barriers, and the timestamp profiler.
+//! barriers derived from each command's declared use, and the timestamp profiler.
 
 mod buffer;
 mod command;
@@ -10,12 +10,15 @@ mod kernel;
 mod profiler;
 mod reflect;
 
-pub use buffer::{Buffer, Memory, TexelFormat};
-pub use command::Recorder;
-pub use context::{list_devices, Context, ContextOptions, DeviceInfo, DeviceListing};
-pub use image::Image;
-pub use kernel::{Binding, Kernel};
+pub use buffer::{Buffer, Memory, TexelFormat, Uniform};
+pub use command::{ImageInfo, Recorder};
+pub use context::{
+    list_devices, Context, ContextOptions, DeviceInfo, DeviceListing, Instance, SubmitOptions,
+};
+pub use image::{Image, ImageDesc, ImageKind, SampledImage, Sampler, SamplerDesc};
+pub use kernel::{push_field, Binding, Kernel, Push, PushConstants};
 pub use profiler::{FrameTimings, Profiler, ScopeTiming};
+pub use reflect::{Mismatch, Scalar};
 
 /// The SPIR-V of a kernel compiled by build.rs from `glsl/<name>.comp`.
 #[macro_export]
@@ -25,14 +28,18 @@ macro_rules! spirv {
     };
 }
 
-/// What a kernel's descriptor slot is bound to.
+/// What a kernel's descriptor slot is bound to (and what the recorder tracks it by).
 pub enum Bind {
     /// A storage buffer and its size in bytes.
     Buffer(ash::vk::Buffer, u64),
-    /// A storage image's view (in the GENERAL layout).
-    Image(ash::vk::ImageView),
-    /// A storage texel buffer's view.
-    Texels(ash::vk::BufferView),
+    /// A storage image's view (used in the GENERAL layout) and its image.
+    Image(ash::vk::ImageView, command::ImageInfo),
+    /// A storage texel buffer's view and its buffer.
+    Texels(ash::vk::BufferView, ash::vk::Buffer),
+    /// A uniform buffer and its size in bytes.
+    Uniform(ash::vk::Buffer, u64),
+    /// A sampled image's view (used in SHADER_READ_ONLY_OPTIMAL), its sampler and its image.
+    Sampled(ash::vk::ImageView, ash::vk::Sampler, command::ImageInfo),
 }
 
 /// Anything that can be bound (a [`Buffer`], its [`Texels`] or an [`Image`]).
@@ -41,11 +48,11 @@ pub trait Bindable {
 }
 
 /// A buffer's storage texel buffer view ([`Buffer::texels`]).
-pub struct Texels(pub(crate) ash::vk::BufferView);
+pub struct Texels(pub(crate) ash::vk::BufferView, pub(crate) ash::vk::Buffer);
 
 impl Bindable for Texels {
     fn bind(&self) -> Bind {
-        Bind::Texels(self.0)
+        Bind::Texels(self.0, self.1)
     }
 }
 

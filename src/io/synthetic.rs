@@ -12,7 +12,7 @@ use glam::{DMat3, DMat4, DVec3, Vec4};
 use super::{Frame, FrameSource, Intrinsics, PairingStats};
 use crate::config::SyntheticConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push};
 use crate::spirv;
 
 /// A named axis-aligned box of the room, in world metres.
@@ -235,6 +235,8 @@ struct SyntheticPush {
     box_count: u32,
 }
 
+crate::push_constants!(SyntheticPush { t_wc, intrinsics, width, height, frame, seed, noise, box_count });
+
 /// Camera keyframes: (time as a share of the path, position, yaw and pitch in degrees).
 /// Yaw turns right (+x), pitch looks up (-y).
 const KEYS: [(f64, [f64; 3], f64, f64); 8] = [
@@ -318,7 +320,7 @@ impl SyntheticSource {
             "synthetic",
             spirv!("synthetic"),
             &[Binding::Buffer, Binding::Buffer, Binding::Buffer],
-            std::mem::size_of::<SyntheticPush>(),
+            Push::of::<SyntheticPush>(),
             &[],
         )?;
         let host_boxes = scene.gpu_boxes();

@@ -11,7 +11,7 @@ use glam::DMat4;
 
 use crate::config::AccumulateConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
 use crate::stages::tracking::ColourPush;
@@ -29,6 +29,8 @@ pub struct AccumulatePush {
     /// Where the new intensity is sampled.
     pub colour: ColourPush,
 }
+
+crate::push_constants!(AccumulatePush { t_cm, intrinsics, width, height, delta, blend, colour });
 
 /// An empty slot of the warp's depth test (no point landed there).
 pub const EMPTY: u32 = u32::MAX;
@@ -56,7 +58,7 @@ impl Accumulate {
         height: u32,
     ) -> Result<Self> {
         let (b, t) = (Binding::Buffer, Binding::Texels);
-        let push = std::mem::size_of::<AccumulatePush>();
+        let push = Push::of::<AccumulatePush>;
         let n = (width * height) as usize;
         let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device)?.with_texels();
         Ok(Accumulate {
@@ -65,7 +67,7 @@ impl Accumulate {
                 "accumulate_warp",
                 spirv!("accumulate_warp"),
                 &[t, t, b],
-                push,
+                push(),
                 &[],
             )?,
             merge: Kernel::new(
@@ -73,7 +75,7 @@ impl Accumulate {
                 "accumulate_merge",
                 spirv!("accumulate_merge"),
                 &[t, t, t, t, b, b],
-                push,
+                push(),
                 &[],
             )?,
             cfg: cfg.clone(),

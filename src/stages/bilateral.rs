@@ -6,7 +6,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::config::BilateralConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Push, Recorder};
 use crate::spirv;
 
 /// Twin of `BilateralPush` in `glsl/common/bilateral.glsl`.
@@ -19,6 +19,8 @@ pub struct BilateralPush {
     pub range_coeff: f32,
     pub range_cutoff: f32,
 }
+
+crate::push_constants!(BilateralPush { width, height, space_coeff, range_coeff, range_cutoff });
 
 /// The bilateral stage.
 pub struct Bilateral {
@@ -34,7 +36,7 @@ impl Bilateral {
             "bilateral",
             spirv!("bilateral"),
             &[Binding::Texels, Binding::Buffer],
-            std::mem::size_of::<BilateralPush>(),
+            Push::of::<BilateralPush>(),
             &[(0, cfg.radius)],
         )?;
         Ok(Bilateral {

@@ -11,7 +11,7 @@ use glam::{DMat4, DVec3, Vec3};
 
 use crate::config::{EnvboxConfig, VirtualObject};
 use crate::error::{Error, Result};
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
 use crate::stages::tracking::ColourPush;
@@ -77,6 +77,8 @@ pub struct EnvboxPush {
     pub beta: f32,
 }
 
+crate::push_constants!(EnvboxPush { t_wc, intrinsics, centre, width, height, face_size, alpha, beta });
+
 impl EnvboxPush {
     /// The push constants of a frame seen from `t_wc` for the box at `centre` (half `half`).
     pub fn new(
@@ -117,6 +119,8 @@ pub struct UpdatePush {
     pub alpha: f32,
     pub beta: f32,
 }
+
+crate::push_constants!(UpdatePush { intrinsics, colour, width, height, alpha, beta });
 
 /// The persistent box of one object: per texel, colour + distance, observation count, and this
 /// frame's nearest-point key.
@@ -180,7 +184,7 @@ impl Envbox {
             "envbox_scatter",
             spirv!("envbox_scatter"),
             &[Binding::Texels, Binding::Buffer, Binding::Buffer],
-            std::mem::size_of::<EnvboxPush>(),
+            Push::of::<EnvboxPush>(),
             &[],
         )?;
         let update = Kernel::new(
@@ -195,7 +199,7 @@ impl Envbox {
                 Binding::Buffer,
                 Binding::Texels,
             ],
-            std::mem::size_of::<UpdatePush>(),
+            Push::of::<UpdatePush>(),
             &[],
         )?;
         let mut boxes = Vec::new();

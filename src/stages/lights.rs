@@ -13,7 +13,7 @@ use super::envbox::{face_direction, Envbox, FACES};
 use crate::config::LightsConfig;
 use crate::cpu::colour::srgb_to_linear;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
 
 /// Twin of `LightsPush` in `glsl/common/lights.glsl`.
@@ -27,6 +27,8 @@ pub struct LightsPush {
     pub min_distance: f32,
     pub reject_linear: f32,
 }
+
+crate::push_constants!(LightsPush { face_size, cell, min_value, max_saturation, min_distance, reject_linear });
 
 /// Twin of `CellSums` in `glsl/common/lights.glsl`: one cell's sums.
 #[repr(C)]
@@ -105,7 +107,7 @@ impl Lights {
             "lights_mark",
             spirv!("lights_mark"),
             &[Binding::Buffer; 2],
-            std::mem::size_of::<LightsPush>(),
+            Push::of::<LightsPush>(),
             &[],
         )?;
         let kernel = Kernel::new(
@@ -118,7 +120,7 @@ impl Lights {
                 Binding::Buffer,
                 Binding::Buffer,
             ],
-            std::mem::size_of::<LightsPush>(),
+            Push::of::<LightsPush>(),
             &[],
         )?;
         let face_size = envbox.config().face_size;

@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::config::MapsConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
 
@@ -30,6 +30,8 @@ pub struct MapsPush {
     pub range_cutoff: f32,
     pub normal_step: i32,
 }
+
+crate::push_constants!(MapsPush { intrinsics, width, height, src_width, src_height, range_cutoff, normal_step });
 
 /// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
 /// half-integers map as (c + 0.5) / 2 - 0.5).
@@ -112,10 +114,10 @@ pub struct Maps {
 impl Maps {
     /// Creates the stage's kernels.
     pub fn new(ctx: &Arc<Context>, cfg: &MapsConfig) -> Result<Self> {
-        let push = std::mem::size_of::<MapsPush>();
+        let push = Push::of::<MapsPush>;
         let (b, t) = (Binding::Buffer, Binding::Texels);
         let kernel = |name: &'static str, spirv: &[u8], bindings: &[Binding]| {
-            Kernel::new(ctx, name, spirv, bindings, push, &[])
+            Kernel::new(ctx, name, spirv, bindings, push(), &[])
         };
         Ok(Maps {
             intensity: kernel("maps_intensity", spirv!("maps_intensity"), &[b, b])?,

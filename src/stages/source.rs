@@ -7,7 +7,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::{Distortion, Frame, Intrinsics};
 use crate::spirv;
 
@@ -21,6 +21,8 @@ pub struct UndistortPush {
     pub width: u32,
     pub height: u32,
 }
+
+crate::push_constants!(UndistortPush { intrinsics, k1_k2_p1_p2, k3, width, height });
 
 /// The uploaded frame: device buffers and their staging twins.
 pub struct Source {
@@ -50,7 +52,7 @@ impl Source {
                 "source_undistort",
                 spirv!("source_undistort"),
                 &[Binding::Texels, Binding::Buffer, Binding::Buffer],
-                std::mem::size_of::<UndistortPush>(),
+                Push::of::<UndistortPush>(),
                 &[],
             )?,
             depth_upload: Buffer::new(ctx, "source.depth.upload", n, Memory::Upload)?,

@@ -12,7 +12,7 @@ use glam::{DMat3, DMat4, DQuat, DVec3};
 
 use crate::config::TrackingConfig;
 use crate::error::Result;
-use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Profiler, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Profiler, Push, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
 use crate::stages::maps::{level_intrinsics, MapLevel, MapSet};
@@ -31,6 +31,8 @@ pub struct TrackingPush {
     /// [`ColourWarp::scale`].
     pub colour_scale: f32,
 }
+
+crate::push_constants!(TrackingPush { t_mc, intrinsics, colour, width, height, rows, colour_scale });
 
 /// How tracking samples a frame whose colour was taken at another time than its depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -103,6 +105,8 @@ pub struct ColourPush {
     pub t: [f32; 3],
     pub warp: u32,
 }
+
+crate::push_constants!(ColourPush { rot, t, warp });
 
 impl ColourPush {
     /// The push constants of `colour_from_depth`, or of none.
@@ -518,7 +522,7 @@ impl Tracking {
     /// Creates the kernels and buffers for `width` x `height` frames.
     pub fn new(ctx: &Arc<Context>, cfg: &TrackingConfig, width: u32, height: u32) -> Result<Self> {
         let (b, t) = (Binding::Buffer, Binding::Texels);
-        let push = std::mem::size_of::<TrackingPush>();
+        let push = Push::of::<TrackingPush>;
         let spec = specialization(cfg);
         let rows = associate_groups(width * height) as usize;
         let block = (PIXELS_PER_THREAD * LOCAL) as usize;
@@ -529,7 +533,7 @@ impl Tracking {
                 "tracking_compact",
                 spirv!("tracking_compact"),
                 &[t, t, b, b],
-                push,
+                push(),
                 &spec,
             )?,
             associate: Kernel::new(
@@ -537,7 +541,7 @@ impl Tracking {
                 "tracking_associate",
                 spirv!("tracking_associate"),
                 &[t, t, t, t, t, t, t, b, b],
-                push,
+                push(),
                 &spec,
             )?,
             reduce: Kernel::new(
@@ -545,7 +549,7 @@ impl Tracking {
                 "tracking_reduce",
                 spirv!("tracking_reduce"),
                 &[b, b],
-                push,
+                push(),
                 &spec,
             )?,
             list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?.with_texels()?,
