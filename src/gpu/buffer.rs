@@ -160,6 +160,11 @@ impl<T: Pod> Buffer<T> {
         Texels(self.texel_view, self.raw)
     }
 
+    /// The raw storage texel buffer view (null without [`Buffer::with_texels`]).
+    pub fn texel_view(&self) -> vk::BufferView {
+        self.texel_view
+    }
+
     /// A host-visible buffer holding a copy of `data`.
     pub fn from_slice(ctx: &Arc<Context>, name: &str, data: &[T]) -> Result<Self> {
         let mut b = Self::new(ctx, name, data.len(), Memory::Upload)?;

@@ -582,7 +582,8 @@ impl<'a> Recorder<'a> {
         let size = std::mem::size_of::<T>() as u64;
         self.uses(&[Self::buffer_use(
             dst.raw(),
-            Stage::CLEAR,
+            // Its stage is COPY or CLEAR by which reading of the spec: both.
+            Stage::ALL_TRANSFER,
             Access::TRANSFER_WRITE,
         )]);
         self.commands += 1;

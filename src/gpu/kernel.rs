@@ -343,6 +343,16 @@ impl Kernel {
         }
     }
 
+    /// The raw pipeline (for commands recorded by hand, as the tests do).
+    pub fn pipeline(&self) -> vk::Pipeline {
+        self.pipeline
+    }
+
+    /// The raw pipeline layout (set 0 is the push-descriptor set).
+    pub fn pipeline_layout(&self) -> vk::PipelineLayout {
+        self.layout
+    }
+
     /// The workgroup size the shader declares (`local_size_x/y/z`).
     pub fn local_size(&self) -> [u32; 3] {
         self.local_size
