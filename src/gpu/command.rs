@@ -107,6 +107,75 @@ struct Pending {
     new_layout: vk::ImageLayout,
 }
 
+/// The barriers that `uses` (the next command's) need after what `tracks` holds, and the
+/// tracks updated past the command.
+fn hazards(tracks: &mut HashMap<Resource, Track>, uses: &[(Resource, Use)]) -> Vec<Pending> {
+    // One use per resource: a buffer bound twice is read and written by the command.
+    let mut merged: Vec<(Resource, Use)> = Vec::with_capacity(uses.len());
+    for (r, u) in uses {
+        match merged.iter_mut().find(|(m, _)| m == r) {
+            Some((_, m)) => {
+                m.stage |= u.stage;
+                m.access |= u.access;
+                if u.layout != vk::ImageLayout::UNDEFINED {
+                    m.layout = u.layout;
+                }
+            }
+            None => merged.push((*r, *u)),
+        }
+    }
+    let mut pending = Vec::new();
+    for (r, u) in merged {
+        let t = tracks
+            .entry(r)
+            .or_insert_with(|| Track::new(vk::ImageLayout::UNDEFINED, None));
+        let transition = t.image.is_some() && u.layout != t.layout;
+        let barrier = |t: &Track, src_access: Access| Pending {
+            resource: r,
+            // With no earlier use in this command buffer, the source is the global barrier
+            // at its start (which ends at WORK).
+            src_stage: match t.write.map(|w| w.0).unwrap_or(Stage::NONE) | t.read_stages {
+                s if s.is_empty() => WORK,
+                s => s,
+            },
+            src_access,
+            dst_stage: u.stage,
+            dst_access: u.access,
+            old_layout: if transition { t.layout } else { u.layout },
+            new_layout: u.layout,
+        };
+        if u.writes() || transition {
+            let hazard = t.write.is_some() || !t.read_stages.is_empty() || transition;
+            if hazard {
+                let src_access = t.write.map_or(Access::NONE, |w| w.1);
+                pending.push(barrier(t, src_access));
+            }
+            t.write = Some((u.stage, u.access & WRITES));
+            t.read_stages = if u.writes() { Stage::NONE } else { u.stage };
+            // Nothing has seen this write yet; a layout transition alone (a write without
+            // access bits) is visible to the use it was made for.
+            let seen = !u.writes() && hazard;
+            t.visible_stages = if seen { u.stage } else { Stage::NONE };
+            t.visible_access = if seen { u.access } else { Access::NONE };
+            t.layout = u.layout;
+        } else {
+            if let Some((_, w_access)) = t.write {
+                let covered =
+                    t.visible_stages.contains(u.stage) && t.visible_access.contains(u.access);
+                if !covered {
+                    let mut p = barrier(t, w_access);
+                    p.src_stage = t.write.map(|w| w.0).unwrap_or(WORK);
+                    pending.push(p);
+                    t.visible_stages |= u.stage;
+                    t.visible_access |= u.access;
+                }
+            }
+            t.read_stages |= u.stage;
+        }
+    }
+    pending
+}
+
 /// Records into one command buffer. Made by [`Context::submit`].
 pub struct Recorder<'a> {
     ctx: &'a Context,
@@ -238,69 +307,7 @@ impl<'a> Recorder<'a> {
 
     /// Declares the uses of the next command and records the barriers its hazards need.
     fn uses(&mut self, uses: &[(Resource, Use)]) {
-        // One use per resource: a buffer bound twice is read and written by the command.
-        let mut merged: Vec<(Resource, Use)> = Vec::with_capacity(uses.len());
-        for (r, u) in uses {
-            match merged.iter_mut().find(|(m, _)| m == r) {
-                Some((_, m)) => {
-                    m.stage |= u.stage;
-                    m.access |= u.access;
-                    if u.layout != vk::ImageLayout::UNDEFINED {
-                        m.layout = u.layout;
-                    }
-                }
-                None => merged.push((*r, *u)),
-            }
-        }
-        let mut pending = Vec::new();
-        for (r, u) in merged {
-            let t = self
-                .tracks
-                .entry(r)
-                .or_insert_with(|| Track::new(vk::ImageLayout::UNDEFINED, None));
-            let transition = t.image.is_some() && u.layout != t.layout;
-            let barrier = |t: &Track, src_access: Access| Pending {
-                resource: r,
-                // With no earlier use in this command buffer, the source is the global barrier
-                // at its start (which ends at WORK).
-                src_stage: match t.write.map(|w| w.0).unwrap_or(Stage::NONE) | t.read_stages {
-                    s if s.is_empty() => WORK,
-                    s => s,
-                },
-                src_access,
-                dst_stage: u.stage,
-                dst_access: u.access,
-                old_layout: if transition { t.layout } else { u.layout },
-                new_layout: u.layout,
-            };
-            if u.writes() || transition {
-                let hazard = t.write.is_some() || !t.read_stages.is_empty() || transition;
-                if hazard {
-                    let src_access = t.write.map_or(Access::NONE, |w| w.1);
-                    pending.push(barrier(t, src_access));
-                }
-                t.write = Some((u.stage, u.access & WRITES));
-                t.read_stages = if u.writes() { Stage::NONE } else { u.stage };
-                t.visible_stages = if hazard { u.stage } else { Stage::NONE };
-                t.visible_access = if hazard { u.access } else { Access::NONE };
-                // A layout transition alone is a write without access bits: what follows
-                // waits for its stage.
-                t.layout = u.layout;
-            } else {
-                if let Some((_, w_access)) = t.write {
-                    let covered =
-                        t.visible_stages.contains(u.stage) && t.visible_access.contains(u.access);
-                    if !covered {
-                        let mut p = barrier(t, w_access);
-                        p.src_stage = t.write.map(|w| w.0).unwrap_or(WORK);
-                        pending.push(p);
-                        t.visible_stages |= u.stage;
-                        t.visible_access |= u.access;
-                    }
-                }
-                t.read_stages |= u.stage;
-            }
-        }
+        let pending = hazards(&mut self.tracks, uses);
         if pending.is_empty() {
             return;
         }

@@ -12,7 +12,7 @@ use glam::{DMat3, DMat4, DVec3, Vec4};
 use super::{Frame, FrameSource, Intrinsics, PairingStats};
 use crate::config::SyntheticConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push};
 use crate::spirv;
 
 /// A named axis-aligned box of the room, in world metres.
@@ -417,7 +417,7 @@ impl FrameSource for SyntheticSource {
                 &self.kernel,
                 &[&self.boxes, &self.depth, &self.colour],
                 &push,
-                [groups(w, 8), groups(h, 8), 1],
+                self.kernel.groups_for(w, h),
             );
             rec.copy(&self.depth, &self.depth_read);
             rec.copy(&self.colour, &self.colour_read);

@@ -6,7 +6,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::config::BilateralConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Push, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Push, Recorder};
 use crate::spirv;
 
 /// Twin of `BilateralPush` in `glsl/common/bilateral.glsl`.
@@ -67,7 +67,7 @@ impl Bilateral {
                 &self.kernel,
                 &[&raw.texels(), filtered],
                 &push,
-                [groups(width.div_ceil(4), 8), groups(height, 8), 1],
+                self.kernel.groups_for(width.div_ceil(4), height),
             );
         });
     }

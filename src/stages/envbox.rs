@@ -289,16 +289,22 @@ impl Envbox {
             alpha: self.cfg.alpha,
             beta: self.cfg.beta,
         };
+        // Stage by stage over the boxes, so that the boxes' commands (independent: each its own
+        // buffers) follow each other without barriers.
         rec.scope("envbox", |rec| {
             for b in &self.boxes {
-                let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
                 rec.fill_range(&b.touched, 0..1, 0);
+            }
+            for b in &self.boxes {
+                let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
                 rec.dispatch(
                     &self.scatter,
                     &[&depth.texels(), &b.keys, &b.touched],
                     &push,
-                    [groups(size.0, 8), groups(size.1, 8), 1],
+                    self.scatter.groups_for(size.0, size.1),
                 );
+            }
+            for b in &self.boxes {
                 rec.dispatch(
                     &self.update,
                     &[

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::{Distortion, Frame, Intrinsics};
 use crate::spirv;
 
@@ -107,7 +107,7 @@ impl Source {
                 &self.undistort,
                 &[&self.colour_raw.texels(), &self.colour, &self.depth],
                 &push,
-                [groups(self.width, 8), groups(self.height, 8), 1],
+                self.undistort.groups_for(self.width, self.height),
             );
         });
     }

@@ -550,7 +550,7 @@ impl Tracking {
                 spirv!("tracking_reduce"),
                 &[b, b],
                 push(),
-                &spec,
+                &spec[1..], // no PIXELS_PER_THREAD (constant 0) in the reduction
             )?,
             list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?.with_texels()?,
             counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
