@@ -684,3 +684,115 @@ fn a_present_test_constrains_the_queue_family() {
     assert_eq!(ctx.queue_family, 0);
     common::assert_no_validation_messages(&ctx);
 }
+
+/// Twin of `Frame` in glsl/test/gpu_sample.comp (std140).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct FrameConstants {
+    layers: u32,
+    size: u32,
+    offset: f32,
+    unused: f32,
+}
+
+#[test]
+fn a_kernel_samples_layered_and_cube_images_and_reads_a_uniform_buffer() {
+    use ash::vk;
+    let ctx = common::context();
+    let kernel = Kernel::new(
+        &ctx,
+        "gpu_sample",
+        arlight::spirv!("gpu_sample"),
+        &[
+            Binding::Uniform,
+            Binding::Sampled,
+            Binding::Sampled,
+            Binding::Buffer,
+        ],
+        Push::none(),
+        &[],
+    )
+    .unwrap();
+    let (n, layers) = (8u32, 3u32);
+    let desc = |kind| ImageDesc {
+        width: n,
+        height: n,
+        format: vk::Format::R32_SFLOAT,
+        kind,
+        storage: false,
+        sampled: true,
+    };
+    let layered = Image::with(&ctx, "layered", &desc(ImageKind::Layered(layers))).unwrap();
+    let cube = Image::with(&ctx, "cube", &desc(ImageKind::Cube)).unwrap();
+    let texels: Vec<f32> = (0..layers * n * n)
+        .map(|i| (i / (n * n)) as f32 * 1000.0 + (i % (n * n)) as f32)
+        .collect();
+    let faces: Vec<f32> = (0..6 * n * n).map(|i| (i / (n * n)) as f32 + 1.0).collect();
+    let texels_up = Buffer::from_slice(&ctx, "texels_up", &texels).unwrap();
+    let faces_up = Buffer::from_slice(&ctx, "faces_up", &faces).unwrap();
+    let mut frame = Uniform::new(
+        &ctx,
+        "frame",
+        &FrameConstants {
+            layers,
+            size: n,
+            offset: 0.0,
+            unused: 0.0,
+        },
+    )
+    .unwrap();
+    let sampler = Sampler::new(
+        &ctx,
+        "nearest",
+        &SamplerDesc {
+            filter: vk::Filter::NEAREST,
+            address: vk::SamplerAddressMode::CLAMP_TO_EDGE,
+        },
+    )
+    .unwrap();
+    let count = (layers * n * n + 6) as usize;
+    let out = Buffer::<f32>::new(&ctx, "samples", count, Memory::Device).unwrap();
+    let read = Buffer::<f32>::new(&ctx, "samples.read", count, Memory::Readback).unwrap();
+    let run = |frame: &Uniform<FrameConstants>, upload: bool| {
+        ctx.submit(None, |rec| {
+            if upload {
+                rec.copy_buffer_to_image(&texels_up, &layered);
+                rec.copy_buffer_to_image(&faces_up, &cube);
+            }
+            rec.dispatch(
+                &kernel,
+                &[
+                    frame,
+                    &layered.sampled(&sampler),
+                    &cube.sampled(&sampler),
+                    &out,
+                ],
+                &(),
+                kernel.groups_for(n, n),
+            );
+            rec.copy(&out, &read);
+            Ok(())
+        })
+        .unwrap();
+    };
+    run(&frame, true);
+    let got = read.read().unwrap();
+    assert_eq!(&got[..texels.len()], &texels[..]);
+    assert_eq!(&got[texels.len()..], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    // The next frame's constants, the images as the last submit left them.
+    frame
+        .set(&FrameConstants {
+            layers,
+            size: n,
+            offset: 0.5,
+            unused: 0.0,
+        })
+        .unwrap();
+    run(&frame, false);
+    let got = read.read().unwrap();
+    assert!(got[..texels.len()]
+        .iter()
+        .zip(&texels)
+        .all(|(g, t)| *g == t + 0.5));
+    common::assert_no_validation_messages(&ctx);
+}
