@@ -262,7 +262,13 @@ struct FloatWidthPush {
     range_coeff: f32,
     range_cutoff: f32,
 }
-arlight::push_constants!(FloatWidthPush { width, height, space_coeff, range_coeff, range_cutoff });
+arlight::push_constants!(FloatWidthPush {
+    width,
+    height,
+    space_coeff,
+    range_coeff,
+    range_cutoff
+});
 
 /// The shader's size and types, but a field left out of the table.
 #[repr(C)]
@@ -274,7 +280,12 @@ struct ForgottenPush {
     range_coeff: f32,
     range_cutoff: f32,
 }
-arlight::push_constants!(ForgottenPush { width, height, space_coeff, range_coeff });
+arlight::push_constants!(ForgottenPush {
+    width,
+    height,
+    space_coeff,
+    range_coeff
+});
 
 fn bilateral(ctx: &std::sync::Arc<Context>) -> Kernel {
     Kernel::new(
@@ -303,9 +314,20 @@ fn push_members_spec_ids_and_local_size_are_checked() {
     let ctx = common::context();
     let spv = arlight::spirv!("bilateral");
     let make = |push: Push, spec: &[(u32, u32)]| {
-        Kernel::new(&ctx, "bilateral", spv, &[Binding::Texels, Binding::Buffer], push, spec)
+        Kernel::new(
+            &ctx,
+            "bilateral",
+            spv,
+            &[Binding::Texels, Binding::Buffer],
+            push,
+            spec,
+        )
     };
-    let e = mismatch(make(Push::of::<FloatWidthPush>(), &[]).err().expect("a float width"));
+    let e = mismatch(
+        make(Push::of::<FloatWidthPush>(), &[])
+            .err()
+            .expect("a float width"),
+    );
     assert_eq!(
         e,
         Mismatch::PushMember {
@@ -315,7 +337,11 @@ fn push_members_spec_ids_and_local_size_are_checked() {
         }
     );
     assert!(e.to_string().contains("F32 at byte 0"), "{e}");
-    let e = mismatch(make(Push::of::<ForgottenPush>(), &[]).err().expect("a field left out"));
+    let e = mismatch(
+        make(Push::of::<ForgottenPush>(), &[])
+            .err()
+            .expect("a field left out"),
+    );
     assert_eq!(
         e,
         Mismatch::PushMember {
@@ -324,10 +350,26 @@ fn push_members_spec_ids_and_local_size_are_checked() {
             shader: Some((16, arlight::gpu::Scalar::F32)),
         }
     );
-    let e = mismatch(make(Push::of::<BilateralPush>(), &[(1, 3)]).err().expect("no constant 1"));
-    assert_eq!(e, Mismatch::SpecConstant { id: 1, shader: vec![0] });
+    let e = mismatch(
+        make(Push::of::<BilateralPush>(), &[(1, 3)])
+            .err()
+            .expect("no constant 1"),
+    );
+    assert_eq!(
+        e,
+        Mismatch::SpecConstant {
+            id: 1,
+            shader: vec![0]
+        }
+    );
     let e = mismatch(make(Push::none(), &[]).err().expect("no push constants"));
-    assert_eq!(e, Mismatch::PushSize { host: 0, shader: 20 });
+    assert_eq!(
+        e,
+        Mismatch::PushSize {
+            host: 0,
+            shader: 20
+        }
+    );
     let mut bad = spv.to_vec();
     bad[0] ^= 0xff;
     let e = mismatch(
@@ -391,7 +433,10 @@ fn independent_dispatches_get_no_barrier_and_dependent_ones_do() {
     // that each one that is there was placed right.
     let ctx = common::context();
     let kernel = bilateral(&ctx);
-    let (a, b) = (constant_depth(&ctx, "a", 1.5), constant_depth(&ctx, "b", 2.5));
+    let (a, b) = (
+        constant_depth(&ctx, "a", 1.5),
+        constant_depth(&ctx, "b", 2.5),
+    );
     let (oa, ob, oc) = (device(&ctx, "oa"), device(&ctx, "ob"), device(&ctx, "oc"));
     let read = Buffer::<f32>::new(&ctx, "read", (W * H) as usize, Memory::Readback).unwrap();
     let read_a = Buffer::<f32>::new(&ctx, "read_a", (W * H) as usize, Memory::Readback).unwrap();

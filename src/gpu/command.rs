@@ -32,9 +32,8 @@ const WORK_ACCESS: Access = Access::from_raw(
         | Access::TRANSFER_READ.as_raw()
         | Access::TRANSFER_WRITE.as_raw(),
 );
-const WRITES: Access = Access::from_raw(
-    Access::SHADER_STORAGE_WRITE.as_raw() | Access::TRANSFER_WRITE.as_raw(),
-);
+const WRITES: Access =
+    Access::from_raw(Access::SHADER_STORAGE_WRITE.as_raw() | Access::TRANSFER_WRITE.as_raw());
 
 /// What a command touches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -262,12 +261,7 @@ impl<'a> Recorder<'a> {
 
     /// Orders this command buffer after everything submitted before it, and after host writes.
     pub(crate) fn barrier_from_previous(&mut self) {
-        self.memory_barrier(
-            Stage::ALL_COMMANDS,
-            Access::MEMORY_WRITE,
-            WORK,
-            WORK_ACCESS,
-        );
+        self.memory_barrier(Stage::ALL_COMMANDS, Access::MEMORY_WRITE, WORK, WORK_ACCESS);
     }
 
     /// Makes every write of this command buffer visible to the host (and to later submits,
@@ -419,13 +413,11 @@ impl<'a> Recorder<'a> {
                     | (Bind::Sampled(..), Binding::Sampled)
             )
         });
-        let views_made = binds
-            .iter()
-            .all(|b| match b {
-                Bind::Texels(v, _) => *v != vk::BufferView::null(),
-                Bind::Image(v, _) => *v != vk::ImageView::null(),
-                _ => true,
-            });
+        let views_made = binds.iter().all(|b| match b {
+            Bind::Texels(v, _) => *v != vk::BufferView::null(),
+            Bind::Image(v, _) => *v != vk::ImageView::null(),
+            _ => true,
+        });
         if !kinds_match || !views_made {
             self.error.get_or_insert(Error::Internal(format!(
                 "dispatch of {}: a binding of the wrong kind (buffer, image, texel buffer, uniform or sampled image), or a buffer without its texel view",
@@ -479,13 +471,11 @@ impl<'a> Recorder<'a> {
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = binds
             .iter()
             .map(|b| match b {
-                Bind::Buffer(buf, size) | Bind::Uniform(buf, size) => {
-                    [vk::DescriptorBufferInfo {
-                        buffer: *buf,
-                        offset: 0,
-                        range: *size,
-                    }]
-                }
+                Bind::Buffer(buf, size) | Bind::Uniform(buf, size) => [vk::DescriptorBufferInfo {
+                    buffer: *buf,
+                    offset: 0,
+                    range: *size,
+                }],
                 _ => [vk::DescriptorBufferInfo::default()],
             })
             .collect();

@@ -1,9 +1,9 @@
 //! The Vulkan context: instance (with the validation layer when asked), the chosen physical
 //! device, one compute queue, the allocator and a command pool.
 
+use std::collections::HashMap;
 use std::ffi::{c_void, CStr, CString};
 use std::mem::ManuallyDrop;
-use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
@@ -504,7 +504,9 @@ impl Context {
             return Err(Error::NoDevice(msg));
         };
         let physical = chosen.physical;
-        let queue_family = chosen.queue_family.expect("a usable device has a queue family");
+        let queue_family = chosen
+            .queue_family
+            .expect("a usable device has a queue family");
         let inst = &instance.instance;
 
         // SAFETY: physical belongs to instance; every pointer outlives its call.

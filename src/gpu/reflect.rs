@@ -194,7 +194,11 @@ fn flatten(ty: &Type, base: u32, out: &mut Vec<(u32, Scalar)>, depth: u32) -> Re
                 flatten(&m.ty, base + off, out, depth + 1)?;
             }
         }
-        t => return Err(format!("push-constant member of type {t} is not plain data")),
+        t => {
+            return Err(format!(
+                "push-constant member of type {t} is not plain data"
+            ))
+        }
     }
     Ok(())
 }
@@ -248,7 +252,9 @@ pub fn interface(words: &[u32]) -> Result<Interface, Mismatch> {
                     DescriptorType::StorageTexelBuffer(a) => {
                         (DescriptorKind::StorageTexelBuffer, access(*a))
                     }
-                    DescriptorType::UniformBuffer() => (DescriptorKind::UniformBuffer, Access::Read),
+                    DescriptorType::UniformBuffer() => {
+                        (DescriptorKind::UniformBuffer, Access::Read)
+                    }
                     DescriptorType::CombinedImageSampler() => {
                         (DescriptorKind::SampledImage, Access::Read)
                     }

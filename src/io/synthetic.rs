@@ -235,7 +235,16 @@ struct SyntheticPush {
     box_count: u32,
 }
 
-crate::push_constants!(SyntheticPush { t_wc, intrinsics, width, height, frame, seed, noise, box_count });
+crate::push_constants!(SyntheticPush {
+    t_wc,
+    intrinsics,
+    width,
+    height,
+    frame,
+    seed,
+    noise,
+    box_count
+});
 
 /// Camera keyframes: (time as a share of the path, position, yaw and pitch in degrees).
 /// Yaw turns right (+x), pitch looks up (-y).

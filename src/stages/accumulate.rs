@@ -30,7 +30,15 @@ pub struct AccumulatePush {
     pub colour: ColourPush,
 }
 
-crate::push_constants!(AccumulatePush { t_cm, intrinsics, width, height, delta, blend, colour });
+crate::push_constants!(AccumulatePush {
+    t_cm,
+    intrinsics,
+    width,
+    height,
+    delta,
+    blend,
+    colour
+});
 
 /// An empty slot of the warp's depth test (no point landed there).
 pub const EMPTY: u32 = u32::MAX;

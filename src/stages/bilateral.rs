@@ -20,7 +20,13 @@ pub struct BilateralPush {
     pub range_cutoff: f32,
 }
 
-crate::push_constants!(BilateralPush { width, height, space_coeff, range_coeff, range_cutoff });
+crate::push_constants!(BilateralPush {
+    width,
+    height,
+    space_coeff,
+    range_coeff,
+    range_cutoff
+});
 
 /// The bilateral stage.
 pub struct Bilateral {

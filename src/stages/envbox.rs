@@ -77,7 +77,16 @@ pub struct EnvboxPush {
     pub beta: f32,
 }
 
-crate::push_constants!(EnvboxPush { t_wc, intrinsics, centre, width, height, face_size, alpha, beta });
+crate::push_constants!(EnvboxPush {
+    t_wc,
+    intrinsics,
+    centre,
+    width,
+    height,
+    face_size,
+    alpha,
+    beta
+});
 
 impl EnvboxPush {
     /// The push constants of a frame seen from `t_wc` for the box at `centre` (half `half`).
@@ -120,7 +129,14 @@ pub struct UpdatePush {
     pub beta: f32,
 }
 
-crate::push_constants!(UpdatePush { intrinsics, colour, width, height, alpha, beta });
+crate::push_constants!(UpdatePush {
+    intrinsics,
+    colour,
+    width,
+    height,
+    alpha,
+    beta
+});
 
 /// The persistent box of one object: per texel, colour + distance, observation count, and this
 /// frame's nearest-point key.

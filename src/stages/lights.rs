@@ -28,7 +28,14 @@ pub struct LightsPush {
     pub reject_linear: f32,
 }
 
-crate::push_constants!(LightsPush { face_size, cell, min_value, max_saturation, min_distance, reject_linear });
+crate::push_constants!(LightsPush {
+    face_size,
+    cell,
+    min_value,
+    max_saturation,
+    min_distance,
+    reject_linear
+});
 
 /// Twin of `CellSums` in `glsl/common/lights.glsl`: one cell's sums.
 #[repr(C)]

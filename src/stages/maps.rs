@@ -31,7 +31,15 @@ pub struct MapsPush {
     pub normal_step: i32,
 }
 
-crate::push_constants!(MapsPush { intrinsics, width, height, src_width, src_height, range_cutoff, normal_step });
+crate::push_constants!(MapsPush {
+    intrinsics,
+    width,
+    height,
+    src_width,
+    src_height,
+    range_cutoff,
+    normal_step
+});
 
 /// The intrinsics of pyramid level `level` (each level halves the image; pixel centres at
 /// half-integers map as (c + 0.5) / 2 - 0.5).

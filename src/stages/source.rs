@@ -22,7 +22,13 @@ pub struct UndistortPush {
     pub height: u32,
 }
 
-crate::push_constants!(UndistortPush { intrinsics, k1_k2_p1_p2, k3, width, height });
+crate::push_constants!(UndistortPush {
+    intrinsics,
+    k1_k2_p1_p2,
+    k3,
+    width,
+    height
+});
 
 /// The uploaded frame: device buffers and their staging twins.
 pub struct Source {

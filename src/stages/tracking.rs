@@ -32,7 +32,15 @@ pub struct TrackingPush {
     pub colour_scale: f32,
 }
 
-crate::push_constants!(TrackingPush { t_mc, intrinsics, colour, width, height, rows, colour_scale });
+crate::push_constants!(TrackingPush {
+    t_mc,
+    intrinsics,
+    colour,
+    width,
+    height,
+    rows,
+    colour_scale
+});
 
 /// How tracking samples a frame whose colour was taken at another time than its depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
