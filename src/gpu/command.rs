@@ -754,3 +754,116 @@ impl<'a> Recorder<'a> {
         r
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The hazard rules alone (no device): which uses get a barrier, with which scopes.
+    use super::*;
+    use ash::vk::Handle;
+
+    fn buffer(n: u64) -> Resource {
+        Resource::Buffer(vk::Buffer::from_raw(n))
+    }
+
+    fn buf(stage: Stage, access: Access) -> Use {
+        Use {
+            stage,
+            access,
+            layout: vk::ImageLayout::UNDEFINED,
+        }
+    }
+
+    const CS: Stage = Stage::COMPUTE_SHADER;
+    const R: Access = Access::SHADER_STORAGE_READ;
+    const W: Access = Access::SHADER_STORAGE_WRITE;
+
+    #[test]
+    fn reads_after_a_read_write_use_wait_for_it() {
+        let mut t = HashMap::new();
+        let a = buffer(1);
+        let fill = buf(Stage::ALL_TRANSFER, Access::TRANSFER_WRITE);
+        assert!(hazards(&mut t, &[(a, fill)]).is_empty());
+        let p = hazards(&mut t, &[(a, buf(CS, R | W))]);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].src_stage, Stage::ALL_TRANSFER);
+        assert_eq!(p[0].src_access, Access::TRANSFER_WRITE);
+        // The barrier before the read-write use does not cover what it wrote.
+        let p = hazards(&mut t, &[(a, buf(CS, R))]);
+        assert_eq!(p.len(), 1);
+        assert_eq!((p[0].src_stage, p[0].src_access), (CS, W));
+        assert_eq!((p[0].dst_stage, p[0].dst_access), (CS, R));
+        // A second read at the same stage is covered by that barrier.
+        assert!(hazards(&mut t, &[(a, buf(CS, R))]).is_empty());
+        // A copy reads at another stage: its own barrier.
+        assert_eq!(
+            hazards(&mut t, &[(a, buf(Stage::COPY, Access::TRANSFER_READ))]).len(),
+            1
+        );
+    }
+
+    #[test]
+    fn write_after_read_waits_for_the_readers_only() {
+        let mut t = HashMap::new();
+        let a = buffer(1);
+        assert!(hazards(&mut t, &[(a, buf(CS, R))]).is_empty());
+        assert!(hazards(&mut t, &[(a, buf(Stage::COPY, Access::TRANSFER_READ))]).is_empty());
+        let p = hazards(&mut t, &[(a, buf(CS, W))]);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].src_stage, CS | Stage::COPY);
+        assert_eq!(p[0].src_access, Access::NONE);
+    }
+
+    #[test]
+    fn independent_resources_need_nothing_and_one_command_merges_its_bindings() {
+        let mut t = HashMap::new();
+        let (a, b, c) = (buffer(1), buffer(2), buffer(3));
+        assert!(hazards(&mut t, &[(a, buf(CS, R)), (b, buf(CS, W))]).is_empty());
+        assert!(hazards(&mut t, &[(a, buf(CS, R)), (c, buf(CS, W))]).is_empty());
+        // b bound twice, read and written: one read-write use, one barrier (after b's write).
+        let p = hazards(&mut t, &[(b, buf(CS, R)), (b, buf(CS, W))]);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].dst_access, R | W);
+    }
+
+    #[test]
+    fn layout_changes_are_barriers_and_tracked() {
+        let mut t = HashMap::new();
+        let raw = vk::Image::from_raw(9);
+        let info = ImageInfo {
+            raw,
+            layers: 6,
+            levels: 1,
+            rest: vk::ImageLayout::GENERAL,
+        };
+        t.insert(
+            Resource::Image(raw),
+            Track::new(vk::ImageLayout::GENERAL, Some(info)),
+        );
+        let i = Resource::Image(raw);
+        let use_in = |layout, stage, access| Use {
+            stage,
+            access,
+            layout,
+        };
+        let general_read = use_in(vk::ImageLayout::GENERAL, CS, R);
+        assert!(hazards(&mut t, &[(i, general_read)]).is_empty());
+        let src = use_in(
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            Stage::COPY,
+            Access::TRANSFER_READ,
+        );
+        let p = hazards(&mut t, &[(i, src)]);
+        assert_eq!(p.len(), 1, "a read in another layout is a transition");
+        assert_eq!(p[0].old_layout, vk::ImageLayout::GENERAL);
+        assert_eq!(p[0].new_layout, vk::ImageLayout::TRANSFER_SRC_OPTIMAL);
+        assert_eq!(p[0].src_stage, CS);
+        assert!(
+            hazards(&mut t, &[(i, src)]).is_empty(),
+            "same layout, same reader"
+        );
+        let p = hazards(&mut t, &[(i, general_read)]);
+        assert_eq!(p.len(), 1);
+        assert_eq!(p[0].old_layout, vk::ImageLayout::TRANSFER_SRC_OPTIMAL);
+        assert_eq!(t[&i].layout, vk::ImageLayout::GENERAL);
+    }
+}
