@@ -393,6 +393,14 @@ fn push_members_spec_ids_and_local_size_are_checked() {
     )
     .unwrap();
     assert_eq!(mark.local_size(), [64, 1, 1]);
+    let e = mismatch(k.with_local_size([64, 1, 1]).err().expect("8x8, not 64"));
+    assert_eq!(
+        e,
+        Mismatch::LocalSize {
+            host: [64, 1, 1],
+            shader: [8, 8, 1]
+        }
+    );
     assert_eq!(mark.groups_for(65, 1), [2, 1, 1]);
     common::assert_no_validation_messages(&ctx);
 }

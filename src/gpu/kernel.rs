@@ -368,6 +368,22 @@ impl Kernel {
         ]
     }
 
+    /// The kernel, when its workgroup size is `local` (for a host that sizes dispatches from
+    /// a constant of its own, as tracking's pixel blocks): else an [`Error::Kernel`].
+    pub fn with_local_size(self, local: [u32; 3]) -> Result<Kernel> {
+        if local == self.local_size {
+            Ok(self)
+        } else {
+            Err(Error::Kernel {
+                kernel: self.name,
+                mismatch: Mismatch::LocalSize {
+                    host: local,
+                    shader: self.local_size,
+                },
+            })
+        }
+    }
+
     /// Whether `P` is the push-constant struct the kernel was created for.
     pub(crate) fn check_push<P: Pod>(&self) -> std::result::Result<(), String> {
         if TypeId::of::<P>() == self.push_type {

@@ -101,6 +101,8 @@ pub enum Mismatch {
     },
     /// The host specializes a constant ID the shader does not declare (or not as 32 bits).
     SpecConstant { id: u32, shader: Vec<u32> },
+    /// The host sizes its dispatches for another workgroup size than the shader's.
+    LocalSize { host: [u32; 3], shader: [u32; 3] },
 }
 
 impl fmt::Display for Mismatch {
@@ -128,6 +130,10 @@ impl fmt::Display for Mismatch {
             Mismatch::SpecConstant { id, shader } => write!(
                 f,
                 "specialization constant {id} is not a 32-bit constant of the shader (its IDs: {shader:?})"
+            ),
+            Mismatch::LocalSize { host, shader } => write!(
+                f,
+                "the host's workgroup size is {host:?}, the shader's {shader:?}"
             ),
         }
     }

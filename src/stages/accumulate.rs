@@ -11,7 +11,7 @@ use glam::DMat4;
 
 use crate::config::AccumulateConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
 use crate::stages::tracking::ColourPush;
@@ -141,7 +141,7 @@ impl Accumulate {
             blend: self.cfg.blend,
             colour: ColourPush::new(colour_from_depth),
         };
-        let grid = [groups(w, 8), groups(h, 8), 1];
+        let grid = self.merge.groups_for(w, h);
         let (old, new) = (self.current, 1 - self.current);
         rec.scope("accumulate", |rec| {
             rec.fill(&self.warp_depth, EMPTY);

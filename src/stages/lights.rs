@@ -13,7 +13,7 @@ use super::envbox::{face_direction, Envbox, FACES};
 use crate::config::LightsConfig;
 use crate::cpu::colour::srgb_to_linear;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
 
 /// Twin of `LightsPush` in `glsl/common/lights.glsl`.
@@ -183,13 +183,13 @@ impl Lights {
                     &self.mark,
                     &[&b.touched, dirty],
                     &push,
-                    [groups(self.points as u32, 64), 1, 1],
+                    self.mark.groups_for(self.points as u32, 1),
                 );
                 rec.dispatch(
                     &self.kernel,
                     &[&b.texels.texels(), &b.counts.texels(), cells, dirty],
                     &push,
-                    [groups(cells.len() as u32, 64), 1, 1],
+                    self.kernel.groups_for(cells.len() as u32, 1),
                 );
                 rec.copy(cells, read);
             }

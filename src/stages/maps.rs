@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::config::MapsConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::io::Intrinsics;
 use crate::spirv;
 
@@ -150,7 +150,9 @@ impl Maps {
             &self.intensity,
             &[colour, &l0.intensity],
             &push,
-            [groups(l0.width * l0.height, 4 * 64), 1, 1],
+            // Four pixels per invocation.
+            self.intensity
+                .groups_for((l0.width * l0.height).div_ceil(4), 1),
         );
     }
 
@@ -170,7 +172,7 @@ impl Maps {
                 &self.normal,
                 &[&lv.depth.texels(), &lv.normal],
                 &push,
-                [groups(lv.width, 4 * 8), groups(lv.height, 8), 1],
+                self.normal.groups_for(lv.width.div_ceil(4), lv.height),
             );
         }
     }
@@ -196,7 +198,7 @@ impl Maps {
                     &dst.intensity,
                 ],
                 &push,
-                [groups(dst.width, 4 * 8), groups(dst.height, 8), 1],
+                self.pyramid.groups_for(dst.width.div_ceil(4), dst.height),
             );
         }
     }

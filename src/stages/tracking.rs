@@ -543,7 +543,8 @@ impl Tracking {
                 &[t, t, b, b],
                 push(),
                 &spec,
-            )?,
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
             associate: Kernel::new(
                 ctx,
                 "tracking_associate",
@@ -551,7 +552,8 @@ impl Tracking {
                 &[t, t, t, t, t, t, t, b, b],
                 push(),
                 &spec,
-            )?,
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
             reduce: Kernel::new(
                 ctx,
                 "tracking_reduce",
@@ -559,7 +561,8 @@ impl Tracking {
                 &[b, b],
                 push(),
                 &spec[1..], // no PIXELS_PER_THREAD (constant 0) in the reduction
-            )?,
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
             list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?.with_texels()?,
             counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
             partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
