@@ -420,7 +420,7 @@ impl<'a> Recorder<'a> {
         });
         if !kinds_match || !views_made {
             self.error.get_or_insert(Error::Internal(format!(
-                "dispatch of {}: a binding of the wrong kind (buffer, image, texel buffer, uniform or sampled image), or a buffer without its texel view",
+                "dispatch of {}: a binding of the wrong kind (buffer, image, texel buffer, uniform or sampled image), a buffer without its texel view, or a sampled-only image bound for storage",
                 kernel.name
             )));
             return;

@@ -168,7 +168,7 @@ impl Instance {
         }
     }
 
-    /// The physical devices and, per device, its queue families (for a "can present" test).
+    /// The physical devices (for a "can present" test of their queue families).
     pub fn physical_devices(&self) -> Result<Vec<vk::PhysicalDevice>> {
         // SAFETY: valid instance.
         unsafe { self.instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")
@@ -826,8 +826,9 @@ impl Context {
 
     /// As [`Context::submit`], waiting on and signalling the semaphores of `options`, and
     /// waiting for the commands unless `options.no_wait`. Returns the submit's timeline value
-    /// too. Resources used by a submit not waited for are kept (when dropped) until the
-    /// timeline passes it.
+    /// too. Buffers and images used by a submit not waited for are kept (when dropped) until
+    /// the timeline passes it; kernels, samplers and a profiler's frame must outlive it (wait
+    /// with [`Context::wait_for`] before [`Profiler::end_frame`] or dropping them).
     pub fn submit_with<R>(
         &self,
         profiler: Option<&mut Profiler>,
