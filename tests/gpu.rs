@@ -849,3 +849,123 @@ fn a_kernel_samples_layered_and_cube_images_and_reads_a_uniform_buffer() {
         .all(|(g, t)| *g == t + 0.5));
     common::assert_no_validation_messages(&ctx);
 }
+
+#[test]
+fn the_envbox_objects_run_without_barriers_between_them() {
+    // Each object's box is its own buffers: recorded stage by stage over the objects, the
+    // boxes' fills, scatters and updates follow each other without barriers, so the barrier
+    // count does not grow with the objects (the old recorder put 3 per object).
+    use arlight::config::{EnvboxConfig, Material, ObjectKind, VirtualObject};
+    use arlight::stages::envbox::Envbox;
+    let ctx = common::context();
+    let cfg = EnvboxConfig {
+        face_size: 8,
+        ..Default::default()
+    };
+    let (w, h) = (32u32, 24u32);
+    let depth = Buffer::<f32>::new(&ctx, "depth", (w * h) as usize, Memory::Device)
+        .unwrap()
+        .with_texels()
+        .unwrap();
+    let colour = Buffer::<u32>::new(&ctx, "colour", (w * h) as usize, Memory::Device)
+        .unwrap()
+        .with_texels()
+        .unwrap();
+    let k = arlight::io::Intrinsics {
+        fx: 30.0,
+        fy: 30.0,
+        cx: 16.0,
+        cy: 12.0,
+    };
+    let object = |x: f64| VirtualObject {
+        kind: ObjectKind::Sphere,
+        centre: [x, 0.0, 1.5],
+        radius: 0.05,
+        material: Material::Phong,
+    };
+    let mut counts = Vec::new();
+    for n in [1, 4] {
+        let objects: Vec<VirtualObject> = (0..n).map(|i| object(i as f64 * 0.2)).collect();
+        let envbox = Envbox::new(&ctx, &cfg, &objects, (w * h) as usize).unwrap();
+        let barriers = ctx
+            .submit(None, |rec| {
+                rec.fill(&depth, 1.0f32.to_bits());
+                rec.fill(&colour, 0xff80_8080);
+                let before = rec.barriers();
+                let t_wc = glam::DMat4::IDENTITY;
+                envbox.record(rec, &depth, &colour, None, &t_wc, &k, (w, h));
+                Ok(rec.barriers() - before)
+            })
+            .unwrap();
+        counts.push(barriers);
+    }
+    // Before the scatters (their reads of the depth, their writes after the fills) and
+    // before the updates: two, for one object and for four.
+    assert_eq!(counts, vec![2, 2]);
+    common::assert_no_validation_messages(&ctx);
+}
+
+#[test]
+fn a_parallel_group_shares_one_barrier_and_refuses_dependent_commands() {
+    let ctx = common::context();
+    let kernel = bilateral(&ctx);
+    let ins: Vec<Buffer<f32>> = (0..3).map(|i| device(&ctx, &format!("in{i}"))).collect();
+    let outs: Vec<Buffer<f32>> = (0..3).map(|i| device(&ctx, &format!("out{i}"))).collect();
+    let reads: Vec<Buffer<f32>> = (0..3)
+        .map(|i| {
+            Buffer::new(
+                &ctx,
+                &format!("read{i}"),
+                (W * H) as usize,
+                Memory::Readback,
+            )
+            .unwrap()
+        })
+        .collect();
+    let groups = kernel.groups_for(W / 4, H);
+    let counts = ctx
+        .submit(None, |rec| {
+            let mut n = vec![rec.barriers()];
+            rec.parallel(|rec| {
+                for (i, b) in ins.iter().enumerate() {
+                    rec.fill(b, (i as f32 + 1.0).to_bits());
+                }
+            });
+            n.push(rec.barriers());
+            // Each dispatch reads what one fill wrote: one barrier for the three.
+            rec.parallel(|rec| {
+                for (i, o) in ins.iter().zip(&outs) {
+                    rec.dispatch(&kernel, &[&i.texels(), o], &push(), groups);
+                }
+            });
+            n.push(rec.barriers());
+            rec.parallel(|rec| {
+                for (o, r) in outs.iter().zip(&reads) {
+                    rec.copy(o, r);
+                }
+            });
+            n.push(rec.barriers());
+            Ok(n)
+        })
+        .unwrap();
+    assert_eq!(counts, vec![1, 1, 2, 3]);
+    for (i, r) in reads.iter().enumerate() {
+        let d = i as f32 + 1.0;
+        assert!(
+            r.read().unwrap().iter().all(|&x| (x - d).abs() < 1e-5),
+            "{i}: {:?}",
+            r.read()
+        );
+    }
+    let e = ctx
+        .submit(None, |rec| {
+            rec.parallel(|rec| {
+                rec.fill(&ins[0], 0);
+                rec.dispatch(&kernel, &[&ins[0].texels(), &outs[0]], &push(), groups);
+            });
+            Ok(())
+        })
+        .expect_err("a dispatch reading what a fill of its group writes");
+    assert!(e.to_string().contains("not independent"), "{e}");
+    common::assert_no_validation_messages(&ctx);
+}

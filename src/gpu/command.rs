@@ -106,10 +106,8 @@ struct Pending {
     new_layout: vk::ImageLayout,
 }
 
-/// The barriers that `uses` (the next command's) need after what `tracks` holds, and the
-/// tracks updated past the command.
-fn hazards(tracks: &mut HashMap<Resource, Track>, uses: &[(Resource, Use)]) -> Vec<Pending> {
-    // One use per resource: a buffer bound twice is read and written by the command.
+/// One use per resource: a buffer bound twice is read and written by the command.
+fn merge(uses: &[(Resource, Use)]) -> Vec<(Resource, Use)> {
     let mut merged: Vec<(Resource, Use)> = Vec::with_capacity(uses.len());
     for (r, u) in uses {
         match merged.iter_mut().find(|(m, _)| m == r) {
@@ -123,8 +121,26 @@ fn hazards(tracks: &mut HashMap<Resource, Track>, uses: &[(Resource, Use)]) -> V
             None => merged.push((*r, *u)),
         }
     }
+    merged
+}
+
+/// A [`Recorder::parallel`] group's pass.
+enum Group {
+    /// Gathering the barriers of the group's commands (against what came before the group),
+    /// and what each touches: (whether written, layout).
+    Declare {
+        pending: Vec<Pending>,
+        touched: HashMap<Resource, (bool, vk::ImageLayout)>,
+    },
+    /// Recording the group's commands after their barrier.
+    Replay,
+}
+
+/// The barriers that `uses` (the next command's) need after what `tracks` holds, and the
+/// tracks updated past the command.
+fn hazards(tracks: &mut HashMap<Resource, Track>, uses: &[(Resource, Use)]) -> Vec<Pending> {
     let mut pending = Vec::new();
-    for (r, u) in merged {
+    for (r, u) in merge(uses) {
         let t = tracks
             .entry(r)
             .or_insert_with(|| Track::new(vk::ImageLayout::UNDEFINED, None));
@@ -187,6 +203,8 @@ pub struct Recorder<'a> {
     commands: u32,
     /// The profiler scopes opened in this command buffer (named when the device is lost).
     scopes: Vec<&'static str>,
+    /// The pass of the parallel group being recorded, if any.
+    group: Option<Group>,
     error: Option<Error>,
 }
 
@@ -204,6 +222,7 @@ impl<'a> Recorder<'a> {
             barriers: 0,
             commands: 0,
             scopes: Vec::new(),
+            group: None,
             error: None,
         }
     }
@@ -288,7 +307,7 @@ impl<'a> Recorder<'a> {
             })
             .collect();
         if !back.is_empty() {
-            self.uses(&back);
+            let _ = self.uses(&back);
         }
     }
 
@@ -300,14 +319,73 @@ impl<'a> Recorder<'a> {
     }
 
     /// Declares the uses of the next command and records the barriers its hazards need.
-    fn uses(&mut self, uses: &[(Resource, Use)]) {
-        let pending = hazards(&mut self.tracks, uses);
+    /// Declares the uses of the next command. Outside a [`Recorder::parallel`] group, records
+    /// the barriers its hazards need and returns true (record the command). In a group's
+    /// first pass, gathers them (and returns false: the command is not recorded yet); in its
+    /// second pass, returns true with nothing to add.
+    fn uses(&mut self, uses: &[(Resource, Use)]) -> bool {
+        match &mut self.group {
+            None => {
+                let pending = hazards(&mut self.tracks, uses);
+                self.emit(&pending);
+                true
+            }
+            Some(Group::Replay) => true,
+            Some(Group::Declare { pending, touched }) => {
+                for (r, u) in merge(uses) {
+                    let conflict = match touched.get(&r) {
+                        Some(&(written, layout)) => written || u.writes() || layout != u.layout,
+                        None => false,
+                    };
+                    if conflict {
+                        self.error.get_or_insert(Error::Internal(format!(
+                            "two commands of one parallel group use {r:?}, one writing it: they are not independent"
+                        )));
+                    }
+                    let e = touched.entry(r).or_insert((false, u.layout));
+                    e.0 |= u.writes();
+                }
+                pending.extend(hazards(&mut self.tracks, uses));
+                false
+            }
+        }
+    }
+
+    /// Records `body`'s commands, which must be independent of each other (no resource that
+    /// one writes is used by another), after one barrier that holds every barrier they need.
+    /// `body` runs twice: once to declare the commands' uses, once to record them.
+    pub fn parallel(&mut self, body: impl Fn(&mut Self)) {
+        if self.group.is_some() {
+            self.error
+                .get_or_insert(Error::Internal("a parallel group inside another".into()));
+            return;
+        }
+        self.group = Some(Group::Declare {
+            pending: Vec::new(),
+            touched: HashMap::new(),
+        });
+        body(self);
+        let group = self.group.take();
+        if self.error.is_some() {
+            // The submit fails: record nothing that would run without its barriers.
+            return;
+        }
+        if let Some(Group::Declare { pending, .. }) = group {
+            self.emit(&pending);
+        }
+        self.group = Some(Group::Replay);
+        body(self);
+        self.group = None;
+    }
+
+    /// Records `pending` as one pipeline barrier (none when empty).
+    fn emit(&mut self, pending: &[Pending]) {
         if pending.is_empty() {
             return;
         }
         let mut buffers = Vec::new();
         let mut images = Vec::new();
-        for p in &pending {
+        for p in pending {
             match p.resource {
                 Resource::Buffer(b) => buffers.push(
                     vk::BufferMemoryBarrier2::default()
@@ -466,7 +544,9 @@ impl<'a> Recorder<'a> {
                 }
             }
         }
-        self.uses(&uses);
+        if !self.uses(&uses) {
+            return;
+        }
         self.commands += 1;
         let buffer_infos: Vec<[vk::DescriptorBufferInfo; 1]> = binds
             .iter()
@@ -545,10 +625,12 @@ impl<'a> Recorder<'a> {
     pub fn copy<T: Pod>(&mut self, src: &Buffer<T>, dst: &Buffer<T>) {
         let size = src.size_bytes().min(dst.size_bytes());
         let t = Stage::COPY;
-        self.uses(&[
+        if !self.uses(&[
             Self::buffer_use(src.raw(), t, Access::TRANSFER_READ),
             Self::buffer_use(dst.raw(), t, Access::TRANSFER_WRITE),
-        ]);
+        ]) {
+            return;
+        }
         self.commands += 1;
         let region = [vk::BufferCopy {
             src_offset: 0,
@@ -577,12 +659,15 @@ impl<'a> Recorder<'a> {
         value: u32,
     ) {
         let size = std::mem::size_of::<T>() as u64;
-        self.uses(&[Self::buffer_use(
+        let fill = Self::buffer_use(
             dst.raw(),
             // Its stage is COPY or CLEAR by which reading of the spec: both.
             Stage::ALL_TRANSFER,
             Access::TRANSFER_WRITE,
-        )]);
+        );
+        if !self.uses(&[fill]) {
+            return;
+        }
         self.commands += 1;
         // SAFETY: the range lies inside the buffer; offsets and sizes are multiples of 4.
         unsafe {
@@ -600,7 +685,7 @@ impl<'a> Recorder<'a> {
     /// they need; at the end of the command buffer it goes back to its resting layout.
     pub fn transition(&mut self, image: &Image, layout: vk::ImageLayout) {
         let u = self.image_use(image, WORK, Access::NONE, layout);
-        self.uses(&[u]);
+        let _ = self.uses(&[u]);
     }
 
     /// Moves a new image from UNDEFINED to its resting layout (once, at creation).
@@ -608,7 +693,7 @@ impl<'a> Recorder<'a> {
         self.image(image.info(), vk::ImageLayout::UNDEFINED);
         let rest = image.rest_layout();
         let u = self.image_use(image, WORK, Access::NONE, rest);
-        self.uses(&[u]);
+        let _ = self.uses(&[u]);
     }
 
     fn image_layers(image: &Image) -> vk::ImageSubresourceLayers {
@@ -627,10 +712,12 @@ impl<'a> Recorder<'a> {
             Access::TRANSFER_READ,
             vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
         );
-        self.uses(&[
+        if !self.uses(&[
             src,
             Self::buffer_use(dst.raw(), Stage::COPY, Access::TRANSFER_WRITE),
-        ]);
+        ]) {
+            return;
+        }
         self.commands += 1;
         let region = [vk::BufferImageCopy::default()
             .image_subresource(Self::image_layers(image))
@@ -655,10 +742,12 @@ impl<'a> Recorder<'a> {
             Access::TRANSFER_WRITE,
             vk::ImageLayout::TRANSFER_DST_OPTIMAL,
         );
-        self.uses(&[
+        if !self.uses(&[
             Self::buffer_use(src.raw(), Stage::COPY, Access::TRANSFER_READ),
             dst,
-        ]);
+        ]) {
+            return;
+        }
         self.commands += 1;
         let region = [vk::BufferImageCopy::default()
             .image_subresource(Self::image_layers(image))
@@ -696,7 +785,9 @@ impl<'a> Recorder<'a> {
             Access::TRANSFER_WRITE,
             vk::ImageLayout::TRANSFER_DST_OPTIMAL,
         );
-        self.uses(&[s, d]);
+        if !self.uses(&[s, d]) {
+            return;
+        }
         self.commands += 1;
         let corner = |i: &Image| {
             [
@@ -729,6 +820,9 @@ impl<'a> Recorder<'a> {
 
     /// Opens the profiler scope `name` (a stage name): its GPU time is measured by timestamps.
     pub fn begin_scope(&mut self, name: &'static str) {
+        if matches!(self.group, Some(Group::Declare { .. })) {
+            return;
+        }
         self.scopes.push(name);
         if let Some(p) = self.profiler.as_deref_mut() {
             if let Err(e) = p.begin(&self.ctx.device, self.cmd, name) {
@@ -739,6 +833,9 @@ impl<'a> Recorder<'a> {
 
     /// Closes the open profiler scope.
     pub fn end_scope(&mut self) {
+        if matches!(self.group, Some(Group::Declare { .. })) {
+            return;
+        }
         if let Some(p) = self.profiler.as_deref_mut() {
             if let Err(e) = p.end(&self.ctx.device, self.cmd) {
                 self.error.get_or_insert(e);

@@ -305,36 +305,42 @@ impl Envbox {
             alpha: self.cfg.alpha,
             beta: self.cfg.beta,
         };
-        // Stage by stage over the boxes, so that the boxes' commands (independent: each its own
-        // buffers) follow each other without barriers.
+        // Stage by stage over the boxes, each stage one parallel group: the boxes' commands
+        // (independent: each its own buffers) share one barrier.
         rec.scope("envbox", |rec| {
-            for b in &self.boxes {
-                rec.fill_range(&b.touched, 0..1, 0);
-            }
-            for b in &self.boxes {
-                let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
-                rec.dispatch(
-                    &self.scatter,
-                    &[&depth.texels(), &b.keys, &b.touched],
-                    &push,
-                    self.scatter.groups_for(size.0, size.1),
-                );
-            }
-            for b in &self.boxes {
-                rec.dispatch(
-                    &self.update,
-                    &[
-                        &colour.texels(),
-                        &b.keys,
-                        &b.touched,
-                        &b.texels,
-                        &b.counts,
-                        &depth.texels(),
-                    ],
-                    &update,
-                    [touched, 1, 1],
-                );
-            }
+            rec.parallel(|rec| {
+                for b in &self.boxes {
+                    rec.fill_range(&b.touched, 0..1, 0);
+                }
+            });
+            rec.parallel(|rec| {
+                for b in &self.boxes {
+                    let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
+                    rec.dispatch(
+                        &self.scatter,
+                        &[&depth.texels(), &b.keys, &b.touched],
+                        &push,
+                        self.scatter.groups_for(size.0, size.1),
+                    );
+                }
+            });
+            rec.parallel(|rec| {
+                for b in &self.boxes {
+                    rec.dispatch(
+                        &self.update,
+                        &[
+                            &colour.texels(),
+                            &b.keys,
+                            &b.touched,
+                            &b.texels,
+                            &b.counts,
+                            &depth.texels(),
+                        ],
+                        &update,
+                        [touched, 1, 1],
+                    );
+                }
+            });
         });
     }
 
