@@ -14,7 +14,7 @@ use crate::camera::Intrinsics;
 use crate::capture::Capture;
 use crate::config::SyntheticConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push};
 use crate::spirv;
 
 /// A named axis-aligned box of the room, in world metres.
@@ -214,6 +214,17 @@ impl Scene {
     }
 }
 
+crate::push_constants!(SyntheticPush {
+    t_wc,
+    intrinsics,
+    width,
+    height,
+    frame,
+    seed,
+    noise,
+    box_count
+});
+
 /// Camera keyframes: (time as a share of the path, position, yaw and pitch in degrees).
 /// Yaw turns right (+x), pitch looks up (-y).
 const KEYS: [(f64, [f64; 3], f64, f64); 8] = [
@@ -297,7 +308,7 @@ impl SyntheticSource {
             "synthetic",
             spirv!("synthetic"),
             &[Binding::Buffer, Binding::Buffer, Binding::Buffer],
-            std::mem::size_of::<SyntheticPush>(),
+            Push::of::<SyntheticPush>(),
             &[],
         )?;
         let host_boxes = scene.gpu_boxes();
@@ -394,7 +405,7 @@ impl FrameSource for SyntheticSource {
                 &self.kernel,
                 &[&self.boxes, &self.depth, &self.colour],
                 &push,
-                [groups(w, 8), groups(h, 8), 1],
+                self.kernel.groups_for(w, h),
             );
             rec.copy(&self.depth, &self.depth_read);
             rec.copy(&self.colour, &self.colour_read);

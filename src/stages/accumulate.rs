@@ -13,8 +13,18 @@ use crate::abi::tracking::ColourPush;
 use crate::camera::Intrinsics;
 use crate::config::AccumulateConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
+
+crate::push_constants!(AccumulatePush {
+    t_cm,
+    intrinsics,
+    width,
+    height,
+    delta,
+    blend,
+    colour
+});
 
 /// The accumulate stage: its kernels and the accumulated map (two copies, read and written in
 /// turn).
@@ -39,7 +49,7 @@ impl Accumulate {
         height: u32,
     ) -> Result<Self> {
         let (b, t) = (Binding::Buffer, Binding::Texels);
-        let push = std::mem::size_of::<AccumulatePush>();
+        let push = Push::of::<AccumulatePush>;
         let n = (width * height) as usize;
         let buf = |name: &str| Buffer::<f32>::new(ctx, name, n, Memory::Device)?.with_texels();
         Ok(Accumulate {
@@ -48,7 +58,7 @@ impl Accumulate {
                 "accumulate_warp",
                 spirv!("accumulate_warp"),
                 &[t, t, b],
-                push,
+                push(),
                 &[],
             )?,
             merge: Kernel::new(
@@ -56,7 +66,7 @@ impl Accumulate {
                 "accumulate_merge",
                 spirv!("accumulate_merge"),
                 &[t, t, t, t, b, b],
-                push,
+                push(),
                 &[],
             )?,
             cfg: cfg.clone(),
@@ -114,7 +124,7 @@ impl Accumulate {
             blend: self.cfg.blend,
             colour: ColourPush::new(colour_from_depth),
         };
-        let grid = [groups(w, 8), groups(h, 8), 1];
+        let grid = self.merge.groups_for(w, h);
         let (old, new) = (self.current, 1 - self.current);
         rec.scope("accumulate", |rec| {
             rec.fill(&self.warp_depth, EMPTY);

@@ -5,8 +5,16 @@ use std::sync::Arc;
 use crate::abi::bilateral::BilateralPush;
 use crate::config::BilateralConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Push, Recorder};
 use crate::spirv;
+
+crate::push_constants!(BilateralPush {
+    width,
+    height,
+    space_coeff,
+    range_coeff,
+    range_cutoff
+});
 
 /// The bilateral stage.
 pub struct Bilateral {
@@ -22,7 +30,7 @@ impl Bilateral {
             "bilateral",
             spirv!("bilateral"),
             &[Binding::Texels, Binding::Buffer],
-            std::mem::size_of::<BilateralPush>(),
+            Push::of::<BilateralPush>(),
             &[(0, cfg.radius)],
         )?;
         Ok(Bilateral {
@@ -53,7 +61,7 @@ impl Bilateral {
                 &self.kernel,
                 &[&raw.texels(), filtered],
                 &push,
-                [groups(width.div_ceil(4), 8), groups(height, 8), 1],
+                self.kernel.groups_for(width.div_ceil(4), height),
             );
         });
     }

@@ -14,8 +14,19 @@ use crate::abi::tracking::ColourPush;
 use crate::camera::Intrinsics;
 use crate::config::{EnvboxConfig, VirtualObject};
 use crate::error::{Error, Result};
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
+
+crate::push_constants!(EnvboxPush {
+    t_wc,
+    intrinsics,
+    centre,
+    width,
+    height,
+    face_size,
+    alpha,
+    beta
+});
 
 /// Twin of `UpdatePush` in `glsl/envbox_update.comp`.
 #[repr(C)]
@@ -29,6 +40,15 @@ pub struct UpdatePush {
     pub alpha: f32,
     pub beta: f32,
 }
+
+crate::push_constants!(UpdatePush {
+    intrinsics,
+    colour,
+    width,
+    height,
+    alpha,
+    beta
+});
 
 /// The persistent box of one object: per texel, colour + distance, observation count, and this
 /// frame's nearest-point key.
@@ -92,7 +112,7 @@ impl Envbox {
             "envbox_scatter",
             spirv!("envbox_scatter"),
             &[Binding::Texels, Binding::Buffer, Binding::Buffer],
-            std::mem::size_of::<EnvboxPush>(),
+            Push::of::<EnvboxPush>(),
             &[],
         )?;
         let update = Kernel::new(
@@ -107,7 +127,7 @@ impl Envbox {
                 Binding::Buffer,
                 Binding::Texels,
             ],
-            std::mem::size_of::<UpdatePush>(),
+            Push::of::<UpdatePush>(),
             &[],
         )?;
         let mut boxes = Vec::new();
@@ -197,30 +217,42 @@ impl Envbox {
             alpha: self.cfg.alpha,
             beta: self.cfg.beta,
         };
+        // Stage by stage over the boxes, each stage one parallel group: the boxes' commands
+        // (independent: each its own buffers) share one barrier.
         rec.scope("envbox", |rec| {
-            for b in &self.boxes {
-                let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
-                rec.fill_range(&b.touched, 0..1, 0);
-                rec.dispatch(
-                    &self.scatter,
-                    &[&depth.texels(), &b.keys, &b.touched],
-                    &push,
-                    [groups(size.0, 8), groups(size.1, 8), 1],
-                );
-                rec.dispatch(
-                    &self.update,
-                    &[
-                        &colour.texels(),
-                        &b.keys,
-                        &b.touched,
-                        &b.texels,
-                        &b.counts,
-                        &depth.texels(),
-                    ],
-                    &update,
-                    [touched, 1, 1],
-                );
-            }
+            rec.parallel(|rec| {
+                for b in &self.boxes {
+                    rec.fill_range(&b.touched, 0..1, 0);
+                }
+            });
+            rec.parallel(|rec| {
+                for b in &self.boxes {
+                    let push = EnvboxPush::new(&self.cfg, t_wc, k, b.centre, b.half, size);
+                    rec.dispatch(
+                        &self.scatter,
+                        &[&depth.texels(), &b.keys, &b.touched],
+                        &push,
+                        self.scatter.groups_for(size.0, size.1),
+                    );
+                }
+            });
+            rec.parallel(|rec| {
+                for b in &self.boxes {
+                    rec.dispatch(
+                        &self.update,
+                        &[
+                            &colour.texels(),
+                            &b.keys,
+                            &b.touched,
+                            &b.texels,
+                            &b.counts,
+                            &depth.texels(),
+                        ],
+                        &update,
+                        [touched, 1, 1],
+                    );
+                }
+            });
         });
     }
 

@@ -14,8 +14,17 @@ use crate::abi::envbox::{face_direction, FACES};
 use crate::abi::lights::{CellSums, LightsPush};
 use crate::config::LightsConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
+
+crate::push_constants!(LightsPush {
+    face_size,
+    cell,
+    min_value,
+    max_saturation,
+    min_distance,
+    reject_linear
+});
 
 /// A detected light (world frame), as `lights.json` lists it.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -77,7 +86,7 @@ impl Lights {
             "lights_mark",
             spirv!("lights_mark"),
             &[Binding::Buffer; 2],
-            std::mem::size_of::<LightsPush>(),
+            Push::of::<LightsPush>(),
             &[],
         )?;
         let kernel = Kernel::new(
@@ -90,7 +99,7 @@ impl Lights {
                 Binding::Buffer,
                 Binding::Buffer,
             ],
-            std::mem::size_of::<LightsPush>(),
+            Push::of::<LightsPush>(),
             &[],
         )?;
         let face_size = envbox.config().face_size;
@@ -146,13 +155,13 @@ impl Lights {
                     &self.mark,
                     &[&b.touched, dirty],
                     &push,
-                    [groups(self.points as u32, 64), 1, 1],
+                    self.mark.groups_for(self.points as u32, 1),
                 );
                 rec.dispatch(
                     &self.kernel,
                     &[&b.texels.texels(), &b.counts.texels(), cells, dirty],
                     &push,
-                    [groups(cells.len() as u32, 64), 1, 1],
+                    self.kernel.groups_for(cells.len() as u32, 1),
                 );
                 rec.copy(cells, read);
             }

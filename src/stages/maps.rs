@@ -14,8 +14,18 @@ use crate::abi::maps::MapsPush;
 use crate::camera::{level_intrinsics, level_size, Intrinsics};
 use crate::config::MapsConfig;
 use crate::error::Result;
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
+
+crate::push_constants!(MapsPush {
+    intrinsics,
+    width,
+    height,
+    src_width,
+    src_height,
+    range_cutoff,
+    normal_step
+});
 
 /// One level of a [`MapSet`]: every map is `width` x `height`, row-major.
 pub struct MapLevel {
@@ -81,10 +91,10 @@ pub struct Maps {
 impl Maps {
     /// Creates the stage's kernels.
     pub fn new(ctx: &Arc<Context>, cfg: &MapsConfig) -> Result<Self> {
-        let push = std::mem::size_of::<MapsPush>();
+        let push = Push::of::<MapsPush>;
         let (b, t) = (Binding::Buffer, Binding::Texels);
         let kernel = |name: &'static str, spirv: &[u8], bindings: &[Binding]| {
-            Kernel::new(ctx, name, spirv, bindings, push, &[])
+            Kernel::new(ctx, name, spirv, bindings, push(), &[])
         };
         Ok(Maps {
             intensity: kernel("maps_intensity", spirv!("maps_intensity"), &[b, b])?,
@@ -109,7 +119,9 @@ impl Maps {
             &self.intensity,
             &[colour, &l0.intensity],
             &push,
-            [groups(l0.width * l0.height, 4 * 64), 1, 1],
+            // Four pixels per invocation.
+            self.intensity
+                .groups_for((l0.width * l0.height).div_ceil(4), 1),
         );
     }
 
@@ -129,7 +141,7 @@ impl Maps {
                 &self.normal,
                 &[&lv.depth.texels(), &lv.normal],
                 &push,
-                [groups(lv.width, 4 * 8), groups(lv.height, 8), 1],
+                self.normal.groups_for(lv.width.div_ceil(4), lv.height),
             );
         }
     }
@@ -155,7 +167,7 @@ impl Maps {
                     &dst.intensity,
                 ],
                 &push,
-                [groups(dst.width, 4 * 8), groups(dst.height, 8), 1],
+                self.pyramid.groups_for(dst.width.div_ceil(4), dst.height),
             );
         }
     }

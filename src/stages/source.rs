@@ -8,8 +8,16 @@ use crate::abi::source::UndistortPush;
 use crate::camera::{Distortion, Intrinsics};
 use crate::capture::Capture;
 use crate::error::{Error, Result};
-use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
+
+crate::push_constants!(UndistortPush {
+    intrinsics,
+    k1_k2_p1_p2,
+    k3,
+    width,
+    height
+});
 
 /// The uploaded frame: device buffers and their staging twins.
 pub struct Source {
@@ -39,7 +47,7 @@ impl Source {
                 "source_undistort",
                 spirv!("source_undistort"),
                 &[Binding::Texels, Binding::Buffer, Binding::Buffer],
-                std::mem::size_of::<UndistortPush>(),
+                Push::of::<UndistortPush>(),
                 &[],
             )?,
             depth_upload: Buffer::new(ctx, "source.depth.upload", n, Memory::Upload)?,
@@ -94,7 +102,7 @@ impl Source {
                 &self.undistort,
                 &[&self.colour_raw.texels(), &self.colour, &self.depth],
                 &push,
-                [groups(self.width, 8), groups(self.height, 8), 1],
+                self.undistort.groups_for(self.width, self.height),
             );
         });
     }

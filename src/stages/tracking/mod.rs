@@ -25,9 +25,21 @@ use crate::abi::tracking::{ColourPush, TrackingPush, TERMS};
 use crate::camera::{level_intrinsics, Intrinsics};
 use crate::config::TrackingConfig;
 use crate::error::Result;
-use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Recorder};
+use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
 use crate::stages::maps::{MapLevel, MapSet};
+
+crate::push_constants!(TrackingPush {
+    t_mc,
+    intrinsics,
+    colour,
+    width,
+    height,
+    rows,
+    colour_scale
+});
+
+crate::push_constants!(ColourPush { rot, t, warp });
 
 /// Pixels of the list each associate invocation sums, and of the image each compact
 /// invocation looks at (their specialization constant; at most 32, the compact kernel's bit
@@ -91,7 +103,7 @@ impl Tracking {
     /// Creates the kernels and buffers for `width` x `height` frames.
     pub fn new(ctx: &Arc<Context>, cfg: &TrackingConfig, width: u32, height: u32) -> Result<Self> {
         let (b, t) = (Binding::Buffer, Binding::Texels);
-        let push = std::mem::size_of::<TrackingPush>();
+        let push = Push::of::<TrackingPush>;
         let spec = specialization(cfg);
         let rows = associate_groups(width * height) as usize;
         let block = (PIXELS_PER_THREAD * LOCAL) as usize;
@@ -101,25 +113,28 @@ impl Tracking {
                 "tracking_compact",
                 spirv!("tracking_compact"),
                 &[t, t, b, b],
-                push,
+                push(),
                 &spec,
-            )?,
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
             associate: Kernel::new(
                 ctx,
                 "tracking_associate",
                 spirv!("tracking_associate"),
                 &[t, t, t, t, t, t, t, b, b],
-                push,
+                push(),
                 &spec,
-            )?,
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
             reduce: Kernel::new(
                 ctx,
                 "tracking_reduce",
                 spirv!("tracking_reduce"),
                 &[b, b],
-                push,
-                &spec,
-            )?,
+                push(),
+                &spec[1..], // no PIXELS_PER_THREAD (constant 0) in the reduction
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
             list: Buffer::new(ctx, "tracking.list", rows * block, Memory::Device)?.with_texels()?,
             counts: Buffer::new(ctx, "tracking.counts", rows, Memory::Device)?,
             partials: Buffer::new(ctx, "tracking.partials", rows * TERMS, Memory::Device)?,
