@@ -562,21 +562,22 @@ fn tum_fr3_teddy_trajectory_ate() {
 
 /// A TUM folder (named `name`, which gives the camera preset) of every `step`-th depth frame of
 /// the recorded sequence `seq`, with all its colour frames: the same scene at 1/step of the
-/// frame rate, step times the motion between frames. Its lists name the recording's own files.
+/// frame rate, step times the motion between frames. Its lists name the recording's own files,
+/// relative to the folder (a TUM list may not leave it), through links to its `rgb/` and
+/// `depth/`.
 fn every_nth_depth_frame(seq: &str, name: &str, step: usize) -> tempfile::TempDir {
     let src = common::data_dir().join(seq);
     let dir_tmp = common::temp_dir(name);
     let dir = dir_tmp.path();
+    for images in ["rgb", "depth"] {
+        std::os::unix::fs::symlink(src.join(images), dir.join(images)).unwrap();
+    }
     for (list, step) in [("depth.txt", step), ("rgb.txt", 1)] {
         let text = std::fs::read_to_string(src.join(list)).unwrap();
-        let lines: Vec<String> = text
+        let lines: Vec<&str> = text
             .lines()
             .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
             .step_by(step)
-            .map(|l| {
-                let (t, file) = l.split_once(' ').unwrap();
-                format!("{t} {}", src.join(file.trim()).display())
-            })
             .collect();
         std::fs::write(dir.join(list), lines.join("\n") + "\n").unwrap();
     }
