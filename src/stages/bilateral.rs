@@ -9,6 +9,17 @@ use crate::error::Result;
 use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Recorder};
 use crate::spirv;
 
+/// Rows of the image filtered by one invocation of `glsl/bilateral.comp` (its constant 1): a
+/// strip 4 pixels wide walked down with its window in registers. Measured on lavapipe: 32 and
+/// 120 rows run within noise of each other; 32 gives the two cores 300 workgroups to share.
+pub const ROWS_PER_INVOCATION: u32 = 32;
+
+/// Pixels of a row filtered by one invocation.
+const PIXELS_PER_INVOCATION: u32 = 4;
+
+/// The shader's `local_size_x` (`local_size_y` is 1).
+const LOCAL_X: u32 = 8;
+
 /// Twin of `BilateralPush` in `glsl/common/bilateral.glsl`.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -27,7 +38,8 @@ pub struct Bilateral {
 }
 
 impl Bilateral {
-    /// Creates the stage's kernel (the radius is a specialization constant).
+    /// Creates the stage's kernel (the radius and the rows per invocation are specialization
+    /// constants).
     pub fn new(ctx: &Arc<Context>, cfg: &BilateralConfig) -> Result<Self> {
         let kernel = Kernel::new(
             ctx,
@@ -35,7 +47,7 @@ impl Bilateral {
             spirv!("bilateral"),
             &[Binding::Texels, Binding::Buffer],
             std::mem::size_of::<BilateralPush>(),
-            &[(0, cfg.radius)],
+            &[(0, cfg.radius), (1, ROWS_PER_INVOCATION)],
         )?;
         Ok(Bilateral {
             kernel,
@@ -53,11 +65,14 @@ impl Bilateral {
         height: u32,
     ) {
         let c = &self.cfg;
+        // exp(x) = exp2(x log2(e)): the shader calls exp2 (on lavapipe exp is exp2 after a
+        // multiply by log2(e), here folded into the coefficients).
+        let log2e = std::f32::consts::LOG2_E;
         let push = BilateralPush {
             width,
             height,
-            space_coeff: -1.0 / (2.0 * c.sigma_space * c.sigma_space),
-            range_coeff: -1.0 / (2.0 * c.sigma_range * c.sigma_range),
+            space_coeff: -log2e / (2.0 * c.sigma_space * c.sigma_space),
+            range_coeff: -log2e / (2.0 * c.sigma_range * c.sigma_range),
             range_cutoff: 3.0 * c.sigma_range,
         };
         rec.scope("bilateral", |rec| {
@@ -65,7 +80,11 @@ impl Bilateral {
                 &self.kernel,
                 &[&raw.texels(), filtered],
                 &push,
-                [groups(width.div_ceil(4), 8), groups(height, 8), 1],
+                [
+                    groups(width.div_ceil(PIXELS_PER_INVOCATION), LOCAL_X),
+                    groups(height, ROWS_PER_INVOCATION),
+                    1,
+                ],
             );
         });
     }
