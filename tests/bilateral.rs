@@ -84,6 +84,33 @@ fn gpu_matches_cpu_reference() {
 }
 
 #[test]
+fn small_images_and_near_depths_match_cpu_reference() {
+    // Images narrower or shorter than the window, and heights that end inside a strip of
+    // rows; depths nearer than the cutoff (9 cm) beside missing pixels, so that a missing
+    // neighbour is refused because it is missing, not because it is far.
+    for (w, h) in [(1usize, 1usize), (3, 2), (5, 7), (9, 33), (13, 70)] {
+        let mut depth = test_depth(w, h);
+        for (i, z) in depth.iter_mut().enumerate() {
+            if *z > 0.0 && i % 3 == 0 {
+                *z = 0.02 + 0.001 * (i % 7) as f32;
+            }
+        }
+        let cfg = BilateralConfig::default();
+        let gpu = run_gpu(&depth, w as u32, h as u32, &cfg);
+        let cpu = arlight::cpu::bilateral::bilateral(&depth, w, h, &cfg);
+        for i in 0..w * h {
+            assert!(
+                (gpu[i] - cpu[i]).abs() < 5e-6,
+                "{w}x{h} pixel {i}: gpu {} cpu {} (depth {})",
+                gpu[i],
+                cpu[i],
+                depth[i]
+            );
+        }
+    }
+}
+
+#[test]
 fn other_radius_matches_cpu_reference() {
     let (w, h) = (97usize, 63usize);
     let depth = test_depth(w, h);
