@@ -4,30 +4,31 @@
 // A neighbour that is missing, outside the image, or more than 3 sigma_range away in depth gets
 // no weight; a missing centre stays missing.
 //
-// The default radius (3). Each invocation filters a strip 4 pixels wide and ROWS rows tall,
-// walking down it with the last 4 rows of the window (10 depths each: the strip and 3 on each
+// The default radius (3). Each invocation filters a strip 8 pixels wide and ROWS rows tall,
+// walking down it with the last 4 rows of the window (14 depths each: the strip and 3 on each
 // side) in registers, so each depth is read once per strip instead of 21 times per pixel. The
 // weight of a pair of pixels is symmetric (same |dz|, same distance), so it is computed once,
 // from the upper (or left) pixel, and counted for both: the 28 neighbours of a pixel cost 14
 // exponentials, plus the few pairs whose lower pixel's partner is outside the strip. Rows below
-// the current one receive their share in accumulators that move up with the window. The sums
-// are of w * dz (the result is centre + sum w dz / sum w), so a pair's two terms are one
-// product with opposite signs.
+// the current one receive their share in sums that move up with the window. The sums are of
+// w * dz (the result is centre + sum w dz / sum w), so a pair's two terms are one product with
+// opposite signs.
 //
-// Measured on lavapipe (2 cores, tum_fr1 depth, per dispatch, medians, relative to the
-// previous kernel of 4 pixels per invocation, each row of the window read as 12 texels:
-// 1.0): the strip walk without pair sharing 0.85; with pair sharing 0.60 to 0.66; with a
-// shared-memory tile and its halo (one barrier per workgroup) the previous kernel is 2.4x
-// slower (on lavapipe a shared-memory load is a loop over the lanes); reading depth through a
-// 2D storage image: 0.87 for the previous kernel, no change (1.00) for this one. See
-// ci/bench/README.md for the comparison with OpenCV.
+// Measured on lavapipe (2 cores shared with other jobs, tum_fr1 depth, per dispatch, median of
+// the per-frame ratios to the previous kernel, which filtered 4 pixels per invocation and read
+// each row of its window as 12 texels: 1.0): the strip walk alone 0.74 to 0.85; 4-pixel strips
+// with pair sharing 0.42 to 0.6; 8-pixel strips 0.85 of that. A shared-memory tile with its
+// halo (one barrier per workgroup) made the previous kernel 2.6 to 3.2x slower (on lavapipe a
+// shared-memory load is a loop over the lanes); depth read through a 2D storage image: 0.87 for
+// the previous kernel, no change for the strips (loads are no longer what costs). Hand-written
+// exp2 without the clamp, and the cutoff tested on dz^2, were no faster.
 #extension GL_GOOGLE_include_directive : require
 #include "bilateral.glsl"
 
 layout(local_size_x = 8, local_size_y = 1) in;
 layout(constant_id = 0) const int RADIUS = 3;
 // Rows per invocation (the host's `ROWS_PER_INVOCATION`).
-layout(constant_id = 1) const int ROWS = 32;
+layout(constant_id = 1) const int ROWS = 64;
 
 // Read through a storage texel buffer: on lavapipe an imageLoad is a gather, a storage-buffer
 // load a loop over the lanes.
@@ -57,11 +58,17 @@ vec4 weight(vec4 dz, float r2) {
     return mix(vec4(0.0), w, lessThanEqual(abs(dz), vec4(pc.range_cutoff)));
 }
 
-// Columns -3..6 of a strip's row: l.yzw = -3..-1, m = 0..3, r.xyz = 4..6.
+// Columns -3..10 of a strip's row (the strip is 0..7).
 struct Row {
-    vec4 l;
-    vec4 m;
-    vec4 r;
+    vec4 l;   // .yzw: columns -3..-1
+    vec4 m0;  // 0..3
+    vec4 m1;  // 4..7
+    vec4 r;   // .xyz: 8..10
+};
+
+// The sums of the weights (s) and of weight * dz (z) of a row of the strip, columns 0..3 and 4..7.
+struct Sums {
+    vec4 s0, s1, z0, z1;
 };
 
 Row load_row(int x0, int y, bool x_interior) {
@@ -70,27 +77,43 @@ Row load_row(int x0, int y, bool x_interior) {
         int i = y * int(pc.width) + x0;
         w.l = vec4(0.0, present(imageLoad(raw, i - 3).x), present(imageLoad(raw, i - 2).x),
                    present(imageLoad(raw, i - 1).x));
-        w.m = vec4(present(imageLoad(raw, i).x), present(imageLoad(raw, i + 1).x),
-                   present(imageLoad(raw, i + 2).x), present(imageLoad(raw, i + 3).x));
-        w.r = vec4(present(imageLoad(raw, i + 4).x), present(imageLoad(raw, i + 5).x),
-                   present(imageLoad(raw, i + 6).x), 0.0);
+        w.m0 = vec4(present(imageLoad(raw, i).x), present(imageLoad(raw, i + 1).x),
+                    present(imageLoad(raw, i + 2).x), present(imageLoad(raw, i + 3).x));
+        w.m1 = vec4(present(imageLoad(raw, i + 4).x), present(imageLoad(raw, i + 5).x),
+                    present(imageLoad(raw, i + 6).x), present(imageLoad(raw, i + 7).x));
+        w.r = vec4(present(imageLoad(raw, i + 8).x), present(imageLoad(raw, i + 9).x),
+                   present(imageLoad(raw, i + 10).x), 0.0);
     } else {
         w.l = vec4(0.0, fetch(x0 - 3, y), fetch(x0 - 2, y), fetch(x0 - 1, y));
-        w.m = vec4(fetch(x0, y), fetch(x0 + 1, y), fetch(x0 + 2, y), fetch(x0 + 3, y));
-        w.r = vec4(fetch(x0 + 4, y), fetch(x0 + 5, y), fetch(x0 + 6, y), 0.0);
+        w.m0 = vec4(fetch(x0, y), fetch(x0 + 1, y), fetch(x0 + 2, y), fetch(x0 + 3, y));
+        w.m1 = vec4(fetch(x0 + 4, y), fetch(x0 + 5, y), fetch(x0 + 6, y), fetch(x0 + 7, y));
+        w.r = vec4(fetch(x0 + 8, y), fetch(x0 + 9, y), fetch(x0 + 10, y), 0.0);
     }
     return w;
 }
 
-// Columns dx..dx+3 of a row (|dx| <= 3; dx is a constant once inlined).
-vec4 window(Row w, int dx) {
-    if (dx == -3) return vec4(w.l.yzw, w.m.x);
-    if (dx == -2) return vec4(w.l.zw, w.m.xy);
-    if (dx == -1) return vec4(w.l.w, w.m.xyz);
-    if (dx == 1) return vec4(w.m.yzw, w.r.x);
-    if (dx == 2) return vec4(w.m.zw, w.r.xy);
-    if (dx == 3) return vec4(w.m.w, w.r.xyz);
-    return w.m;
+// Columns s..s+3 of a row (-3 <= s <= 7; s is a constant once inlined, as are dx below).
+vec4 window(Row w, int s) {
+    if (s == -3) return vec4(w.l.yzw, w.m0.x);
+    if (s == -2) return vec4(w.l.zw, w.m0.xy);
+    if (s == -1) return vec4(w.l.w, w.m0.xyz);
+    if (s == 0) return w.m0;
+    if (s == 1) return vec4(w.m0.yzw, w.m1.x);
+    if (s == 2) return vec4(w.m0.zw, w.m1.xy);
+    if (s == 3) return vec4(w.m0.w, w.m1.xyz);
+    if (s == 4) return w.m1;
+    if (s == 5) return vec4(w.m1.yzw, w.r.x);
+    if (s == 6) return vec4(w.m1.zw, w.r.xy);
+    return vec4(w.m1.w, w.r.xyz);
+}
+
+// Lanes s..s+3 of (lo, hi) (0 <= s <= 4).
+vec4 lanes(vec4 lo, vec4 hi, int s) {
+    if (s == 1) return vec4(lo.yzw, hi.x);
+    if (s == 2) return vec4(lo.zw, hi.xy);
+    if (s == 3) return vec4(lo.w, hi.xyz);
+    if (s == 4) return hi;
+    return lo;
 }
 
 // Lane k: a[k - dx] where 0 <= k - dx < 4, else p[k] (|dx| <= 3).
@@ -105,32 +128,56 @@ vec4 shift_in(vec4 a, vec4 p, int dx) {
 }
 
 // The pairs (column k of row a, column k + dx of row b), at squared distance r2: each weight
-// goes to a's sums (sa, sa_dz) and to b's (sb, sb_dz). b's pixels whose partner in row a is
-// outside the strip get theirs from `p` (only those lanes are used; the rest is dead code).
-void pair(Row a, Row b, int dx, float r2, inout vec4 sa, inout vec4 sa_dz, inout vec4 sb,
-          inout vec4 sb_dz) {
-    vec4 dz = window(b, dx) - a.m;
-    vec4 w = weight(dz, r2);
-    vec4 wdz = w * dz;
-    sa += w;
-    sa_dz += wdz;
-    vec4 dn = window(a, -dx) - b.m;
-    vec4 p = weight(dn, r2);
-    sb += shift_in(w, p, dx);
-    sb_dz += shift_in(-wdz, p * dn, dx);
+// goes to a's sums and, with -dz, to b's. b's pixels whose partner in row a is left (dx > 0) or
+// right (dx < 0) of the strip get theirs from `p` (only those lanes are used; the rest is dead
+// code).
+void pair(Row a, Row b, int dx, float r2, inout Sums sa, inout Sums sb) {
+    vec4 dz0 = window(b, dx) - a.m0;
+    vec4 dz1 = window(b, 4 + dx) - a.m1;
+    vec4 w0 = weight(dz0, r2);
+    vec4 w1 = weight(dz1, r2);
+    vec4 wdz0 = w0 * dz0;
+    vec4 wdz1 = w1 * dz1;
+    sa.s0 += w0;
+    sa.s1 += w1;
+    sa.z0 += wdz0;
+    sa.z1 += wdz1;
+    if (dx > 0) {
+        vec4 dn = window(a, -dx) - b.m0;
+        vec4 p = weight(dn, r2);
+        sb.s0 += shift_in(w0, p, dx);
+        sb.z0 += shift_in(-wdz0, p * dn, dx);
+        sb.s1 += lanes(w0, w1, 4 - dx);
+        sb.z1 -= lanes(wdz0, wdz1, 4 - dx);
+    } else if (dx < 0) {
+        sb.s0 += lanes(w0, w1, -dx);
+        sb.z0 -= lanes(wdz0, wdz1, -dx);
+        vec4 dn = window(a, 4 - dx) - b.m1;
+        vec4 p = weight(dn, r2);
+        sb.s1 += shift_in(w1, p, dx);
+        sb.z1 += shift_in(-wdz1, p * dn, dx);
+    } else {
+        sb.s0 += w0;
+        sb.s1 += w1;
+        sb.z0 -= wdz0;
+        sb.z1 -= wdz1;
+    }
 }
 
-// pair() within one row.
-void pair_in_row(Row a, int dx, float r2, inout vec4 s, inout vec4 s_dz) {
-    vec4 sb = vec4(0.0);
-    vec4 sb_dz = vec4(0.0);
-    pair(a, a, dx, r2, s, s_dz, sb, sb_dz);
-    s += sb;
-    s_dz += sb_dz;
+// pair() within one row (GLSL copies inout arguments back one after the other, so one Sums
+// cannot be passed as both).
+void pair_in_row(Row a, int dx, float r2, inout Sums s) {
+    Sums sb = Sums(vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
+    pair(a, a, dx, r2, s, sb);
+    s.s0 += sb.s0;
+    s.s1 += sb.s1;
+    s.z0 += sb.z0;
+    s.z1 += sb.z1;
 }
 
-// The filtered row y of the strip from its sums (the centre's weight, 1, included).
-void store(int x0, int y, vec4 centre, vec4 s, vec4 s_dz) {
+// Writes pixels x0..x0+3 of row y from their sums (the centre's weight, 1, included).
+void store4(int x0, int y, vec4 centre, vec4 s, vec4 s_dz) {
+    if (x0 >= int(pc.width)) return;
     vec4 result = mix(vec4(0.0), centre + s_dz / s, greaterThan(centre, vec4(0.0)));
     int base = y * int(pc.width) + x0;
     if (pc.width % 4u == 0u) {
@@ -142,31 +189,33 @@ void store(int x0, int y, vec4 centre, vec4 s, vec4 s_dz) {
     }
 }
 
-// Any other radius: each pixel's taps read one by one.
+// Any other radius: each pixel's taps read one by one, 4 pixels at a time.
 void any_radius(int x0, int y0, int y_end) {
     for (int y = y0; y < y_end; ++y) {
-        vec4 centre = vec4(fetch(x0, y), fetch(x0 + 1, y), fetch(x0 + 2, y), fetch(x0 + 3, y));
-        vec4 s = vec4(1.0);
-        vec4 s_dz = vec4(0.0);
-        for (int dy = -RADIUS; dy <= RADIUS; ++dy) {
-            for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
-                int r2 = dx * dx + dy * dy;
-                if (r2 > 0 && r2 <= RADIUS * RADIUS) {
-                    vec4 z = vec4(fetch(x0 + dx, y + dy), fetch(x0 + dx + 1, y + dy),
-                                  fetch(x0 + dx + 2, y + dy), fetch(x0 + dx + 3, y + dy));
-                    vec4 dz = z - centre;
-                    vec4 w = weight(dz, float(r2));
-                    s += w;
-                    s_dz += w * dz;
+        for (int x = x0; x < x0 + 8; x += 4) {
+            vec4 centre = vec4(fetch(x, y), fetch(x + 1, y), fetch(x + 2, y), fetch(x + 3, y));
+            vec4 s = vec4(1.0);
+            vec4 s_dz = vec4(0.0);
+            for (int dy = -RADIUS; dy <= RADIUS; ++dy) {
+                for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
+                    int r2 = dx * dx + dy * dy;
+                    if (r2 > 0 && r2 <= RADIUS * RADIUS) {
+                        vec4 z = vec4(fetch(x + dx, y + dy), fetch(x + dx + 1, y + dy),
+                                      fetch(x + dx + 2, y + dy), fetch(x + dx + 3, y + dy));
+                        vec4 dz = z - centre;
+                        vec4 w = weight(dz, float(r2));
+                        s += w;
+                        s_dz += w * dz;
+                    }
                 }
             }
+            store4(x, y, centre, s, s_dz);
         }
-        store(x0, y, centre, s, s_dz);
     }
 }
 
 void main() {
-    int x0 = int(gl_GlobalInvocationID.x) * 4;
+    int x0 = int(gl_GlobalInvocationID.x) * 8;
     int y0 = int(gl_GlobalInvocationID.y) * ROWS;
     if (x0 >= int(pc.width) || y0 >= int(pc.height)) {
         return;
@@ -176,45 +225,46 @@ void main() {
         any_radius(x0, y0, y_end);
         return;
     }
-    bool x_interior = x0 >= 4 && x0 + 8 <= int(pc.width);
+    bool x_interior = x0 >= 4 && x0 + 12 <= int(pc.width);
     // Rows y .. y+3 of the window, and the sums of rows y .. y+3 so far.
     Row w0 = load_row(x0, y0 - 3, x_interior);
     Row w1 = load_row(x0, y0 - 2, x_interior);
     Row w2 = load_row(x0, y0 - 1, x_interior);
     Row w3 = load_row(x0, y0, x_interior);
-    vec4 s0 = vec4(0.0), s0_dz = vec4(0.0), s1 = vec4(0.0), s1_dz = vec4(0.0);
-    vec4 s2 = vec4(0.0), s2_dz = vec4(0.0), s3 = vec4(0.0), s3_dz = vec4(0.0);
+    Sums zero = Sums(vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
+    Sums s0 = zero;
+    Sums s1 = zero;
+    Sums s2 = zero;
+    Sums s3 = zero;
     // From 3 rows above the strip: their pairs with the strip's first rows.
     for (int y = y0 - 3; y < y_end; ++y) {
-        // The half of the disc below and right of the centre: (1..3, 0), (-2..2, 1),
+        // The half of the disc right of and below the centre: (1..3, 0), (-2..2, 1),
         // (-2..2, 2), (0, 3); the centre's own weight is exp(0) = 1.
-        s0 += 1.0;
-        pair_in_row(w0, 1, 1.0, s0, s0_dz);
-        pair_in_row(w0, 2, 4.0, s0, s0_dz);
-        pair_in_row(w0, 3, 9.0, s0, s0_dz);
-        pair(w0, w1, -2, 5.0, s0, s0_dz, s1, s1_dz);
-        pair(w0, w1, -1, 2.0, s0, s0_dz, s1, s1_dz);
-        pair(w0, w1, 0, 1.0, s0, s0_dz, s1, s1_dz);
-        pair(w0, w1, 1, 2.0, s0, s0_dz, s1, s1_dz);
-        pair(w0, w1, 2, 5.0, s0, s0_dz, s1, s1_dz);
-        pair(w0, w2, -2, 8.0, s0, s0_dz, s2, s2_dz);
-        pair(w0, w2, -1, 5.0, s0, s0_dz, s2, s2_dz);
-        pair(w0, w2, 0, 4.0, s0, s0_dz, s2, s2_dz);
-        pair(w0, w2, 1, 5.0, s0, s0_dz, s2, s2_dz);
-        pair(w0, w2, 2, 8.0, s0, s0_dz, s2, s2_dz);
-        pair(w0, w3, 0, 9.0, s0, s0_dz, s3, s3_dz);
+        s0.s0 += 1.0;
+        s0.s1 += 1.0;
+        pair_in_row(w0, 1, 1.0, s0);
+        pair_in_row(w0, 2, 4.0, s0);
+        pair_in_row(w0, 3, 9.0, s0);
+        pair(w0, w1, -2, 5.0, s0, s1);
+        pair(w0, w1, -1, 2.0, s0, s1);
+        pair(w0, w1, 0, 1.0, s0, s1);
+        pair(w0, w1, 1, 2.0, s0, s1);
+        pair(w0, w1, 2, 5.0, s0, s1);
+        pair(w0, w2, -2, 8.0, s0, s2);
+        pair(w0, w2, -1, 5.0, s0, s2);
+        pair(w0, w2, 0, 4.0, s0, s2);
+        pair(w0, w2, 1, 5.0, s0, s2);
+        pair(w0, w2, 2, 8.0, s0, s2);
+        pair(w0, w3, 0, 9.0, s0, s3);
         // Row y has all its pairs now: those with the rows above came in s1..s3 earlier.
         if (y >= y0) {
-            store(x0, y, w0.m, s0, s0_dz);
+            store4(x0, y, w0.m0, s0.s0, s0.z0);
+            store4(x0 + 4, y, w0.m1, s0.s1, s0.z1);
         }
         s0 = s1;
-        s0_dz = s1_dz;
         s1 = s2;
-        s1_dz = s2_dz;
         s2 = s3;
-        s2_dz = s3_dz;
-        s3 = vec4(0.0);
-        s3_dz = vec4(0.0);
+        s3 = zero;
         w0 = w1;
         w1 = w2;
         w2 = w3;

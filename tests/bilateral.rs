@@ -85,10 +85,11 @@ fn gpu_matches_cpu_reference() {
 
 #[test]
 fn small_images_and_near_depths_match_cpu_reference() {
-    // Images narrower or shorter than the window, and heights that end inside a strip of
+    // Images narrower or shorter than the window, widths that end inside a strip (12: a
+    // multiple of 4, written as vec4s, not of 8), heights that end inside a strip of
     // rows; depths nearer than the cutoff (9 cm) beside missing pixels, so that a missing
     // neighbour is refused because it is missing, not because it is far.
-    for (w, h) in [(1usize, 1usize), (3, 2), (5, 7), (9, 33), (13, 70)] {
+    for (w, h) in [(1usize, 1usize), (3, 2), (5, 7), (9, 33), (12, 5), (13, 70)] {
         let mut depth = test_depth(w, h);
         for (i, z) in depth.iter_mut().enumerate() {
             if *z > 0.0 && i % 3 == 0 {

@@ -10,12 +10,12 @@ use crate::gpu::{groups, Binding, Buffer, Context, Kernel, Recorder};
 use crate::spirv;
 
 /// Rows of the image filtered by one invocation of `glsl/bilateral.comp` (its constant 1): a
-/// strip 4 pixels wide walked down with its window in registers. Measured on lavapipe: 32 and
-/// 120 rows run within noise of each other; 32 gives the two cores 300 workgroups to share.
-pub const ROWS_PER_INVOCATION: u32 = 32;
+/// strip 8 pixels wide walked down with its window in registers, from 3 rows above it.
+/// Measured on lavapipe (640x480): 64 rows 0.95x the time of 32, 16 rows 1.07x.
+pub const ROWS_PER_INVOCATION: u32 = 64;
 
 /// Pixels of a row filtered by one invocation.
-const PIXELS_PER_INVOCATION: u32 = 4;
+const PIXELS_PER_INVOCATION: u32 = 8;
 
 /// The shader's `local_size_x` (`local_size_y` is 1).
 const LOCAL_X: u32 = 8;
