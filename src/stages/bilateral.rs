@@ -11,8 +11,9 @@ use crate::spirv;
 
 /// Rows of the image filtered by one invocation of `glsl/bilateral.comp` (its constant 1): a
 /// strip 8 pixels wide walked down with its window in registers, from 3 rows above it.
-/// Measured on lavapipe (640x480): 64 rows 0.95x the time of 32, 16 rows 1.07x.
-pub const ROWS_PER_INVOCATION: u32 = 64;
+/// Measured on lavapipe (640x480, noisy): 64 rows 0.93 to 1.05x the time of 32 (the 3 rows
+/// above a strip are read and paired again by each strip), 16 rows 1.07x.
+const ROWS_PER_INVOCATION: u32 = 64;
 
 /// Pixels of a row filtered by one invocation.
 const PIXELS_PER_INVOCATION: u32 = 8;
