@@ -189,24 +189,7 @@ fn synchronization_validation_is_on() {
     let ctx = common::context();
     let src = Buffer::from_slice(&ctx, "src", &[1u32; 64]).unwrap();
     let dst = Buffer::<u32>::new(&ctx, "dst", 64, Memory::Device).unwrap();
-    let d = &ctx.device;
-    // SAFETY: every handle is created, used and destroyed here; the submit is waited for.
-    unsafe {
-        let pool = d
-            .create_command_pool(
-                &vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family),
-                None,
-            )
-            .unwrap();
-        let cmd = d
-            .allocate_command_buffers(
-                &vk::CommandBufferAllocateInfo::default()
-                    .command_pool(pool)
-                    .command_buffer_count(1),
-            )
-            .unwrap()[0];
-        d.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
-            .unwrap();
+    submit_by_hand(&ctx, |d, cmd| unsafe {
         let region = [vk::BufferCopy {
             src_offset: 0,
             dst_offset: 0,
@@ -214,21 +197,7 @@ fn synchronization_validation_is_on() {
         }];
         d.cmd_copy_buffer(cmd, src.raw(), dst.raw(), &region);
         d.cmd_copy_buffer(cmd, src.raw(), dst.raw(), &region);
-        d.end_command_buffer(cmd).unwrap();
-        let fence = d
-            .create_fence(&vk::FenceCreateInfo::default(), None)
-            .unwrap();
-        let cmds = [cmd];
-        d.queue_submit(
-            ctx.queue,
-            &[vk::SubmitInfo::default().command_buffers(&cmds)],
-            fence,
-        )
-        .unwrap();
-        d.wait_for_fences(&[fence], true, u64::MAX).unwrap();
-        d.destroy_fence(fence, None);
-        d.destroy_command_pool(pool, None);
-    }
+    });
     let messages = ctx.validation_messages();
     assert!(
         messages
@@ -351,15 +320,15 @@ fn push_members_spec_ids_and_local_size_are_checked() {
         }
     );
     let e = mismatch(
-        make(Push::of::<BilateralPush>(), &[(1, 3)])
+        make(Push::of::<BilateralPush>(), &[(7, 3)])
             .err()
-            .expect("no constant 1"),
+            .expect("no constant 7"),
     );
     assert_eq!(
         e,
         Mismatch::SpecConstant {
-            id: 1,
-            shader: vec![0]
+            id: 7,
+            shader: vec![0, 1]
         }
     );
     let e = mismatch(make(Push::none(), &[]).err().expect("no push constants"));
@@ -378,10 +347,11 @@ fn push_members_spec_ids_and_local_size_are_checked() {
             .expect("a module with a bad magic number"),
     );
     assert!(matches!(e, Mismatch::Malformed(_)), "{e}");
-    // The radius is constant 0; the local size is the shader's, and dispatch sizes follow it.
-    let k = make(Push::of::<BilateralPush>(), &[(0, 2)]).unwrap();
-    assert_eq!(k.local_size(), [8, 8, 1]);
-    assert_eq!(k.groups_for(640 / 4, 480), [20, 60, 1]);
+    // The radius is constant 0 and the rows per invocation constant 1; the local size is the
+    // shader's (8 x 1: one strip of 8 pixels per invocation), and dispatch sizes follow it.
+    let k = make(Push::of::<BilateralPush>(), &[(0, 2), (1, 64)]).unwrap();
+    assert_eq!(k.local_size(), [8, 1, 1]);
+    assert_eq!(k.groups_for(640 / 8, 480 / 64), [10, 7, 1]);
     assert_eq!(k.groups_for(161, 1), [21, 1, 1]);
     let mark = Kernel::new(
         &ctx,
@@ -393,12 +363,12 @@ fn push_members_spec_ids_and_local_size_are_checked() {
     )
     .unwrap();
     assert_eq!(mark.local_size(), [64, 1, 1]);
-    let e = mismatch(k.with_local_size([64, 1, 1]).err().expect("8x8, not 64"));
+    let e = mismatch(k.with_local_size([64, 1, 1]).err().expect("8x1, not 64"));
     assert_eq!(
         e,
         Mismatch::LocalSize {
             host: [64, 1, 1],
-            shader: [8, 8, 1]
+            shader: [8, 1, 1]
         }
     );
     assert_eq!(mark.groups_for(65, 1), [2, 1, 1]);
@@ -518,29 +488,9 @@ fn a_missing_dispatch_barrier_is_a_hazard() {
     let kernel = bilateral(&ctx);
     let a = device(&ctx, "a");
     let out = device(&ctx, "out");
-    let d = &ctx.device;
-    // SAFETY: handles are made, used and destroyed here; the submit is waited for.
-    unsafe {
-        let pool = d
-            .create_command_pool(
-                &vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family),
-                None,
-            )
-            .unwrap();
-        let cmd = d
-            .allocate_command_buffers(
-                &vk::CommandBufferAllocateInfo::default()
-                    .command_pool(pool)
-                    .command_buffer_count(1),
-            )
-            .unwrap()[0];
-        d.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
-            .unwrap();
+    submit_by_hand(&ctx, |d, cmd| unsafe {
         d.cmd_fill_buffer(cmd, a.raw(), 0, vk::WHOLE_SIZE, 0);
         // The recorder's dispatch path, by hand: bind and push, no barrier.
-        let rec_fence = d
-            .create_fence(&vk::FenceCreateInfo::default(), None)
-            .unwrap();
         let _ = &kernel;
         let view = [a.texel_view()];
         let info = [vk::DescriptorBufferInfo {
@@ -574,18 +524,7 @@ fn a_missing_dispatch_barrier_is_a_hazard() {
             bytemuck::bytes_of(&push()),
         );
         d.cmd_dispatch(cmd, 1, 1, 1);
-        d.end_command_buffer(cmd).unwrap();
-        let cmds = [cmd];
-        d.queue_submit(
-            ctx.queue,
-            &[vk::SubmitInfo::default().command_buffers(&cmds)],
-            rec_fence,
-        )
-        .unwrap();
-        d.wait_for_fences(&[rec_fence], true, u64::MAX).unwrap();
-        d.destroy_fence(rec_fence, None);
-        d.destroy_command_pool(pool, None);
-    }
+    });
     let messages = ctx.validation_messages();
     assert!(
         messages
@@ -968,4 +907,48 @@ fn a_parallel_group_shares_one_barrier_and_refuses_dependent_commands() {
         .expect_err("a dispatch reading what a fill of its group writes");
     assert!(e.to_string().contains("not independent"), "{e}");
     common::assert_no_validation_messages(&ctx);
+}
+
+/// Records one command buffer by hand with `body` (which gets the device and the buffer in
+/// the recording state), submits it and waits: for the canaries that leave out a barrier the
+/// recorder would put there.
+fn submit_by_hand(
+    ctx: &arlight::gpu::Context,
+    body: impl FnOnce(&ash::Device, ash::vk::CommandBuffer),
+) {
+    use ash::vk;
+    let d = &ctx.device;
+    // SAFETY: every handle is created, used and destroyed here; the submit is waited for.
+    unsafe {
+        let pool = d
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default().queue_family_index(ctx.queue_family),
+                None,
+            )
+            .unwrap();
+        let cmd = d
+            .allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(pool)
+                    .command_buffer_count(1),
+            )
+            .unwrap()[0];
+        d.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
+            .unwrap();
+        body(d, cmd);
+        d.end_command_buffer(cmd).unwrap();
+        let fence = d
+            .create_fence(&vk::FenceCreateInfo::default(), None)
+            .unwrap();
+        let cmds = [cmd];
+        d.queue_submit(
+            ctx.queue,
+            &[vk::SubmitInfo::default().command_buffers(&cmds)],
+            fence,
+        )
+        .unwrap();
+        d.wait_for_fences(&[fence], true, u64::MAX).unwrap();
+        d.destroy_fence(fence, None);
+        d.destroy_command_pool(pool, None);
+    }
 }
