@@ -28,7 +28,7 @@
 layout(local_size_x = 8, local_size_y = 1) in;
 layout(constant_id = 0) const int RADIUS = 3;
 // Rows per invocation (the host's `ROWS_PER_INVOCATION`).
-layout(constant_id = 1) const int ROWS = 64;
+layout(constant_id = 1) const int ROWS = 240;
 
 // Read through a storage texel buffer: on lavapipe an imageLoad is a gather, a storage-buffer
 // load a loop over the lanes.

@@ -9,10 +9,11 @@ use crate::gpu::{Binding, Buffer, Context, Kernel, Push, Recorder};
 use crate::spirv;
 
 /// Rows of the image filtered by one invocation of `glsl/bilateral.comp` (its constant 1): a
-/// strip 8 pixels wide walked down with its window in registers, from 3 rows above it.
-/// Measured on lavapipe (640x480, noisy): 64 rows 0.93 to 1.05x the time of 32 (the 3 rows
-/// above a strip are read and paired again by each strip), 16 rows 1.07x.
-const ROWS_PER_INVOCATION: u32 = 64;
+/// strip 8 pixels wide walked down with its window in registers, from 3 rows above it (which
+/// each strip reads and pairs again). Measured with `ci/bench/run` on lavapipe (2 cores,
+/// quiet, runs alternated, ratio to OpenCV's bilateralFilter in the same run): 64 rows
+/// 1.61-1.78x, 240 rows 1.47-1.58x, 480 rows 1.52-1.58x. 640x480 still gives 160 invocations.
+const ROWS_PER_INVOCATION: u32 = 240;
 
 /// Pixels of a row filtered by one invocation.
 const PIXELS_PER_INVOCATION: u32 = 8;
