@@ -487,15 +487,10 @@ fn arlight_within_a_minute(args: &[&str]) -> (i32, String) {
     let start = std::time::Instant::now();
     loop {
         if let Some(status) = child.try_wait().unwrap() {
-            let mut err = String::new();
-            use std::io::Read;
-            child
-                .stderr
-                .take()
-                .unwrap()
-                .read_to_string(&mut err)
-                .unwrap();
-            return (status.code().unwrap_or(-1), err);
+            return (
+                status.code().unwrap_or(-1),
+                common::child_stderr(&mut child),
+            );
         }
         if start.elapsed() > std::time::Duration::from_secs(60) {
             let _ = child.kill();

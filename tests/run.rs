@@ -333,14 +333,7 @@ fn an_interrupted_run_finishes_its_outputs_and_exits_130() {
         code = child.try_wait().unwrap();
         code.is_some()
     });
-    let mut err = String::new();
-    use std::io::Read;
-    child
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = common::child_stderr(&mut child);
     assert_eq!(code.unwrap().code(), Some(130), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     let report = common::read_json(&out.join("report.json"));

@@ -167,12 +167,6 @@ impl Instance {
             }
         }
     }
-
-    /// The physical devices (for a "can present" test of their queue families).
-    pub fn physical_devices(&self) -> Result<Vec<vk::PhysicalDevice>> {
-        // SAFETY: valid instance.
-        unsafe { self.instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")
-    }
 }
 
 impl Drop for Instance {

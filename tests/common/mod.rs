@@ -65,6 +65,19 @@ pub fn arlight(args: &[&str]) -> (i32, String, String) {
 }
 
 /// Reads a JSON file the run wrote.
+/// The whole stderr of an exited child spawned with `Stdio::piped()` stderr.
+pub fn child_stderr(child: &mut std::process::Child) -> String {
+    use std::io::Read;
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .expect("stderr piped")
+        .read_to_string(&mut err)
+        .unwrap();
+    err
+}
+
 pub fn read_json(path: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
