@@ -187,6 +187,9 @@ pub struct VirtualObject {
     pub radius: f64,
     #[serde(default)]
     pub material: Material,
+    /// Linear RGB colour (K_d = K_a); none: `[objects] colour`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub colour: Option<[f64; 3]>,
 }
 
 fn default_radius() -> f64 {
@@ -240,24 +243,46 @@ impl VirtualObject {
             centre: [xyz[0], xyz[1], xyz[2]],
             radius: default_radius(),
             material: Material::Phong,
+            colour: None,
         };
+        let (mut radius_given, mut material_given) = (false, false);
         for part in parts {
-            match part {
-                "phong" => object.material = Material::Phong,
-                "mirror" => object.material = Material::Mirror,
-                "glass" => object.material = Material::Glass,
-                r => {
-                    object.radius = r
-                        .parse::<f64>()
-                        .ok()
-                        .filter(|r| object_radius(*r))
-                        .ok_or(format!(
-                        "'{text}': '{r}' is neither a positive radius of at most {MAX_OBJECT_EXTENT:e} m nor a material; {expected}"
-                    ))?
+            let material = match part {
+                "phong" => Some(Material::Phong),
+                "mirror" => Some(Material::Mirror),
+                "glass" => Some(Material::Glass),
+                _ => None,
+            };
+            if let Some(material) = material {
+                if std::mem::replace(&mut material_given, true) {
+                    return Err(format!("'{text}': two materials; {expected}"));
                 }
+                object.material = material;
+                continue;
             }
+            if std::mem::replace(&mut radius_given, true) {
+                return Err(format!(
+                    "'{text}': '{part}' is a second radius or an unknown material; {expected}"
+                ));
+            }
+            object.radius = part
+                .parse::<f64>()
+                .ok()
+                .filter(|r| object_radius(*r))
+                .ok_or(format!(
+                    "'{text}': '{part}' is neither a positive radius of at most {MAX_OBJECT_EXTENT:e} m nor a material; {expected}"
+                ))?;
         }
         Ok(object)
+    }
+
+    /// The bounding radius (the environment box's half-extent, and for culling): a sphere's
+    /// radius, sqrt(3) times a cube's half-size.
+    pub fn bounding_radius(&self) -> f64 {
+        match self.kind {
+            ObjectKind::Sphere => self.radius,
+            ObjectKind::Cube => self.radius * 3f64.sqrt(),
+        }
     }
 
     /// The object's name in outputs: its kind and its index among all objects (`sphere0`).
@@ -378,6 +403,103 @@ impl Default for AccumulateConfig {
     }
 }
 
+/// Stage 8, `objects`: how the virtual objects are shaded (eq. 3-4, mirror, glass).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObjectsConfig {
+    /// Default linear RGB colour (K_d = K_a) of an object that gives none.
+    pub colour: [f32; 3],
+    /// Specular coefficient K_s (times white), >= 0.
+    pub ks: f32,
+    /// Phong exponent, > 0.
+    pub shininess: f32,
+    /// Index of refraction of `glass`, > 0.
+    pub ior: f32,
+    /// Mirror and glass look the box up where the ray meets its stored distances (distance
+    /// impostors); false: by direction only, as the paper.
+    pub parallax: bool,
+    /// V_n: a light is visible from the box centre when the stored distance in its direction
+    /// is within this of the light's distance, in metres.
+    pub visibility_tolerance: f32,
+}
+
+impl Default for ObjectsConfig {
+    fn default() -> Self {
+        ObjectsConfig {
+            colour: [0.8, 0.8, 0.8],
+            ks: 0.5,
+            shininess: 32.0,
+            ior: 1.5,
+            parallax: true,
+            visibility_tolerance: 0.1,
+        }
+    }
+}
+
+/// Stage 9, `shadows`: the objects' soft shadows on the real surfaces.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShadowsConfig {
+    /// The darkest factor a fully blocked pixel gets, in 0..1 (1: no shadows).
+    pub floor: f32,
+    /// Cull lights per 16x16 tile by the objects' bounds (false: brute force, same bytes).
+    pub cull: bool,
+}
+
+impl Default for ShadowsConfig {
+    fn default() -> Self {
+        ShadowsConfig {
+            floor: 0.35,
+            cull: true,
+        }
+    }
+}
+
+/// How views are laid out in `stereo/%06d.png`.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Layout {
+    #[default]
+    SideBySide,
+    TopBottom,
+    PerView,
+    Interleaved,
+    Anaglyph,
+}
+
+/// Stage 11, `views`: n views centred on the camera (DESIGN.md, Views).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ViewsConfig {
+    /// Number of views, 1..16 (1 skips the stage).
+    pub count: u32,
+    /// Distance between neighbouring views along the camera's x, metres, >= 0.
+    pub baseline: f32,
+    pub layout: Layout,
+    /// No mesh triangle spans a depth jump of more than this share of its nearest depth.
+    pub jump: f32,
+    /// `interleaved`: view offset per row (a slanted lenticular or barrier panel).
+    pub slant: f32,
+    /// `interleaved`: choose the view per colour sub-pixel rather than per pixel.
+    pub subpixel: bool,
+}
+
+impl Default for ViewsConfig {
+    fn default() -> Self {
+        ViewsConfig {
+            count: 2,
+            baseline: 0.064,
+            layout: Layout::SideBySide,
+            jump: 0.05,
+            slant: 0.0,
+            subpixel: false,
+        }
+    }
+}
+
+/// The most views.
+pub const MAX_VIEWS: u32 = 16;
+
 /// Output settings.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -386,6 +508,10 @@ pub struct OutputConfig {
     pub depth_png: bool,
     /// Far end of the false-colour depth scale, in metres.
     pub depth_png_max: f32,
+    /// Write `composite/%06d.png` (the augmented camera image, sRGB).
+    pub composite_png: bool,
+    /// Write the views' layout (`stereo/%06d.png`, or `views/%06d_%d.png` for `per-view`).
+    pub stereo_png: bool,
 }
 
 impl Default for OutputConfig {
@@ -393,6 +519,8 @@ impl Default for OutputConfig {
         OutputConfig {
             depth_png: true,
             depth_png_max: 5.0,
+            composite_png: true,
+            stereo_png: true,
         }
     }
 }
@@ -410,10 +538,13 @@ pub struct Config {
     pub envbox: EnvboxConfig,
     pub lights: LightsConfig,
     pub poses: PosesConfig,
+    pub objects: ObjectsConfig,
+    pub shadows: ShadowsConfig,
+    pub views: ViewsConfig,
     pub output: OutputConfig,
-    /// The virtual objects; none given means the default object (DESIGN.md, Interface).
+    /// The `[[object]]` tables; none given means the default object (DESIGN.md, Interface).
     #[serde(rename = "object", skip_serializing_if = "Vec::is_empty")]
-    pub objects: Vec<VirtualObject>,
+    pub object_list: Vec<VirtualObject>,
 }
 
 /// The most Gauss-Newton iterations of one pyramid level.
@@ -602,13 +733,63 @@ impl Config {
                 "a distance >= 0 m and at least 1 light",
             );
         }
-        for o in &self.objects {
+        for o in &self.object_list {
             if !object_radius(o.radius) || !o.centre.iter().all(|&c| object_coordinate(c)) {
                 return bad(
                     "object",
                     "a centre within 1e9 m of the origin and a positive radius of at most 1e9 m",
                 );
             }
+            if let Some(c) = o
+                .colour
+                .filter(|c| !c.iter().all(|v| (0.0..=1.0).contains(v)))
+            {
+                return bad(
+                    "object.colour",
+                    &format!("three linear RGB values in 0..1, got {c:?}"),
+                );
+            }
+        }
+        let ob = &self.objects;
+        if !ob.colour.iter().all(|v| (0.0..=1.0).contains(v)) {
+            return bad("objects.colour", "three linear RGB values in 0..1");
+        }
+        if !nonnegative(ob.ks as f64) {
+            return bad("objects.ks", "a specular coefficient >= 0");
+        }
+        if !positive(ob.shininess as f64) || !positive(ob.ior as f64) {
+            return bad(
+                "objects.shininess / ior",
+                "a Phong exponent > 0 and an index of refraction > 0",
+            );
+        }
+        if !positive(ob.visibility_tolerance as f64) {
+            return bad(
+                "objects.visibility_tolerance",
+                "a positive distance in metres",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.shadows.floor) {
+            return bad("shadows.floor", "a factor in 0..1");
+        }
+        let v = &self.views;
+        if !(1..=MAX_VIEWS).contains(&v.count) {
+            return bad("views.count", &format!("1..{MAX_VIEWS} views"));
+        }
+        if !nonnegative(v.baseline as f64) {
+            return bad("views.baseline", "a baseline >= 0 m");
+        }
+        if v.layout == Layout::Anaglyph && v.count != 2 {
+            return bad(
+                "views.layout",
+                &format!("anaglyph takes exactly 2 views, not {}", v.count),
+            );
+        }
+        if !positive(v.jump as f64) {
+            return bad("views.jump", "a positive share of depth");
+        }
+        if !v.slant.is_finite() {
+            return bad("views.slant", "a finite number of views per row");
         }
         if !positive(self.output.depth_png_max as f64) {
             return bad("output.depth_png_max", "a positive distance in metres");

@@ -298,7 +298,7 @@ fn run(cli: Cli) -> Result<Outcome> {
             headless: _,
         } => {
             let mut config = load_config(&common)?;
-            config.objects.extend(objects);
+            config.object_list.extend(objects);
             if print_config {
                 {
                     use std::io::Write as _;

@@ -28,6 +28,7 @@ fn small_object() -> VirtualObject {
         centre,
         radius,
         material: Material::Phong,
+        colour: None,
     }
 }
 
@@ -440,6 +441,7 @@ fn envbox_takes_the_colour_at_the_depth_time() {
         centre: [0.1, 0.2, 1.2],
         radius: 0.15,
         material: Material::Phong,
+        colour: None,
     };
     let boxed = |rgb: &[u8], warp: Option<&DMat4>| {
         let envbox =

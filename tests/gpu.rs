@@ -821,6 +821,7 @@ fn the_envbox_objects_run_without_barriers_between_them() {
         centre: [x, 0.0, 1.5],
         radius: 0.05,
         material: Material::Phong,
+        colour: None,
     };
     let mut counts = Vec::new();
     for n in [1, 4] {

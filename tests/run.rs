@@ -22,6 +22,7 @@ fn profiler_is_consistent() {
         centre,
         radius,
         material: arlight::config::Material::Phong,
+        colour: None,
     };
     engine.set_objects(&[object]).unwrap();
     for _ in 0..4 {

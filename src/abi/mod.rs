@@ -12,6 +12,7 @@ pub mod envbox_params;
 pub mod lights;
 pub mod maps;
 pub mod packing;
+pub mod scene;
 pub mod source;
 pub mod synthetic;
 pub mod tracking;

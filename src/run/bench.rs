@@ -60,7 +60,7 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     let mut per_stage: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let mut frame_ms = Vec::new();
     let mut iterations = (0u64, 0u64, 0u64);
-    let mut objects = options.config.objects.clone();
+    let mut objects = options.config.object_list.clone();
     let mut processed = 0;
     while processed < options.frames {
         let Some(frame) = source.next_frame()? else {

@@ -144,7 +144,7 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
             .is_some_and(|s| s.load(Ordering::SeqCst))
     };
     let mut interrupted = false;
-    let mut objects = config.objects.clone();
+    let mut objects = config.object_list.clone();
     let mut last = LastFrame::default();
     let result = (|| -> Result<()> {
         loop {

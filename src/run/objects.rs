@@ -19,6 +19,7 @@ pub fn default_object(input: &Input, frame: &Capture, t_wc: &DMat4) -> VirtualOb
             centre,
             radius,
             material: Material::Phong,
+            colour: None,
         };
     }
     let (w, h) = (frame.width as i64, frame.height as i64);
@@ -45,6 +46,7 @@ pub fn default_object(input: &Input, frame: &Capture, t_wc: &DMat4) -> VirtualOb
         centre: centre.to_array(),
         radius: 0.05,
         material: Material::Phong,
+        colour: None,
     }
 }
 

@@ -135,7 +135,7 @@ impl Envbox {
             let name = o.name(i);
             boxes.push(ObjectBox {
                 centre: DVec3::from(o.centre),
-                half: o.radius,
+                half: o.bounding_radius(),
                 keys: Buffer::new(ctx, &format!("envbox.{name}.keys"), texels, Memory::Device)?,
                 touched: Buffer::new(
                     ctx,

@@ -3,6 +3,7 @@
 //! texels exceeds phi into lights, merges them, keeps them across frames, and drops those whose
 //! cell stops passing. It also measures the coverage and where to look next.
 
+use crate::abi::scene::{extra_rays, SceneLight};
 use std::sync::Arc;
 
 use glam::DVec3;
@@ -206,6 +207,21 @@ impl Lights {
 /// The angle a cell subtends at the centre of a face, radians: its nominal angular size.
 pub fn cell_angle(face_size: u32, cell: u32) -> f64 {
     2.0 * cell as f64 / face_size as f64
+}
+
+/// The GPU record of `light`, found in box `box_index`: its disc's radius is the cell's
+/// nominal angle (`cell_angle`) times its distance from the box centre (DESIGN.md, soft
+/// shadows, ours).
+pub fn scene_light(light: &Light, box_index: usize, cell_angle: f64) -> SceneLight {
+    let [x, y, z] = light.position.map(|v| v as f32);
+    let [r, g, b] = light.colour.map(|v| v as f32);
+    SceneLight {
+        position: [x, y, z, light.weight as f32],
+        colour: [r, g, b, (cell_angle * light.distance) as f32],
+        box_index: box_index as u32,
+        rays: extra_rays(light.weight),
+        pad: [0; 2],
+    }
 }
 
 /// The lights of one frame's cells (DESIGN.md, light cells): a cell with at least

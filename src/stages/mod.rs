@@ -6,5 +6,6 @@ pub mod bilateral;
 pub mod envbox;
 pub mod lights;
 pub mod maps;
+pub mod objects;
 pub mod source;
 pub mod tracking;
