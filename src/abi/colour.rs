@@ -18,3 +18,14 @@ pub fn linear_to_srgb(c: f32) -> f32 {
         c * 12.92
     }
 }
+
+/// Linear RGB to packed sRGB8 (r in the low byte, alpha 255), as `pack_srgb8` in colour.glsl.
+pub fn pack_srgb8(linear: [f32; 3]) -> u32 {
+    let b = linear.map(|c| (linear_to_srgb(c) * 255.0).round() as u32);
+    b[0] | (b[1] << 8) | (b[2] << 16) | 0xff00_0000
+}
+
+/// Packed RGB8 to its three channels in 0..1 (still sRGB-encoded), as `unpack_rgb8`.
+pub fn unpack_rgb8(c: u32) -> [f32; 3] {
+    [c & 0xff, (c >> 8) & 0xff, (c >> 16) & 0xff].map(|b| b as f32 / 255.0)
+}

@@ -5,6 +5,7 @@
 pub mod accumulate;
 pub mod bilateral;
 pub mod camera;
+pub mod composite;
 pub mod colour;
 pub mod depth_noise;
 pub mod envbox;

@@ -2,6 +2,7 @@
 
 pub mod accumulate;
 pub mod bilateral;
+pub mod composite;
 pub mod colour;
 pub mod envbox;
 pub mod lights;

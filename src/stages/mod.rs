@@ -3,6 +3,7 @@
 
 pub mod accumulate;
 pub mod bilateral;
+pub mod composite;
 pub mod envbox;
 pub mod lights;
 pub mod maps;
