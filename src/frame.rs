@@ -2,7 +2,9 @@
 //!
 //! Submits per frame: one for source, bilateral and maps; one per Gauss-Newton iteration of
 //! tracking (each reads its 6x6 system back); one for accumulate, envbox and lights (whose cell
-//! sums are read back). The profiler adds up each stage's scopes across them.
+//! sums are read back); after the host's light update, one for objects, shadows and composite,
+//! so that a frame is shaded with its own lights. The profiler adds up each stage's scopes
+//! across them.
 
 use std::sync::Arc;
 
@@ -15,6 +17,7 @@ use crate::error::Result;
 use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler};
 use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
+use crate::stages::composite::Composite;
 use crate::stages::envbox::Envbox;
 use crate::stages::lights::{Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
@@ -30,6 +33,8 @@ const STAGE_SCOPES: u32 = 32;
 pub struct Readback {
     /// The filtered depth (metres), when asked for (the raw depth is the frame's own).
     pub filtered_depth: Option<Vec<f32>>,
+    /// The composite (packed sRGB8, r in the low byte), with `output.composite_png`.
+    pub composite: Option<Vec<u32>>,
 }
 
 /// Everything a frame produced.
@@ -41,6 +46,8 @@ pub struct FrameOutput {
     pub tracking: TrackingResult,
     /// Per object: its lights after this frame, and its box's coverage.
     pub lights: Vec<ObjectLights>,
+    /// Lights the frame's shading and shadows used (the union over the boxes).
+    pub lights_used: usize,
 }
 
 impl FrameOutput {
@@ -66,6 +73,15 @@ pub struct Engine {
     /// The model's maps (the accumulated map at the model camera).
     model_maps: MapSet,
     filtered_read: Buffer<f32>,
+    composite: Composite,
+    composite_read: Buffer<u32>,
+    /// The shadow factor per pixel (1: not shadowed).
+    factor: Buffer<f32>,
+    /// The objects' layer: premultiplied linear colour and coverage per pixel.
+    layer: Buffer<[f32; 4]>,
+    /// With `--poses`: the camera pose the accumulated model is at (none before the first
+    /// frame). Tracked runs keep it in the tracking state.
+    given_model: Option<DMat4>,
     config: Config,
     /// The environment boxes and their lights, once the objects are placed.
     boxes: Option<(Envbox, Lights)>,
@@ -93,6 +109,11 @@ impl Engine {
             frame_maps: MapSet::new(ctx, "maps.frame", width, height, levels)?,
             model_maps: MapSet::new(ctx, "maps.model", width, height, levels)?,
             filtered_read: Buffer::new(ctx, "readback.filtered_depth", n, Memory::Readback)?,
+            composite: Composite::new(ctx, width, height)?,
+            composite_read: Buffer::new(ctx, "readback.composite", n, Memory::Readback)?,
+            factor: Buffer::new(ctx, "shadows.factor", n, Memory::Device)?.with_texels()?,
+            layer: Buffer::new(ctx, "objects.layer", n, Memory::Device)?.with_texels()?,
+            given_model: None,
             config: config.clone(),
             boxes: None,
         })
@@ -121,19 +142,28 @@ impl Engine {
     /// Runs every stage on `frame`, in DESIGN.md's order: [`Engine::prepare`],
     /// [`Engine::track`], [`Engine::integrate`]. With `given` (a `--poses` pose, camera to
     /// world), the pose replaces tracking; otherwise the frame is tracked against the
-    /// accumulated model. Reads back the filtered depth when `read_depth`.
+    /// accumulated model. Reads back the filtered depth when `read_depth`, and the composite
+    /// with `output.composite_png`.
     pub fn process(
         &mut self,
         frame: &Capture,
         given: Option<&DMat4>,
         read_depth: bool,
     ) -> Result<FrameOutput> {
+        let read_composite = self.config.output.composite_png;
         self.source.upload(frame)?;
         self.profiler.begin_frame();
         let k = frame.intrinsics;
         let track = given.is_none();
         // The model's pose before this frame moves it: the camera its maps are seen from.
-        let model_pose = self.tracking.state.model_pose();
+        let model_pose = match given {
+            Some(_) => self.given_model,
+            None => self
+                .tracking
+                .state
+                .has_model()
+                .then(|| self.tracking.state.model_pose()),
+        };
         self.prepare(frame, track, read_depth)?;
         let result = match given {
             Some(pose) => TrackingResult {
@@ -145,16 +175,18 @@ impl Engine {
             },
             None => self.track(frame)?,
         };
-        // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
-        // boxes take every frame whose pose is trusted, never a lost one.
-        let merge = match (track, result.state, result.reinitialised) {
-            (true, _, true) => Some(None),
-            (true, TrackingState::Ok, false) => Some(Some(result.pose.inverse() * model_pose)),
-            _ => None,
+        // Eq. 1 merges a frame into the model when its pose is trusted (tracked, or given),
+        // or starts the model; the boxes take every such frame, never a lost one.
+        let merge = match (result.state, result.reinitialised, model_pose) {
+            (TrackingState::Lost, ..) => None,
+            (_, true, _) | (_, _, None) => Some(None),
+            (_, false, Some(model)) => Some(Some(result.pose.inverse() * model)),
         };
+        if given.is_some() {
+            self.given_model = Some(result.pose);
+        }
         let update_boxes = result.state != TrackingState::Lost;
         self.integrate(&result, merge, update_boxes, &k)?;
-        let timings = self.profiler.end_frame()?;
         let filtered_depth = if read_depth {
             Some(self.filtered_read.read()?.to_vec())
         } else {
@@ -165,20 +197,35 @@ impl Engine {
             Some((_, lights)) => lights.last().to_vec(),
             None => Vec::new(),
         };
+        let lights_used = self.render(&result, read_composite)?;
+        let timings = self.profiler.end_frame()?;
+        let composite = if read_composite {
+            Some(self.composite_read.read()?.to_vec())
+        } else {
+            None
+        };
         Ok(FrameOutput {
             timings,
-            readback: Readback { filtered_depth },
+            readback: Readback {
+                filtered_depth,
+                composite,
+            },
             tracking: result,
             lights,
+            lights_used,
         })
     }
 
-    /// Submit 1: `source` (the upload's resampling), `bilateral` and, when tracking, `maps` of
-    /// the frame and of the model.
+    /// Submit 1: `source` (the upload's resampling), `bilateral` and `maps`: when tracking,
+    /// of the frame and of the model (its pyramid); with given poses, only the model's normals,
+    /// which eq. 1's warp needs.
     fn prepare(&mut self, frame: &Capture, track: bool, read_depth: bool) -> Result<()> {
         let (w, h) = (self.width, self.height);
         let k = frame.intrinsics;
-        let has_model = track && self.tracking.state.has_model();
+        let has_model = match track {
+            true => self.tracking.state.has_model(),
+            false => self.given_model.is_some(),
+        };
         let lens = self.config.source.colour_lens(frame.colour_distortion).0;
         let Engine {
             ctx,
@@ -196,14 +243,21 @@ impl Engine {
             source.record(rec, &k, lens.as_ref());
             let filtered = &frame_maps.levels[0].depth;
             bilateral.record(rec, &source.depth, filtered, w, h);
-            if track {
+            if track || has_model {
                 rec.scope("maps", |rec| {
-                    maps.record_intensity(rec, &source.colour, frame_maps, &k);
-                    maps.record(rec, frame_maps, &k);
+                    if track {
+                        maps.record_intensity(rec, &source.colour, frame_maps, &k);
+                        maps.record(rec, frame_maps, &k);
+                    }
                     if has_model {
-                        rec.copy(accumulate.depth(), &model_maps.levels[0].depth);
-                        rec.copy(accumulate.intensity(), &model_maps.levels[0].intensity);
-                        maps.record(rec, model_maps, &k);
+                        let l0 = &model_maps.levels[0];
+                        rec.copy(accumulate.depth(), &l0.depth);
+                        if track {
+                            rec.copy(accumulate.intensity(), &l0.intensity);
+                            maps.record(rec, model_maps, &k);
+                        } else {
+                            maps.record_normal(rec, l0, &k);
+                        }
                     }
                 });
             }
@@ -286,5 +340,33 @@ impl Engine {
             }
             Ok(())
         })
+    }
+
+    /// The last submit, after the host's light update (so that a frame is shaded with its own
+    /// lights): `objects`, `shadows` and `composite`. A lost frame's composite is the plain
+    /// camera image. Returns the lights used.
+    fn render(&mut self, result: &TrackingResult, read: bool) -> Result<usize> {
+        let lost = result.state == TrackingState::Lost;
+        let Engine {
+            ctx,
+            profiler,
+            source,
+            composite,
+            composite_read,
+            factor,
+            layer,
+            ..
+        } = self;
+        ctx.submit(Some(profiler), |rec| {
+            let _ = lost;
+            rec.fill(factor, 1f32.to_bits());
+            rec.fill(layer, 0);
+            composite.record(rec, &source.colour, factor, layer);
+            if read {
+                rec.copy(&composite.image, composite_read);
+            }
+            Ok(())
+        })?;
+        Ok(0)
     }
 }

@@ -331,7 +331,7 @@ fn run(cli: Cli) -> Result<Outcome> {
                 return Ok(Outcome::Interrupted);
             }
             out!(
-                "arlight: {} frames on {}, {} lights -> {} (report.json, frames.csv, timings.csv, trace.json, lights.json, envbox/, depth/)",
+                "arlight: {} frames on {}, {} lights -> {} (report.json, frames.csv, timings.csv, trace.json, lights.json, envbox/, depth/, composite/)",
                 summary.frames.processed,
                 summary.device.name,
                 summary.lights,

@@ -123,6 +123,7 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "scene.json",
     "envbox",
     "depth",
+    "composite",
 ];
 
 /// Removes the outputs of an earlier run from `out` ([`RUN_OUTPUTS`] and the temporary files
@@ -253,7 +254,7 @@ impl RunOutputs {
         let mut frames_csv = BufWriter::new(file);
         writeln!(
             frames_csv,
-            "frame,timestamp,state,inlier_share,residual,condition,coverage"
+            "frame,timestamp,state,inlier_share,residual,condition,coverage,lights"
         )
         .map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(RunOutputs {
@@ -308,13 +309,15 @@ impl RunOutputs {
 
     /// One row of frames.csv (flushed): the state (ok, lost or given), the tracking health
     /// (empty where the frame was not tracked against a model), and the coverage (the mean over
-    /// objects). Also adds the frame's rejections to the run's totals.
+    /// objects) and the lights the frame's shading and shadows used. Also adds the frame's
+    /// rejections to the run's totals.
     pub fn frame_row(
         &mut self,
         index: usize,
         timestamp: f64,
         t: &TrackingResult,
         coverage: f64,
+        lights: usize,
     ) -> Result<()> {
         // A value that is not finite (the condition of a lost frame's singular system) is left
         // empty, as a missing one.
@@ -342,7 +345,7 @@ impl RunOutputs {
         let path = self.out.join("frames.csv");
         writeln!(
             self.frames_csv,
-            "{index},{timestamp:.6},{},{health},{coverage:.6}",
+            "{index},{timestamp:.6},{},{health},{coverage:.6},{lights}",
             t.state.name()
         )
         .and_then(|()| self.frames_csv.flush())

@@ -594,3 +594,50 @@ fn list_paths_that_leave_the_folder_are_refused() {
         expect_bad(&["--input", &input], "leaves the folder");
     }
 }
+
+#[test]
+fn bad_objects_and_shading_options() {
+    // --object: the radius, the kind, the material, their count, the coordinates.
+    for (arg, needle) in [
+        ("sphere@0,0,1:0", "'0'"),
+        ("sphere@0,0,1:-0.1", "'-0.1'"),
+        ("sphere@0,0,1:abc", "'abc'"),
+        ("cone@0,0,1", "unknown kind 'cone'"),
+        ("sphere@0,0,1:0.1:0.2", "second radius"),
+        ("sphere@0,0,1:mirror:glass", "two materials"),
+        ("sphere@0,0,1:0.1:plastic", "'plastic'"),
+        ("sphere@0,1", "sphere@0,1"),
+        ("sphere@0,1,2,3", "sphere@0,1,2,3"),
+    ] {
+        expect_bad(&["--object", arg], needle);
+    }
+    // The same in [[object]] tables.
+    let tmp = tempfile::tempdir().unwrap();
+    for (i, (table, needle)) in [
+        ("kind = \"sphere\"\ncentre = [0.0, 0.0, 1.0]\nradius = 0.0", "object"),
+        ("kind = \"sphere\"\ncentre = [0.0, 0.0, 1.0]\nradius = -1.0", "object"),
+        ("kind = \"cone\"\ncentre = [0.0, 0.0, 1.0]", "cone"),
+        ("kind = \"cube\"\ncentre = [0.0, 0.0, 1.0]\nmaterial = \"plastic\"", "plastic"),
+        ("kind = \"cube\"\ncentre = [0.0, 1.0]", "length 2"),
+        ("kind = \"cube\"\ncentre = [0.0, 0.0, 1.0]\ncolour = [2.0, 0.0, 0.0]", "object.colour"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let config = tmp.path().join(format!("object{i}.toml"));
+        std::fs::write(&config, format!("[[object]]\n{table}\n")).unwrap();
+        expect_bad(&["--config", config.to_str().unwrap()], needle);
+    }
+    // [objects] and [shadows] values.
+    for (set, needle) in [
+        ("shadows.floor=1.5", "shadows.floor"),
+        ("shadows.floor=-0.1", "shadows.floor"),
+        ("objects.ks=-0.5", "objects.ks"),
+        ("objects.shininess=0", "objects.shininess"),
+        ("objects.ior=-1", "objects.shininess / ior"),
+        ("objects.visibility_tolerance=0", "objects.visibility_tolerance"),
+        ("objects.colour=[0.5,0.5]", "objects.colour"),
+    ] {
+        expect_bad(&["--set", set], needle);
+    }
+}

@@ -5,8 +5,8 @@
 pub mod accumulate;
 pub mod bilateral;
 pub mod camera;
-pub mod composite;
 pub mod colour;
+pub mod composite;
 pub mod depth_noise;
 pub mod envbox;
 pub mod envbox_params;

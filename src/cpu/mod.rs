@@ -2,8 +2,8 @@
 
 pub mod accumulate;
 pub mod bilateral;
-pub mod composite;
 pub mod colour;
+pub mod composite;
 pub mod envbox;
 pub mod lights;
 pub mod maps;

@@ -64,6 +64,23 @@ pub fn write_rgb(path: &Path, img: &image::RgbImage) -> Result<()> {
     .map_err(|e| Error::file(path, format!("cannot write PNG: {e}")))
 }
 
+/// Writes a packed RGBA8 image (r in the low byte, as the GPU's colour buffers; alpha dropped)
+/// as an RGB PNG.
+pub fn write_packed_rgb(path: &Path, pixels: &[u32], width: u32, height: u32) -> Result<()> {
+    let raw: Vec<u8> = pixels
+        .iter()
+        .flat_map(|&c| [c as u8, (c >> 8) as u8, (c >> 16) as u8])
+        .collect();
+    let img = image::RgbImage::from_raw(width, height, raw).ok_or_else(|| {
+        Error::Internal(format!(
+            "{}: {} pixels for a {width}x{height} image",
+            path.display(),
+            pixels.len()
+        ))
+    })?;
+    write_rgb(path, &img)
+}
+
 /// Linear to sRGB 8-bit (IEC 61966-2-1).
 pub fn linear_to_srgb8(c: f32) -> u8 {
     (crate::abi::colour::linear_to_srgb(c) * 255.0).round() as u8

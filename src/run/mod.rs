@@ -119,6 +119,10 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
     if config.output.depth_png {
         create_dir(&depth_dir)?;
     }
+    let composite_dir = out.join("composite");
+    if config.output.composite_png {
+        create_dir(&composite_dir)?;
+    }
     let mut trajectory =
         crate::io::trajectory::TrajectoryWriter::create(out.join("trajectory.txt"))?;
     let mut reports = RunOutputs::new(out)?;
@@ -191,6 +195,7 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
                 frame.timestamp,
                 &output.tracking,
                 mean_coverage,
+                output.lights_used,
             )?;
             trajectory.write(frame.timestamp, &output.pose())?;
             if output.tracking.state == TrackingState::Lost {
@@ -200,6 +205,11 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
                 let t2 = reports.now_us();
                 outputs::write_depth_png(&depth_dir, &frame, filtered, config)?;
                 reports.host_span("write depth png", t2);
+            }
+            if let Some(composite) = &output.readback.composite {
+                let t2 = reports.now_us();
+                outputs::write_composite_png(&composite_dir, &frame, composite)?;
+                reports.host_span("write composite png", t2);
             }
             if live && frame.index % 30 == 0 {
                 outputs::print_coverage(&objects, &output.lights);

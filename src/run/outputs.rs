@@ -48,6 +48,12 @@ pub(super) fn write_depth_png(
     )
 }
 
+/// Writes `composite/<index>.png`: the augmented camera image.
+pub(super) fn write_composite_png(dir: &Path, frame: &Capture, composite: &[u32]) -> Result<()> {
+    let path = dir.join(format!("{:06}.png", frame.index));
+    crate::io::png::write_packed_rgb(&path, composite, frame.width, frame.height)
+}
+
 /// For a live sensor: each object's coverage and where to look next, on stderr.
 pub(super) fn print_coverage(objects: &[VirtualObject], lights: &[ObjectLights]) {
     for (i, l) in lights.iter().enumerate() {

@@ -130,20 +130,19 @@ impl Maps {
     pub fn record(&self, rec: &mut Recorder, set: &MapSet, k: &Intrinsics) {
         self.record_pyramid(rec, set, k, set.levels.len());
         for (l, lv) in set.levels.iter().enumerate() {
-            let push = self.push(
-                &level_intrinsics(k, l as u32),
-                lv.width,
-                lv.height,
-                lv.width,
-                lv.height,
-            );
-            rec.dispatch(
-                &self.normal,
-                &[&lv.depth.texels(), &lv.normal],
-                &push,
-                self.normal.groups_for(lv.width.div_ceil(4), lv.height),
-            );
+            self.record_normal(rec, lv, &level_intrinsics(k, l as u32));
         }
+    }
+
+    /// Records the normal map of one level from its depth; `k` is that level's intrinsics.
+    pub fn record_normal(&self, rec: &mut Recorder, level: &MapLevel, k: &Intrinsics) {
+        let (w, h) = (level.width, level.height);
+        rec.dispatch(
+            &self.normal,
+            &[&level.depth.texels(), &level.normal],
+            &self.push(k, w, h, w, h),
+            self.normal.groups_for(w.div_ceil(4), h),
+        );
     }
 
     /// Records the pyramid of `set` (depth and intensity of its levels 1 to `levels - 1`),
