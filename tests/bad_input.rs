@@ -614,12 +614,24 @@ fn bad_objects_and_shading_options() {
     // The same in [[object]] tables.
     let tmp = tempfile::tempdir().unwrap();
     for (i, (table, needle)) in [
-        ("kind = \"sphere\"\ncentre = [0.0, 0.0, 1.0]\nradius = 0.0", "object"),
-        ("kind = \"sphere\"\ncentre = [0.0, 0.0, 1.0]\nradius = -1.0", "object"),
+        (
+            "kind = \"sphere\"\ncentre = [0.0, 0.0, 1.0]\nradius = 0.0",
+            "object",
+        ),
+        (
+            "kind = \"sphere\"\ncentre = [0.0, 0.0, 1.0]\nradius = -1.0",
+            "object",
+        ),
         ("kind = \"cone\"\ncentre = [0.0, 0.0, 1.0]", "cone"),
-        ("kind = \"cube\"\ncentre = [0.0, 0.0, 1.0]\nmaterial = \"plastic\"", "plastic"),
+        (
+            "kind = \"cube\"\ncentre = [0.0, 0.0, 1.0]\nmaterial = \"plastic\"",
+            "plastic",
+        ),
         ("kind = \"cube\"\ncentre = [0.0, 1.0]", "length 2"),
-        ("kind = \"cube\"\ncentre = [0.0, 0.0, 1.0]\ncolour = [2.0, 0.0, 0.0]", "object.colour"),
+        (
+            "kind = \"cube\"\ncentre = [0.0, 0.0, 1.0]\ncolour = [2.0, 0.0, 0.0]",
+            "object.colour",
+        ),
     ]
     .iter()
     .enumerate()
@@ -635,7 +647,10 @@ fn bad_objects_and_shading_options() {
         ("objects.ks=-0.5", "objects.ks"),
         ("objects.shininess=0", "objects.shininess"),
         ("objects.ior=-1", "objects.shininess / ior"),
-        ("objects.visibility_tolerance=0", "objects.visibility_tolerance"),
+        (
+            "objects.visibility_tolerance=0",
+            "objects.visibility_tolerance",
+        ),
         ("objects.colour=[0.5,0.5]", "objects.colour"),
     ] {
         expect_bad(&["--set", set], needle);

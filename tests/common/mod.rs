@@ -2,6 +2,7 @@
 //! data folder, temporary folders that remove themselves, and (in `scene`) a ray-cast scene.
 #![allow(dead_code)]
 
+pub mod golden;
 pub mod scene;
 
 use std::path::PathBuf;
