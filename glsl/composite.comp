@@ -25,9 +25,15 @@ void main() {
     }
     uint cam = imageLoad(camera, int(i)).x;
     float f = imageLoad(factor, int(i)).x;
+    vec4 obj = imageLoad(layer, int(i));
+    if (f == 1.0 && obj.a == 0.0) {
+        // Most pixels: neither shadowed nor covered (no transfer function to evaluate).
+        background[i] = cam;
+        composite[i] = cam;
+        return;
+    }
     vec3 lin = srgb_to_linear(unpack_rgb8(cam)) * f;
     uint bg = f == 1.0 ? cam : pack_srgb8(lin);
     background[i] = bg;
-    vec4 obj = imageLoad(layer, int(i));
     composite[i] = obj.a == 0.0 ? bg : pack_srgb8(lin * (1.0 - obj.a) + obj.rgb);
 }

@@ -337,6 +337,9 @@ fn run(cli: Cli) -> Result<Outcome> {
                 summary.lights,
                 summary.out.display()
             );
+            if summary.lights == 0 && summary.frames.processed > 0 {
+                out!("arlight: no lights found: the objects are lit by the box's ambient colour and reflect the box; nothing is darkened");
+            }
             Ok(Outcome::Done)
         }
         Command::Devices => devices().map(|()| Outcome::Done),
