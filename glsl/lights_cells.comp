@@ -39,6 +39,7 @@ void main() {
     s.pad = 0.0;
     s.direction = vec4(0.0);
     s.colour = vec4(0.0);
+    s.observed_colour = vec4(0.0);
     for (uint j = cv * pc.cell; j < (cv + 1u) * pc.cell; ++j) {
         for (uint i = cu * pc.cell; i < (cu + 1u) * pc.cell; ++i) {
             uint t = (face * pc.face_size + j) * pc.face_size + i;
@@ -47,6 +48,7 @@ void main() {
             }
             s.observed += 1u;
             vec4 texel = imageLoad(texels, int(t));
+            s.observed_colour.rgb += texel.rgb;
             // Most texels are far from over-exposed: reject them before the sRGB conversion.
             if (max(texel.r, max(texel.g, texel.b)) < pc.reject_linear) {
                 continue;

@@ -17,4 +17,5 @@ struct CellSums {
     float pad;
     vec4 direction;     // xyz: sum of the candidates' unit directions
     vec4 colour;        // rgb: sum of the candidates' linear colours
+    vec4 observed_colour;  // rgb: sum of the observed texels' linear colours (L_a, stage 8)
 };

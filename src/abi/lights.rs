@@ -29,4 +29,6 @@ pub struct CellSums {
     pub direction: [f32; 4],
     /// rgb: sum of the candidates' linear colours.
     pub colour: [f32; 4],
+    /// rgb: sum of the observed texels' linear colours (for L_a, stage 8).
+    pub observed_colour: [f32; 4],
 }

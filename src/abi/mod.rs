@@ -11,6 +11,7 @@ pub mod envbox;
 pub mod envbox_params;
 pub mod lights;
 pub mod maps;
+pub mod objects;
 pub mod packing;
 pub mod scene;
 pub mod source;

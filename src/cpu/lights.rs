@@ -19,6 +19,7 @@ pub fn cells(texels: &[[f32; 4]], counts: &[u32], n: u32, cfg: &LightsConfig) ->
                 let mut dir = DVec3::ZERO;
                 let mut colour = [0.0f64; 3];
                 let mut distance = 0.0f64;
+                let mut observed = [0.0f32; 3];
                 for j in cv * cfg.cell..(cv + 1) * cfg.cell {
                     for i in cu * cfg.cell..(cu + 1) * cfg.cell {
                         let t = (face * n as usize + j as usize) * n as usize + i as usize;
@@ -27,6 +28,10 @@ pub fn cells(texels: &[[f32; 4]], counts: &[u32], n: u32, cfg: &LightsConfig) ->
                         }
                         s.observed += 1;
                         let c = texels[t];
+                        // In the kernel's order and precision.
+                        for k in 0..3 {
+                            observed[k] += c[k];
+                        }
                         let srgb = [
                             linear_to_srgb(c[0]),
                             linear_to_srgb(c[1]),
@@ -55,6 +60,7 @@ pub fn cells(texels: &[[f32; 4]], counts: &[u32], n: u32, cfg: &LightsConfig) ->
                 s.distance = distance as f32;
                 s.direction = [dir.x as f32, dir.y as f32, dir.z as f32, 0.0];
                 s.colour = [colour[0] as f32, colour[1] as f32, colour[2] as f32, 0.0];
+                s.observed_colour = [observed[0], observed[1], observed[2], 0.0];
                 out.push(s);
             }
         }

@@ -174,6 +174,12 @@ impl Lights {
         self.cells[index].1.read()
     }
 
+    /// L_a of object `index` (stage 8): its box's mean observed linear colour from the last
+    /// submit that recorded this stage; None while no texel is observed.
+    pub fn observed_mean(&self, index: usize) -> Result<Option<[f64; 3]>> {
+        Ok(observed_mean(self.cells(index)?))
+    }
+
     /// After the frame's submit: turns the cell sums into lights and coverage, per object.
     pub fn update(&mut self, frame: usize, envbox: &Envbox) -> Result<Vec<ObjectLights>> {
         let mut out = Vec::new();
@@ -202,6 +208,19 @@ impl Lights {
     pub fn last(&self) -> &[ObjectLights] {
         &self.last
     }
+}
+
+/// The mean linear colour of the observed texels of a box's `cells`; None when none is.
+pub fn observed_mean(cells: &[CellSums]) -> Option<[f64; 3]> {
+    let mut sum = [0.0f64; 3];
+    let mut n = 0u64;
+    for c in cells {
+        n += c.observed as u64;
+        for (s, v) in sum.iter_mut().zip(&c.observed_colour) {
+            *s += *v as f64;
+        }
+    }
+    (n > 0).then(|| sum.map(|s| s / n as f64))
 }
 
 /// The angle a cell subtends at the centre of a face, radians: its nominal angular size.
