@@ -139,22 +139,28 @@ vec3 environment(vec3 p, vec3 r) {
     vec3 o = p - objects[pc.object].centre.xyz;
     vec3 dir = r;
     float dist;
-    if (PARALLAX != 0u) {
-        // Fixed-point steps: the stored distance in the current direction gives a sphere
-        // around the centre; where the ray from p meets it is the next direction.
-        float b = dot(o, r);
-        float oo = dot(o, o);
+    box_lookup(r, dist);
+    if (PARALLAX != 0u && dist > 0.0) {
+        // The ray point where the stored distance along r would put the surface, then fixed-
+        // point steps t += D(x / |x|) - |x| toward |x| = D (the ray point x = o + t r from the
+        // centre, D the stored distance in its direction).
+        float t = max(dist - dot(o, r), 0.0);
         for (int k = 0; k < 3; ++k) {
-            box_lookup(dir, dist);
+            vec3 x = o + t * r;
+            float len = length(x);
+            if (len == 0.0) {
+                break;
+            }
+            box_lookup(x / len, dist);
             if (dist <= 0.0) {
                 break;
             }
-            float t = max(-b + sqrt(max(b * b - oo + dist * dist, 0.0)), 0.0);
-            vec3 x = o + t * r;
-            float len = length(x);
-            if (len > 0.0) {
-                dir = x / len;
-            }
+            t = max(t + dist - len, 0.0);
+        }
+        vec3 x = o + t * r;
+        float len = length(x);
+        if (len > 0.0) {
+            dir = x / len;
         }
     }
     return box_lookup(dir, dist);

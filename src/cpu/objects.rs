@@ -243,23 +243,30 @@ pub fn box_lookup(bx: &BoxView, r: DVec3) -> (DVec3, Option<f64>) {
     (colour, (wsum > 0.0).then(|| dsum / wsum))
 }
 
-/// The box seen from `p` (world) along unit `r`: with `parallax`, 3 fixed-point steps find
-/// where the ray meets the stored distances (distance impostors, Szirmay-Kalos et al. 2005).
+/// The box seen from `p` (world) along unit `r`: with `parallax`, where the ray meets the
+/// stored distances (distance impostors, Szirmay-Kalos et al. 2005): from the ray point that
+/// the distance stored along `r` gives, 3 fixed-point steps t += D(x/|x|) - |x|.
 pub fn environment(bx: &BoxView, parallax: bool, p: DVec3, r: DVec3) -> DVec3 {
     let o = p - bx.centre;
     let mut dir = r;
-    if parallax {
-        let (b, oo) = (o.dot(r), o.dot(o));
+    let first = box_lookup(bx, r).1.filter(|&d| d > 0.0);
+    if let (true, Some(dist)) = (parallax, first) {
+        let mut t = (dist - o.dot(r)).max(0.0);
         for _ in 0..3 {
-            let Some(dist) = box_lookup(bx, dir).1.filter(|&d| d > 0.0) else {
-                break;
-            };
-            let t = (-b + (b * b - oo + dist * dist).max(0.0).sqrt()).max(0.0);
             let x = o + t * r;
             let len = x.length();
-            if len > 0.0 {
-                dir = x / len;
+            if len == 0.0 {
+                break;
             }
+            let Some(dist) = box_lookup(bx, x / len).1.filter(|&d| d > 0.0) else {
+                break;
+            };
+            t = (t + dist - len).max(0.0);
+        }
+        let x = o + t * r;
+        let len = x.length();
+        if len > 0.0 {
+            dir = x / len;
         }
     }
     box_lookup(bx, dir).0
