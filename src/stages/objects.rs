@@ -479,3 +479,69 @@ impl Objects {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::abi::objects::SUBSAMPLES;
+
+    #[test]
+    fn screen_bounds_hold_every_sample_that_sees_the_sphere() {
+        let k = Intrinsics {
+            fx: 60.0,
+            fy: 60.0,
+            cx: 31.5,
+            cy: 23.5,
+        };
+        let (w, h) = (64u32, 48u32);
+        let t_wc = DMat4::from_rotation_translation(
+            glam::DQuat::from_euler(glam::EulerRot::XYZ, 0.2, -0.3, 0.1),
+            DVec3::new(0.1, -0.2, 0.3),
+        );
+        let o = t_wc.w_axis.truncate();
+        let mut checked = 0;
+        // Spheres in view, half out of it, near the camera and behind it.
+        for (i, cam) in [
+            DVec3::new(0.0, 0.0, 2.0),
+            DVec3::new(0.9, 0.1, 1.5),
+            DVec3::new(-0.3, 0.6, 1.0),
+            DVec3::new(0.0, 0.0, 0.25),
+            DVec3::new(0.0, 0.0, -1.0),
+            DVec3::new(0.2, 0.0, 0.05),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let centre = t_wc.transform_point3(cam);
+            let radius = 0.2 + 0.05 * i as f64;
+            let bounds = screen_bounds(centre, radius, &t_wc, &k, w, h);
+            for y in 0..h {
+                for x in 0..w {
+                    let mut offsets = vec![[0.0, 0.0]];
+                    offsets.extend(SUBSAMPLES);
+                    for s in offsets {
+                        let (u, v) = (x as f64 + s[0], y as f64 + s[1]);
+                        let dc = DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0).normalize();
+                        let d = t_wc.transform_vector3(dc);
+                        let oc = o - centre;
+                        let b = oc.dot(d);
+                        let disc = b * b - (oc.dot(oc) - radius * radius);
+                        if disc < 0.0 || -b + disc.sqrt() <= 0.0 {
+                            continue;
+                        }
+                        checked += 1;
+                        let b = bounds.unwrap_or_else(|| panic!("sphere {i}: no bounds"));
+                        assert!(
+                            x >= b[0] && x < b[2] && y >= b[1] && y < b[3],
+                            "sphere {i}: pixel ({x}, {y}) outside {b:?}"
+                        );
+                    }
+                }
+            }
+        }
+        assert!(checked > 1000);
+        // Wholly behind the camera: none.
+        let behind = t_wc.transform_point3(DVec3::new(0.0, 0.0, -1.0));
+        assert_eq!(screen_bounds(behind, 0.3, &t_wc, &k, w, h), None);
+    }
+}
