@@ -187,7 +187,7 @@ pub struct Objects {
     kernel: Kernel,
     /// The objects' records (host copy).
     records: Vec<SceneObject>,
-    /// The records, host-written once; the kernels read them here.
+    /// The records, copied to the device once; the kernels read them here.
     scene: Buffer<SceneObject>,
     shading: Vec<Shading>,
     width: u32,
@@ -261,7 +261,14 @@ impl Objects {
             .map(|(i, o)| scene_object(o, i, cfg.colour))
             .collect();
         let too_many = |e| out_of_memory(objects.len(), e);
-        let scene = Buffer::from_slice(ctx, "objects.scene", &records).map_err(too_many)?;
+        // Device-local: every ray reads the records.
+        let upload = Buffer::from_slice(ctx, "objects.scene.upload", &records).map_err(too_many)?;
+        let scene =
+            Buffer::new(ctx, "objects.scene", records.len(), Memory::Device).map_err(too_many)?;
+        ctx.submit(None, |rec| {
+            rec.copy(&upload, &scene);
+            Ok(())
+        })?;
         let mut shading = Vec::with_capacity(objects.len());
         for (i, o) in objects.iter().enumerate() {
             shading.push(Self::shading(ctx, &o.name(i), INITIAL_LIGHTS).map_err(too_many)?);
