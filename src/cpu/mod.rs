@@ -7,5 +7,6 @@ pub mod composite;
 pub mod envbox;
 pub mod lights;
 pub mod maps;
+pub mod objects;
 pub mod source;
 pub mod tracking;
