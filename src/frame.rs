@@ -21,6 +21,7 @@ use crate::stages::composite::Composite;
 use crate::stages::envbox::Envbox;
 use crate::stages::lights::{Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
+use crate::stages::objects::{out_of_memory, ObjectLayer, Objects};
 use crate::stages::source::Source;
 use crate::stages::tracking::{Begin, Tracking, TrackingResult, TrackingState};
 
@@ -85,6 +86,14 @@ pub struct Engine {
     config: Config,
     /// The environment boxes and their lights, once the objects are placed.
     boxes: Option<(Envbox, Lights)>,
+    /// The objects' shading and shadows, once the objects are placed.
+    scene: Option<Scene>,
+}
+
+/// The stages that render the virtual objects into the frame.
+struct Scene {
+    objects: Objects,
+    layer: ObjectLayer,
 }
 
 impl Engine {
@@ -116,16 +125,28 @@ impl Engine {
             given_model: None,
             config: config.clone(),
             boxes: None,
+            scene: None,
         })
     }
 
     /// Places the virtual objects: from now on every frame updates their environment boxes
     /// and lights.
     pub fn set_objects(&mut self, objects: &[VirtualObject]) -> Result<()> {
-        let points = (self.width * self.height) as usize;
-        let envbox = Envbox::new(&self.ctx, &self.config.envbox, objects, points)?;
-        let lights = Lights::new(&self.ctx, &self.config.lights, &envbox)?;
+        let (ctx, cfg, w, h) = (&self.ctx, &self.config, self.width, self.height);
+        let n = objects.len();
+        let points = (w * h) as usize;
+        let envbox =
+            Envbox::new(ctx, &cfg.envbox, objects, points).map_err(|e| out_of_memory(n, e))?;
+        let lights = Lights::new(ctx, &cfg.lights, &envbox).map_err(|e| out_of_memory(n, e))?;
+        let scene = (|| -> Result<Scene> {
+            Ok(Scene {
+                objects: Objects::new(ctx, &cfg.objects, objects, cfg.envbox.face_size, w, h)?,
+                layer: ObjectLayer::new(ctx, "objects.layer", w, h)?,
+            })
+        })()
+        .map_err(|e| out_of_memory(n, e))?;
         self.boxes = Some((envbox, lights));
+        self.scene = Some(scene);
         Ok(())
     }
 
@@ -197,7 +218,7 @@ impl Engine {
             Some((_, lights)) => lights.last().to_vec(),
             None => Vec::new(),
         };
-        let lights_used = self.render(&result, read_composite)?;
+        let lights_used = self.render(frame, &result, &lights, read_composite)?;
         let timings = self.profiler.end_frame()?;
         let composite = if read_composite {
             Some(self.composite_read.read()?.to_vec())
@@ -345,8 +366,24 @@ impl Engine {
     /// The last submit, after the host's light update (so that a frame is shaded with its own
     /// lights): `objects`, `shadows` and `composite`. A lost frame's composite is the plain
     /// camera image. Returns the lights used.
-    fn render(&mut self, result: &TrackingResult, read: bool) -> Result<usize> {
-        let lost = result.state == TrackingState::Lost;
+    fn render(
+        &mut self,
+        frame: &Capture,
+        result: &TrackingResult,
+        lights: &[ObjectLights],
+        read: bool,
+    ) -> Result<usize> {
+        let k = frame.intrinsics;
+        let size = (self.width, self.height);
+        let shade = result.state != TrackingState::Lost;
+        if let (true, Some(scene), Some((_, cells))) = (shade, self.scene.as_mut(), &self.boxes) {
+            let ambient = (0..lights.len())
+                .map(|i| cells.observed_mean(i))
+                .collect::<Result<Vec<_>>>()?;
+            scene
+                .objects
+                .update(lights, &ambient, mean_linear_colour(&frame.colour))?;
+        }
         let Engine {
             ctx,
             profiler,
@@ -354,13 +391,28 @@ impl Engine {
             composite,
             composite_read,
             factor,
-            layer,
+            boxes,
+            scene,
+            accumulate,
+            layer: empty_layer,
             ..
         } = self;
         ctx.submit(Some(profiler), |rec| {
-            let _ = lost;
             rec.fill(factor, 1f32.to_bits());
-            rec.fill(layer, 0);
+            let layer = match (shade, scene.as_ref(), boxes.as_ref()) {
+                (true, Some(scene), Some((envbox, _))) => {
+                    let depth = accumulate.depth();
+                    let out = &scene.layer;
+                    scene
+                        .objects
+                        .record(rec, &result.pose, &k, size, depth, envbox, out)?;
+                    &out.colour
+                }
+                _ => {
+                    rec.fill(empty_layer, 0);
+                    &*empty_layer
+                }
+            };
             composite.record(rec, &source.colour, factor, layer);
             if read {
                 rec.copy(&composite.image, composite_read);
@@ -369,4 +421,19 @@ impl Engine {
         })?;
         Ok(0)
     }
+}
+
+/// The mean linear colour of an sRGB8 RGB image (L_a while a box has no observed texel).
+fn mean_linear_colour(rgb: &[u8]) -> [f64; 3] {
+    let table: Vec<f64> = (0..256)
+        .map(|b| crate::abi::colour::srgb_to_linear(b as f32 / 255.0) as f64)
+        .collect();
+    let mut sum = [0.0f64; 3];
+    for px in rgb.chunks_exact(3) {
+        for c in 0..3 {
+            sum[c] += table[px[c] as usize];
+        }
+    }
+    let n = (rgb.len() / 3).max(1) as f64;
+    sum.map(|s| s / n)
 }
