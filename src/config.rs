@@ -500,6 +500,38 @@ impl Default for ViewsConfig {
 /// The most views.
 pub const MAX_VIEWS: u32 = 16;
 
+/// How a presented recording is paced (`present.pace`).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pace {
+    /// A recording is shown no faster than its timestamps (a live sensor as frames come).
+    #[default]
+    Recorded,
+    /// Never wait: frames are shown as fast as they are processed.
+    Asap,
+}
+
+/// The presenter: the window that shows the views when a display is there (`--present`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PresentConfig {
+    pub pace: Pace,
+    /// Seconds the window keeps showing the last frame after the outputs are written
+    /// (report.json complete), before the run ends; a closed window or SIGINT/SIGTERM ends
+    /// it sooner, with exit 0. 0: the run ends with its outputs; inf: until the window is
+    /// closed or a signal comes.
+    pub linger: f64,
+}
+
+impl Default for PresentConfig {
+    fn default() -> Self {
+        PresentConfig {
+            pace: Pace::Recorded,
+            linger: 0.0,
+        }
+    }
+}
+
 /// Output settings.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -541,6 +573,7 @@ pub struct Config {
     pub objects: ObjectsConfig,
     pub shadows: ShadowsConfig,
     pub views: ViewsConfig,
+    pub present: PresentConfig,
     pub output: OutputConfig,
     /// The `[[object]]` tables; none given means the default object (DESIGN.md, Interface).
     #[serde(rename = "object", skip_serializing_if = "Vec::is_empty")]
@@ -790,6 +823,10 @@ impl Config {
         }
         if !v.slant.is_finite() {
             return bad("views.slant", "a finite number of views per row");
+        }
+        let linger = self.present.linger;
+        if linger.is_nan() || linger < 0.0 {
+            return bad("present.linger", "seconds >= 0 (inf: until the window closes)");
         }
         if !positive(self.output.depth_png_max as f64) {
             return bad("output.depth_png_max", "a positive distance in metres");

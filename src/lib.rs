@@ -14,6 +14,7 @@ pub mod io;
 #[cfg(feature = "openni")]
 pub mod openni;
 pub mod pose;
+pub mod present;
 pub mod report;
 pub mod run;
 pub mod stages;

@@ -295,7 +295,7 @@ fn run(cli: Cli) -> Result<Outcome> {
             poses,
             objects,
             present,
-            headless: _,
+            headless,
         } => {
             let mut config = load_config(&common)?;
             config.object_list.extend(objects);
@@ -306,11 +306,7 @@ fn run(cli: Cli) -> Result<Outcome> {
                 }
                 return Ok(Outcome::Done);
             }
-            if present {
-                return Err(Error::input(
-                    "--present: this build has no swapchain presenter yet; use --headless",
-                ));
-            }
+            let present = arlight::present::Mode::from_flags(present, headless)?;
             let options = RunOptions {
                 input: common.input,
                 out,
@@ -320,6 +316,7 @@ fn run(cli: Cli) -> Result<Outcome> {
                 poses,
                 progress: true,
                 stop: Some(stop_on_signal()),
+                present,
             };
             let summary = arlight::run::run(&options)?;
             if summary.interrupted {

@@ -174,6 +174,8 @@ struct Report<'a> {
     tracking: TrackingSummary,
     lights: usize,
     coverage: &'a BTreeMap<String, &'a Coverage>,
+    #[serde(flatten)]
+    sections: &'a BTreeMap<&'static str, serde_json::Value>,
 }
 
 /// trace.json, streamed: the header now, one event per line as they come (flushed with each
@@ -235,6 +237,8 @@ pub struct RunOutputs {
     trace_error: Option<Error>,
     start: std::time::Instant,
     rejected: Rejected,
+    /// Sections report.json gains from the parts of a run that have one (`"present"`).
+    sections: BTreeMap<&'static str, serde_json::Value>,
 }
 
 impl RunOutputs {
@@ -265,6 +269,7 @@ impl RunOutputs {
             trace_error: None,
             start: std::time::Instant::now(),
             rejected: Rejected::default(),
+            sections: BTreeMap::new(),
         })
     }
 
@@ -349,6 +354,11 @@ impl RunOutputs {
         .map_err(|e| Error::file(&path, e.to_string()))
     }
 
+    /// Adds the section `name` to report.json (written by [`RunOutputs::finish`]).
+    pub fn section(&mut self, name: &'static str, value: serde_json::Value) {
+        self.sections.insert(name, value);
+    }
+
     /// Per-stage GPU ms of every frame so far.
     pub fn per_stage(&self) -> &BTreeMap<&'static str, Vec<f64>> {
         &self.per_stage
@@ -389,6 +399,7 @@ impl RunOutputs {
             },
             lights,
             coverage,
+            sections: &self.sections,
         };
         write_json(&self.out.join("report.json"), &report)?;
         trace

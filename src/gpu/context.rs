@@ -79,6 +79,10 @@ pub struct Context {
     pub queue: vk::Queue,
     pub queue_family: u32,
     pub info: DeviceInfo,
+    /// The window's surface, when the instance had one ([`Instance::with_surface`]).
+    pub(crate) surface: Option<Surface>,
+    /// `VK_KHR_swapchain`'s functions, with a surface.
+    pub(crate) swapchain_fns: Option<ash::khr::swapchain::Device>,
     pub(crate) allocator: ManuallyDrop<Mutex<Allocator>>,
     submit: Mutex<Submits>,
     /// The timeline semaphore every submit signals (its value counts the submits).
@@ -145,20 +149,44 @@ pub struct Instance {
     pub instance: ash::Instance,
     debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
     messages: *mut Messages,
+    /// The window's surface ([`Instance::with_surface`]); the context takes it over.
+    surface: Option<Surface>,
+}
+
+/// A window's surface. It holds what keeps the window alive, so that the window outlives it.
+pub(crate) struct Surface {
+    pub(crate) loader: ash::khr::surface::Instance,
+    pub(crate) raw: vk::SurfaceKHR,
+    _window: Arc<dyn std::any::Any + Send + Sync>,
+}
+
+impl Surface {
+    /// Destroys the surface (its swapchains are gone), then lets the window go.
+    ///
+    /// # Safety
+    /// The instance is alive and no swapchain of the surface is.
+    unsafe fn destroy(self) {
+        self.loader.destroy_surface(self.raw, None);
+    }
 }
 
 impl Instance {
     /// Creates the instance (with the validation layer and synchronization validation when
     /// `validation`).
     pub fn new(validation: bool) -> Result<Instance> {
+        Self::create(validation, &[])
+    }
+
+    fn create(validation: bool, extensions: &[*const std::ffi::c_char]) -> Result<Instance> {
         let entry = load_entry()?;
         let messages: *mut Messages = Box::into_raw(Box::new(Mutex::new(Vec::new())));
-        match create_instance(&entry, validation, messages) {
+        match create_instance(&entry, validation, messages, extensions) {
             Ok((instance, debug)) => Ok(Instance {
                 entry,
                 instance,
                 debug,
                 messages,
+                surface: None,
             }),
             Err(e) => {
                 // SAFETY: no messenger refers to the messages (the instance failed).
@@ -167,12 +195,68 @@ impl Instance {
             }
         }
     }
+
+    /// Creates the instance with the surface extensions that `display` needs (from
+    /// ash-window), and a surface for `window` on it. `keep` keeps the window alive until the
+    /// surface is destroyed (with the context that takes this instance over). The device is
+    /// then chosen among those with a compute queue family that presents to the surface and
+    /// `VK_KHR_swapchain` ([`Context::with_instance`]).
+    pub fn with_surface(
+        validation: bool,
+        display: raw_window_handle::RawDisplayHandle,
+        window: raw_window_handle::RawWindowHandle,
+        keep: Arc<dyn std::any::Any + Send + Sync>,
+    ) -> Result<Instance> {
+        let required = ash_window::enumerate_required_extensions(display).map_err(|e| {
+            Error::NoDevice(format!(
+                "no Vulkan surface extension for this kind of display ({e})"
+            ))
+        })?;
+        let entry = load_entry()?;
+        // SAFETY: enumerating extensions has no preconditions.
+        let available =
+            unsafe { entry.enumerate_instance_extension_properties(None) }.unwrap_or_default();
+        for &name in required {
+            // SAFETY: ash-window's names are NUL-terminated statics.
+            let name = unsafe { CStr::from_ptr(name) };
+            if !available
+                .iter()
+                .any(|e| unsafe { CStr::from_ptr(e.extension_name.as_ptr()) } == name)
+            {
+                return Err(Error::NoDevice(format!(
+                    "the Vulkan loader offers no {} to present to this display: install a driver with window-system support (mesa-vulkan-drivers) or run with --headless",
+                    name.to_string_lossy()
+                )));
+            }
+        }
+        let mut instance = Self::create(validation, required)?;
+        // SAFETY: the handles are the live window's (kept alive by `keep`); the instance has
+        // the extensions the display needs.
+        let raw = unsafe {
+            ash_window::create_surface(&instance.entry, &instance.instance, display, window, None)
+        }
+        .vk("vkCreate*SurfaceKHR (the window's surface)")?;
+        instance.surface = Some(Surface {
+            loader: ash::khr::surface::Instance::new(&instance.entry, &instance.instance),
+            raw,
+            _window: keep,
+        });
+        Ok(instance)
+    }
+
+    /// Whether the instance has a window's surface.
+    pub fn has_surface(&self) -> bool {
+        self.surface.is_some()
+    }
 }
 
 impl Drop for Instance {
     fn drop(&mut self) {
         // SAFETY: nothing made from the instance is alive (a Context takes the instance over).
         unsafe {
+            if let Some(s) = self.surface.take() {
+                s.destroy();
+            }
             if let Some((loader, m)) = self.debug.take() {
                 loader.destroy_debug_utils_messenger(m, None);
             }
@@ -272,13 +356,21 @@ struct Candidate {
     driver: String,
     queue_family: Option<u32>,
     push_descriptor: bool,
+    /// Whether some family has compute (whether or not it can present).
+    has_compute: bool,
+    /// `VK_KHR_swapchain`, asked for with a surface (true without one).
+    swapchain: bool,
 }
 
 /// Whether queue family `family` of a physical device can present (to a surface made between
 /// instance and device creation); `None` accepts every family.
 pub type CanPresent<'a> = Option<&'a dyn Fn(vk::PhysicalDevice, u32) -> bool>;
 
-fn candidates(instance: &ash::Instance, can_present: CanPresent) -> Result<Vec<Candidate>> {
+fn candidates(
+    instance: &ash::Instance,
+    can_present: CanPresent,
+    surface: Option<&Surface>,
+) -> Result<Vec<Candidate>> {
     // SAFETY: valid instance.
     let physicals =
         unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
@@ -303,6 +395,13 @@ fn candidates(instance: &ash::Instance, can_present: CanPresent) -> Result<Vec<C
                 .enumerate()
                 .filter(|(_, f)| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
                 .filter(|(i, _)| can_present.is_none_or(|p| p(physical, *i as u32)))
+                .filter(|(i, _)| {
+                    surface.is_none_or(|s| {
+                        s.loader
+                            .get_physical_device_surface_support(physical, *i as u32, s.raw)
+                            .unwrap_or(false)
+                    })
+                })
                 .min_by_key(|(_, f)| {
                     (
                         f.timestamp_valid_bits == 0,
@@ -313,15 +412,23 @@ fn candidates(instance: &ash::Instance, can_present: CanPresent) -> Result<Vec<C
             let exts = instance
                 .enumerate_device_extension_properties(physical)
                 .unwrap_or_default();
-            let push_descriptor = exts.iter().any(|e| {
-                CStr::from_ptr(e.extension_name.as_ptr()) == ash::khr::push_descriptor::NAME
-            });
+            let has = |name: &CStr| {
+                exts.iter()
+                    .any(|e| CStr::from_ptr(e.extension_name.as_ptr()) == name)
+            };
+            let push_descriptor = has(ash::khr::push_descriptor::NAME);
+            let swapchain = surface.is_none() || has(ash::khr::swapchain::NAME);
+            let has_compute = families
+                .iter()
+                .any(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE));
             out.push(Candidate {
                 physical,
                 props,
                 driver,
                 queue_family,
                 push_descriptor,
+                has_compute,
+                swapchain,
             });
         }
     }
@@ -336,11 +443,20 @@ fn unusable_reason(c: &Candidate) -> Option<String> {
             vk::api_version_minor(c.props.api_version)
         ));
     }
+    if c.queue_family.is_none() && c.has_compute {
+        return Some(
+            "no compute queue family that can present to the window (run with --headless, or choose a device whose compute queue presents with ARLIGHT_DEVICE)"
+                .into(),
+        );
+    }
     if c.queue_family.is_none() {
-        return Some("no compute queue (that can present, where asked)".into());
+        return Some("no compute queue".into());
     }
     if !c.push_descriptor {
         return Some("no VK_KHR_push_descriptor".into());
+    }
+    if !c.swapchain {
+        return Some("no VK_KHR_swapchain to present to the window".into());
     }
     None
 }
@@ -349,6 +465,7 @@ fn create_instance(
     entry: &ash::Entry,
     validation: bool,
     messages: *mut Messages,
+    surface_extensions: &[*const std::ffi::c_char],
 ) -> Result<(
     ash::Instance,
     Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
@@ -360,7 +477,7 @@ fn create_instance(
         .api_version(vk::API_VERSION_1_3);
     let layer = CString::new("VK_LAYER_KHRONOS_validation").unwrap();
     let mut layers = Vec::new();
-    let mut extensions = Vec::new();
+    let mut extensions = surface_extensions.to_vec();
     if validation {
         // SAFETY: enumerating layers has no preconditions.
         let available = unsafe { entry.enumerate_instance_layer_properties() }.unwrap_or_default();
@@ -426,8 +543,8 @@ fn create_instance(
 /// Lists the Vulkan devices and whether arlight can use each.
 pub fn list_devices() -> Result<Vec<DeviceListing>> {
     let entry = load_entry()?;
-    let (instance, _) = create_instance(&entry, false, std::ptr::null_mut())?;
-    let result = candidates(&instance, None).map(|cs| {
+    let (instance, _) = create_instance(&entry, false, std::ptr::null_mut(), &[])?;
+    let result = candidates(&instance, None, None).map(|cs| {
         cs.iter()
             .map(|c| DeviceListing {
                 name: cstr_name(&c.props.device_name),
@@ -456,13 +573,15 @@ impl Context {
     }
 
     /// Creates the device on `instance`: as [`Context::new`], with the queue family limited
-    /// to those `can_present` accepts (a surface made from the instance decides).
+    /// to those `can_present` accepts and, when the instance has a window's surface
+    /// ([`Instance::with_surface`]), to those that present to it, with `VK_KHR_swapchain`
+    /// enabled. The context takes the surface over.
     pub fn with_instance(
         instance: Instance,
         options: &ContextOptions,
         can_present: CanPresent,
     ) -> Result<Arc<Context>> {
-        let all = candidates(&instance.instance, can_present)?;
+        let all = candidates(&instance.instance, can_present, instance.surface.as_ref())?;
         let mut usable: Vec<&Candidate> = all
             .iter()
             .filter(|c| unusable_reason(c).is_none())
@@ -531,7 +650,10 @@ impl Context {
             let queue_info = [vk::DeviceQueueCreateInfo::default()
                 .queue_family_index(queue_family)
                 .queue_priorities(&priorities)];
-            let exts = [ash::khr::push_descriptor::NAME.as_ptr()];
+            let mut exts = vec![ash::khr::push_descriptor::NAME.as_ptr()];
+            if instance.surface.is_some() {
+                exts.push(ash::khr::swapchain::NAME.as_ptr());
+            }
             let info = vk::DeviceCreateInfo::default()
                 .queue_create_infos(&queue_info)
                 .enabled_extension_names(&exts)
@@ -551,6 +673,10 @@ impl Context {
             };
             let queue = device.get_device_queue(queue_family, 0);
             let push_descriptor = ash::khr::push_descriptor::Device::new(inst, &device);
+            let swapchain_fns = instance
+                .surface
+                .as_ref()
+                .map(|_| ash::khr::swapchain::Device::new(inst, &device));
             let names = instance
                 .debug
                 .as_ref()
@@ -624,6 +750,8 @@ impl Context {
                 queue,
                 queue_family,
                 info,
+                surface: std::ptr::read(&instance.surface),
+                swapchain_fns,
                 allocator: ManuallyDrop::new(Mutex::new(allocator)),
                 submit: Mutex::new(Submits {
                     pool,
@@ -945,6 +1073,157 @@ impl Context {
     }
 }
 
+/// What [`Context::submit_raw`] waits on and signals: binary semaphores and a fence.
+pub(crate) struct RawSubmit<'a> {
+    /// Binary semaphores to wait on, and the stages that wait.
+    pub wait: &'a [(vk::Semaphore, vk::PipelineStageFlags2)],
+    /// Binary semaphores to signal when the commands end.
+    pub signal: &'a [vk::Semaphore],
+    /// Signalled when the commands end (null: none).
+    pub fence: vk::Fence,
+    /// The raw handles of the buffers and images the commands use: the ones dropped while
+    /// the submit is in flight wait for it.
+    pub used: &'a [u64],
+}
+
+impl Context {
+    /// Records commands into a raw command buffer (for the swapchain, whose images the
+    /// [`Recorder`] does not track) and submits them without waiting. The command buffer
+    /// starts with the same global barrier as [`Context::submit`]'s (everything submitted
+    /// before, and host writes, come first); the submit signals the timeline too, so that
+    /// its command buffer and the resources in `used` are freed once it ends.
+    pub(crate) fn submit_raw(
+        &self,
+        what: &RawSubmit,
+        record: impl FnOnce(&ash::Device, vk::CommandBuffer) -> Result<()>,
+    ) -> Result<u64> {
+        let mut guard = self
+            .submit
+            .lock()
+            .map_err(|_| Error::Internal("submit lock poisoned".into()))?;
+        let pool = guard.pool;
+        let value = guard.value + 1;
+        // SAFETY: the pool and queue are used only under the lock; the command buffer is
+        // freed below on failure, else once the timeline passes its value.
+        unsafe {
+            let d = &self.device;
+            let cmd = d
+                .allocate_command_buffers(
+                    &vk::CommandBufferAllocateInfo::default()
+                        .command_pool(pool)
+                        .command_buffer_count(1),
+                )
+                .vk("vkAllocateCommandBuffers")?[0];
+            let result = (|| {
+                d.begin_command_buffer(
+                    cmd,
+                    &vk::CommandBufferBeginInfo::default()
+                        .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                )
+                .vk("vkBeginCommandBuffer")?;
+                let barrier = [vk::MemoryBarrier2::default()
+                    .src_stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
+                    .src_access_mask(vk::AccessFlags2::MEMORY_WRITE)
+                    .dst_stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
+                    .dst_access_mask(
+                        vk::AccessFlags2::MEMORY_READ | vk::AccessFlags2::MEMORY_WRITE,
+                    )];
+                d.cmd_pipeline_barrier2(
+                    cmd,
+                    &vk::DependencyInfo::default().memory_barriers(&barrier),
+                );
+                record(d, cmd)?;
+                d.end_command_buffer(cmd).vk("vkEndCommandBuffer")?;
+                let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+                let waits: Vec<vk::SemaphoreSubmitInfo> = what
+                    .wait
+                    .iter()
+                    .map(|&(s, stage)| {
+                        vk::SemaphoreSubmitInfo::default()
+                            .semaphore(s)
+                            .stage_mask(stage)
+                    })
+                    .collect();
+                let mut signals: Vec<vk::SemaphoreSubmitInfo> = what
+                    .signal
+                    .iter()
+                    .map(|&s| {
+                        vk::SemaphoreSubmitInfo::default()
+                            .semaphore(s)
+                            .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
+                    })
+                    .collect();
+                signals.push(
+                    vk::SemaphoreSubmitInfo::default()
+                        .semaphore(self.timeline)
+                        .value(value)
+                        .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS),
+                );
+                let submit = [vk::SubmitInfo2::default()
+                    .command_buffer_infos(&cmds)
+                    .wait_semaphore_infos(&waits)
+                    .signal_semaphore_infos(&signals)];
+                d.queue_submit2(self.queue, &submit, what.fence)
+                    .map_err(|e| self.lost(e, "vkQueueSubmit2 (present)", &[]))
+            })();
+            match result {
+                Ok(()) => {
+                    guard.value = value;
+                    guard.in_flight.push((value, cmd));
+                    if let Ok(mut m) = self.last_use.lock() {
+                        for &key in what.used {
+                            m.insert(key, value);
+                        }
+                    }
+                }
+                Err(e) => {
+                    d.free_command_buffers(pool, &[cmd]);
+                    return Err(e);
+                }
+            }
+        }
+        drop(guard);
+        self.collect()?;
+        Ok(value)
+    }
+
+    /// `vkQueuePresentKHR` on the queue (under the submit lock). Returns whether the
+    /// swapchain is suboptimal, or the error (ERROR_OUT_OF_DATE_KHR among them).
+    pub(crate) fn queue_present(
+        &self,
+        info: &vk::PresentInfoKHR,
+    ) -> std::result::Result<bool, vk::Result> {
+        let Some(fns) = &self.swapchain_fns else {
+            return Err(vk::Result::ERROR_EXTENSION_NOT_PRESENT);
+        };
+        let _guard = self
+            .submit
+            .lock()
+            .map_err(|_| vk::Result::ERROR_UNKNOWN)?;
+        // SAFETY: the queue is used only under the lock; `info` is valid.
+        unsafe { fns.queue_present(self.queue, info) }
+    }
+
+    /// Waits until the queue is idle (presents included), then frees what waited.
+    pub(crate) fn queue_idle(&self) -> Result<()> {
+        {
+            let _guard = self
+                .submit
+                .lock()
+                .map_err(|_| Error::Internal("submit lock poisoned".into()))?;
+            // SAFETY: the queue is used only under the lock.
+            unsafe { self.device.queue_wait_idle(self.queue) }
+                .map_err(|e| self.lost(e, "vkQueueWaitIdle", &[]))?;
+        }
+        self.collect()
+    }
+
+    /// Whether the context has a window's surface to present to.
+    pub fn presents(&self) -> bool {
+        self.surface.is_some()
+    }
+}
+
 /// What device creation made so far, destroyed unless kept (on an error path).
 struct Made<'a> {
     device: &'a ash::Device,
@@ -1002,6 +1281,10 @@ impl Drop for Context {
             self.device.destroy_semaphore(self.timeline, None);
             ManuallyDrop::drop(&mut self.allocator);
             self.device.destroy_device(None);
+            // Its swapchains (which hold the context) are gone.
+            if let Some(s) = self.surface.take() {
+                s.destroy();
+            }
             if let Some((loader, messenger)) = self.debug.take() {
                 loader.destroy_debug_utils_messenger(messenger, None);
             }

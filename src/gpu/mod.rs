@@ -1,6 +1,7 @@
 //! Vulkan through ash: the context (instance, device, queue, allocator), buffers and images
 //! that free themselves, compute kernels checked against their SPIR-V, command recording with
-//! barriers derived from each command's declared use, and the timestamp profiler.
+//! barriers derived from each command's declared use, the timestamp profiler, and the
+//! swapchain of a window's surface (the presenter's; the window itself is `present/`'s).
 
 mod buffer;
 mod command;
@@ -9,6 +10,7 @@ mod image;
 mod kernel;
 mod profiler;
 mod reflect;
+mod swapchain;
 
 pub use buffer::{Buffer, Memory, TexelFormat, Uniform};
 pub use command::{ImageInfo, Recorder};
@@ -19,6 +21,7 @@ pub use image::{Image, ImageDesc, ImageKind, SampledImage, Sampler, SamplerDesc}
 pub use kernel::{push_field, Binding, Kernel, Push, PushConstants};
 pub use profiler::{FrameTimings, Profiler, ScopeTiming};
 pub use reflect::{Mismatch, Scalar};
+pub use swapchain::{placement, Fit, Pixels, Rect, Shown, Swapchain};
 
 /// The SPIR-V of a kernel compiled by build.rs from `glsl/<name>.comp`.
 #[macro_export]

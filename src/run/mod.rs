@@ -22,7 +22,8 @@ use crate::camera::Intrinsics;
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::frame::Engine;
-use crate::gpu::{Context, ContextOptions, DeviceInfo};
+use crate::gpu::{ContextOptions, DeviceInfo};
+use crate::present::{Frame, PresentOptions};
 use crate::report::{clear_outputs, write_bare_report, FrameCounts, RunOutputs, RunStatus};
 use crate::stages::lights::{Coverage, Light, ObjectLights};
 use crate::stages::tracking::TrackingState;
@@ -54,8 +55,11 @@ pub struct RunOptions {
     /// Show a progress bar (on a terminal).
     pub progress: bool,
     /// Once set (the CLI sets it on SIGINT or SIGTERM), the run stops before its next frame,
-    /// finishes its outputs and reports the status `interrupted`.
+    /// finishes its outputs and reports the status `interrupted`. During `present.linger` it
+    /// ends the linger (the status stays `complete`).
     pub stop: Option<Arc<AtomicBool>>,
+    /// Whether to show the frames in a window (`--present`, `--headless`, the environment).
+    pub present: crate::present::Mode,
 }
 
 /// What a run did.
@@ -108,7 +112,21 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
     let out = &options.out;
     let config = &options.config;
     let given = GivenPoses::open(options.poses.as_deref(), config)?;
-    let ctx = Context::new(&ContextOptions::from_env())?;
+    // The presenter's window and surface come before the device (which must present to it).
+    let fit = match config.views.layout {
+        crate::config::Layout::Interleaved => crate::gpu::Fit::OneToOne,
+        _ => crate::gpu::Fit::Scale,
+    };
+    let present_options = PresentOptions::new(
+        &config.present,
+        fit,
+        matches!(options.input, Input::OpenNi(_)),
+    );
+    let (ctx, mut presenter) = crate::present::start(
+        options.present,
+        present_options,
+        &ContextOptions::from_env(),
+    )?;
     let mut source = open_source(&ctx, &options.input, config, options.intrinsics)?;
     if options.input == Input::Synthetic {
         outputs::write_synthetic_truth(config, out)?;
@@ -158,6 +176,10 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
                 interrupted = true;
                 return Ok(());
             }
+            // A closed window ends the run as if its input had ended.
+            if presenter.as_ref().is_some_and(|p| p.closed()) {
+                return Ok(());
+            }
             let t0 = reports.now_us();
             let Some(frame) = source.next_frame()? else {
                 return Ok(());
@@ -204,6 +226,12 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
             if live && frame.index % 30 == 0 {
                 outputs::print_coverage(&objects, &output.lights);
             }
+            if let Some(p) = presenter.as_mut() {
+                let t3 = reports.now_us();
+                let image = Frame::Rgb8(&frame.colour);
+                p.show(image, frame.width, frame.height, frame.timestamp)?;
+                reports.host_span("present", t3);
+            }
             last = LastFrame {
                 index: frame.index,
                 lights: output.lights,
@@ -243,6 +271,9 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
         Ok(()) if interrupted => RunStatus::Interrupted,
         Ok(()) => RunStatus::Complete,
     };
+    if let Some(p) = &presenter {
+        reports.section("present", serde_json::json!(p.stats()));
+    }
     let finished = reports.finish(
         &status,
         &source.describe(),
@@ -254,6 +285,10 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
     *reported = finished.is_ok();
     result?;
     finished?;
+    // The outputs are complete: keep the last frame shown for present.linger.
+    if let Some(p) = presenter.as_mut().filter(|_| !interrupted) {
+        p.linger(&stopped)?;
+    }
     Ok(RunSummary {
         out: out.clone(),
         frames: counts,
