@@ -826,7 +826,10 @@ impl Config {
         }
         let linger = self.present.linger;
         if linger.is_nan() || linger < 0.0 {
-            return bad("present.linger", "seconds >= 0 (inf: until the window closes)");
+            return bad(
+                "present.linger",
+                "seconds >= 0 (inf: until the window closes)",
+            );
         }
         if !positive(self.output.depth_png_max as f64) {
             return bad("output.depth_png_max", "a positive distance in metres");

@@ -1196,10 +1196,7 @@ impl Context {
         let Some(fns) = &self.swapchain_fns else {
             return Err(vk::Result::ERROR_EXTENSION_NOT_PRESENT);
         };
-        let _guard = self
-            .submit
-            .lock()
-            .map_err(|_| vk::Result::ERROR_UNKNOWN)?;
+        let _guard = self.submit.lock().map_err(|_| vk::Result::ERROR_UNKNOWN)?;
         // SAFETY: the queue is used only under the lock; `info` is valid.
         unsafe { fns.queue_present(self.queue, info) }
     }

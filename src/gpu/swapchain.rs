@@ -223,12 +223,10 @@ impl Swapchain {
                     .device
                     .create_semaphore(&vk::SemaphoreCreateInfo::default(), None)
                     .vk("vkCreateSemaphore(acquire)")?;
-                let fence = ctx
-                    .device
-                    .create_fence(
-                        &vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED),
-                        None,
-                    );
+                let fence = ctx.device.create_fence(
+                    &vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED),
+                    None,
+                );
                 let fence = match fence {
                     Ok(f) => f,
                     Err(e) => {
@@ -356,8 +354,7 @@ impl Swapchain {
             }
         }
         // SAFETY: valid swapchain.
-        self.images =
-            unsafe { fns.get_swapchain_images(raw) }.vk("vkGetSwapchainImagesKHR")?;
+        self.images = unsafe { fns.get_swapchain_images(raw) }.vk("vkGetSwapchainImagesKHR")?;
         for _ in 0..self.images.len() {
             // SAFETY: valid device; destroyed on the next recreation or in Drop.
             let s = unsafe {
@@ -558,12 +555,7 @@ impl Swapchain {
         // SAFETY: valid swapchain; the semaphore is unsignalled (its last wait was submitted
         // and the frame's fence passed, or the acquire that would signal it failed).
         let r = unsafe {
-            fns.acquire_next_image(
-                self.raw,
-                ns,
-                self.frames[slot].acquired,
-                vk::Fence::null(),
-            )
+            fns.acquire_next_image(self.raw, ns, self.frames[slot].acquired, vk::Fence::null())
         };
         match r {
             Ok((index, suboptimal)) => {
@@ -717,7 +709,11 @@ fn record_present(d: &ash::Device, cmd: vk::CommandBuffer, b: &Blit) {
     }
     let corners = |r: Rect| {
         [
-            vk::Offset3D { x: r.0, y: r.1, z: 0 },
+            vk::Offset3D {
+                x: r.0,
+                y: r.1,
+                z: 0,
+            },
             vk::Offset3D {
                 x: r.0 + r.2 as i32,
                 y: r.1 + r.3 as i32,

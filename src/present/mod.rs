@@ -388,17 +388,18 @@ impl Presenter {
         if self.sized_for != Some((width, height)) {
             self.size_window(width, height)?;
         }
-        let pixels = match frame {
-            Frame::Device(b) => Pixels::Device(b),
-            Frame::Rgba(w) => Pixels::Host(&w[..n]),
-            Frame::Rgb8(bytes) => {
-                self.rgba.clear();
-                self.rgba.extend(bytes[..3 * n].chunks_exact(3).map(|c| {
-                    c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000
-                }));
-                Pixels::Host(&self.rgba)
-            }
-        };
+        let pixels =
+            match frame {
+                Frame::Device(b) => Pixels::Device(b),
+                Frame::Rgba(w) => Pixels::Host(&w[..n]),
+                Frame::Rgb8(bytes) => {
+                    self.rgba.clear();
+                    self.rgba.extend(bytes[..3 * n].chunks_exact(3).map(|c| {
+                        c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000
+                    }));
+                    Pixels::Host(&self.rgba)
+                }
+            };
         let drawable = self.drawable()?;
         let fit = self.options.fit;
         let swapchain = self

@@ -140,7 +140,11 @@ mod tests {
 
     #[test]
     fn asap_and_live_never_wait() {
-        for (pace, live) in [(Pace::Asap, false), (Pace::Recorded, true), (Pace::Asap, true)] {
+        for (pace, live) in [
+            (Pace::Asap, false),
+            (Pace::Recorded, true),
+            (Pace::Asap, true),
+        ] {
             let clock = FakeClock(Cell::new(Duration::ZERO));
             let mut pacer = Pacer::new(pace, live);
             let shown = run(&mut pacer, &clock, &[0.0, 1.0, 2.0], &[10, 10, 10]);

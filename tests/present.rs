@@ -1,0 +1,552 @@
+//! The presenter under an Xvfb that each test starts (`Xvfb -displayfd`, no xauth): the window
+//! shows the image it was given (captured with `xwd -name arlight`, parsed here), lingers
+//! until SIGINT (exit 0, report.json complete), recreates its swapchain when resized from
+//! outside, ends the run when closed; and `--present` without a display is bad input.
+//!
+//! The run's frames are a small TUM folder written here, so that the image shown (the
+//! capture's colour, until the views stage lands) is known without the code under test.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use x11rb::connection::Connection;
+use x11rb::protocol::xproto::{
+    AtomEnum, ClientMessageEvent, ConfigureWindowAux, ConnectionExt, EventMask,
+};
+
+const W: u32 = 160;
+const H: u32 = 120;
+const FRAMES: usize = 3;
+
+/// An Xvfb server on a free display, stopped when dropped.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Xvfb {
+    fn start() -> Xvfb {
+        // -displayfd 1: Xvfb picks a free display and writes its number on stdout.
+        let mut child = Command::new("Xvfb")
+            .args([
+                "-displayfd",
+                "1",
+                "-screen",
+                "0",
+                "1024x768x24",
+                "-nolisten",
+                "tcp",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb (apt-get install xvfb; ci/install-deps installs it)");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .expect("Xvfb's display number");
+        let n: u32 = line
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("Xvfb wrote '{line}', expected a display number"));
+        Xvfb {
+            child,
+            display: format!(":{n}"),
+        }
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Frame i's colour: a pattern that differs per pixel, channel and frame.
+fn colour(i: usize) -> image::RgbImage {
+    image::RgbImage::from_fn(W, H, |x, y| {
+        image::Rgb([
+            (x * 255 / (W - 1)) as u8,
+            (y * 255 / (H - 1)) as u8,
+            ((x + 2 * y) as usize * 3 + 70 * i) as u8,
+        ])
+    })
+}
+
+/// A TUM folder of `n` frames, `gap` seconds apart: a tilted plane 1.2-1.6 m away.
+fn write_tum(dir: &Path, n: usize, gap: f64) {
+    std::fs::create_dir_all(dir.join("rgb")).unwrap();
+    std::fs::create_dir_all(dir.join("depth")).unwrap();
+    let mut rgb = String::new();
+    let mut depth = String::new();
+    for i in 0..n {
+        let t = 1000.0 + gap * i as f64;
+        colour(i).save(dir.join(format!("rgb/{i}.png"))).unwrap();
+        let d = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(W, H, |x, _| {
+            image::Luma([(5000.0 * (1.2 + 0.4 * x as f64 / W as f64)) as u16])
+        });
+        d.save(dir.join(format!("depth/{i}.png"))).unwrap();
+        rgb.push_str(&format!("{t:.6} rgb/{i}.png\n"));
+        depth.push_str(&format!("{t:.6} depth/{i}.png\n"));
+    }
+    std::fs::write(dir.join("rgb.txt"), rgb).unwrap();
+    std::fs::write(dir.join("depth.txt"), depth).unwrap();
+}
+
+/// Starts `arlight run --present` on the TUM folder with `display`, lingering until a
+/// signal; stderr goes to a file.
+fn spawn_run(display: &str, input: &Path, out: &Path, extra: &[&str]) -> Child {
+    let mut args: Vec<String> = [
+        "run",
+        "--present",
+        "--input",
+        &format!("tum:{}", input.display()),
+        "--intrinsics",
+        "200,200,79.5,59.5",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "present.linger=inf",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let err = std::fs::File::create(out.with_extension("stderr")).unwrap();
+    Command::new(env!("CARGO_BIN_EXE_arlight"))
+        .args(&args)
+        .env("DISPLAY", display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("ARLIGHT_VALIDATION", "1")
+        .stdout(Stdio::null())
+        .stderr(err)
+        .spawn()
+        .expect("run arlight")
+}
+
+fn stderr_of(out: &Path) -> String {
+    std::fs::read_to_string(out.with_extension("stderr")).unwrap_or_default()
+}
+
+/// Waits until report.json says `status` (the run lingers then), failing after `limit`.
+fn wait_for_status(child: &mut Child, out: &Path, status: &str, limit: Duration) {
+    let start = Instant::now();
+    loop {
+        let report = out.join("report.json");
+        if let Ok(text) = std::fs::read_to_string(&report) {
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
+                if v["status"] == status {
+                    return;
+                }
+            }
+        }
+        if let Some(code) = child.try_wait().unwrap() {
+            panic!(
+                "arlight exited ({code}) before report.json said {status}: {}",
+                stderr_of(out)
+            );
+        }
+        assert!(
+            start.elapsed() < limit,
+            "report.json did not say {status} within {limit:?}: {}",
+            stderr_of(out)
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Waits for the child's exit (at most `limit`), killing it past that.
+fn wait_exit(child: &mut Child, limit: Duration) -> i32 {
+    let start = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s.code().unwrap_or(-1);
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("arlight did not exit within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn signal(child: &Child, name: &str) {
+    let ok = Command::new("kill")
+        .args([&format!("-{name}"), &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -{name}");
+}
+
+/// An XWD capture as RGB8: (width, height, pixels).
+struct Capture {
+    width: u32,
+    height: u32,
+    rgb: Vec<[u8; 3]>,
+}
+
+/// Parses an XWD file (X11 window dump, version 7, ZPixmap, TrueColor of 24 or 32 bits per
+/// pixel): a big-endian header of 25 words and the window name, colour map entries of 12
+/// bytes, then the rows (`bytes_per_line` each) in the header's byte order.
+fn parse_xwd(data: &[u8]) -> Capture {
+    let word = |i: usize| u32::from_be_bytes(data[4 * i..4 * i + 4].try_into().unwrap());
+    assert!(data.len() >= 100, "an XWD file of {} bytes", data.len());
+    let header_size = word(0) as usize;
+    assert_eq!(word(1), 7, "XWD version");
+    assert_eq!(word(2), 2, "XWD pixmap format (2: ZPixmap)");
+    let (width, height) = (word(4), word(5));
+    let byte_order = word(7);
+    let bits_per_pixel = word(11);
+    let bytes_per_line = word(12) as usize;
+    let masks = [word(14), word(15), word(16)];
+    let ncolors = word(19) as usize;
+    assert!(
+        bits_per_pixel == 32 || bits_per_pixel == 24,
+        "{bits_per_pixel} bits per pixel"
+    );
+    let start = header_size + 12 * ncolors;
+    let bpp = bits_per_pixel as usize / 8;
+    assert!(
+        data.len() >= start + bytes_per_line * height as usize,
+        "a truncated XWD file"
+    );
+    let mut rgb = Vec::with_capacity((width * height) as usize);
+    for y in 0..height as usize {
+        for x in 0..width as usize {
+            let at = start + y * bytes_per_line + x * bpp;
+            let bytes = &data[at..at + bpp];
+            let mut v = 0u32;
+            for (k, &b) in bytes.iter().enumerate() {
+                v |= if byte_order == 0 {
+                    (b as u32) << (8 * k)
+                } else {
+                    (b as u32) << (8 * (bpp - 1 - k))
+                };
+            }
+            let channel = |m: u32| ((v & m) >> m.trailing_zeros()) as u8;
+            rgb.push([channel(masks[0]), channel(masks[1]), channel(masks[2])]);
+        }
+    }
+    Capture { width, height, rgb }
+}
+
+fn xwd(display: &str) -> Option<Capture> {
+    let out = Command::new("xwd")
+        .args(["-name", "arlight", "-silent", "-display", display])
+        .output()
+        .expect("xwd (apt-get install x11-apps; ci/install-deps installs it)");
+    (out.status.success() && out.stdout.len() > 100).then(|| parse_xwd(&out.stdout))
+}
+
+/// The largest channel difference between the capture and `expected(x, y)` (None: the sizes
+/// differ).
+fn max_diff(c: &Capture, w: u32, h: u32, expected: impl Fn(u32, u32) -> [u8; 3]) -> Option<u8> {
+    if (c.width, c.height) != (w, h) {
+        return None;
+    }
+    let mut worst = 0u8;
+    for y in 0..h {
+        for x in 0..w {
+            let got = c.rgb[(y * w + x) as usize];
+            let want = expected(x, y);
+            for k in 0..3 {
+                worst = worst.max(got[k].abs_diff(want[k]));
+            }
+        }
+    }
+    Some(worst)
+}
+
+/// Captures the window until it is `w` x `h` and within 1 LSB of `expected` (at most 20 s);
+/// returns the last difference seen.
+fn wait_for_window(
+    display: &str,
+    w: u32,
+    h: u32,
+    expected: impl Fn(u32, u32) -> [u8; 3],
+) -> (Option<u8>, Option<(u32, u32)>) {
+    let start = Instant::now();
+    let mut last = (None, None);
+    while start.elapsed() < Duration::from_secs(20) {
+        if let Some(c) = xwd(display) {
+            let d = max_diff(&c, w, h, &expected);
+            last = (d, Some((c.width, c.height)));
+            if d.is_some_and(|d| d <= 1) {
+                return last;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    last
+}
+
+/// The X11 window named `arlight`, through a connection of our own.
+fn find_window(conn: &impl Connection, root: u32) -> u32 {
+    let start = Instant::now();
+    loop {
+        let tree = conn.query_tree(root).unwrap().reply().unwrap();
+        for w in tree.children {
+            let name = conn
+                .get_property(false, w, AtomEnum::WM_NAME, AtomEnum::STRING, 0, 64)
+                .unwrap()
+                .reply()
+                .unwrap();
+            if name.value == b"arlight" {
+                return w;
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "no window named arlight"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn assert_no_validation(err: &str) {
+    assert!(
+        !err.contains("validation"),
+        "validation messages on stderr: {err}"
+    );
+}
+
+#[test]
+fn the_window_shows_the_last_frame_until_sigint_ends_the_linger_with_exit_0() {
+    let x = Xvfb::start();
+    let tmp = common::temp_dir("present-show");
+    let input = tmp.path().join("tum");
+    write_tum(&input, FRAMES, 0.1);
+    let out = tmp.path().join("out");
+    let mut child = spawn_run(&x.display, &input, &out, &[]);
+    wait_for_status(&mut child, &out, "complete", Duration::from_secs(240));
+    let last = colour(FRAMES - 1);
+    let (diff, size) = wait_for_window(&x.display, W, H, |x, y| last.get_pixel(x, y).0);
+    assert_eq!(
+        diff.map(|d| d <= 1),
+        Some(true),
+        "the window ({size:?}) is not the last frame's {W}x{H} image within 1 LSB (largest difference {diff:?})"
+    );
+    // SIGINT during the linger: the outputs are complete, so exit 0.
+    signal(&child, "INT");
+    let code = wait_exit(&mut child, Duration::from_secs(30));
+    let err = stderr_of(&out);
+    assert_eq!(code, 0, "exit code after SIGINT in the linger: {err}");
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "complete");
+    let p = &report["present"];
+    assert_eq!(p["mode"], "fifo");
+    let (frames, dropped) = (
+        p["frames"].as_u64().unwrap(),
+        p["dropped"].as_u64().unwrap(),
+    );
+    assert_eq!(frames + dropped, FRAMES as u64, "{p}");
+    assert!(frames >= 1, "{p}");
+    assert!(p["host_ms"].as_f64().unwrap() > 0.0, "{p}");
+}
+
+#[test]
+fn a_resized_window_gets_a_new_swapchain_and_the_image_scaled_to_fit() {
+    let x = Xvfb::start();
+    let tmp = common::temp_dir("present-resize");
+    let input = tmp.path().join("tum");
+    write_tum(&input, FRAMES, 0.1);
+    let out = tmp.path().join("out");
+    let mut child = spawn_run(&x.display, &input, &out, &["--set", "present.pace=asap"]);
+    wait_for_status(&mut child, &out, "complete", Duration::from_secs(240));
+    let last = colour(FRAMES - 1);
+    let (diff, _) = wait_for_window(&x.display, W, H, |x, y| last.get_pixel(x, y).0);
+    assert_eq!(diff, Some(0), "before the resize");
+    // Resize from outside (no window manager: the server applies it at once), to twice the
+    // size and then 3 x 2 times it: the image is scaled to fit, its aspect kept.
+    let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
+    let root = conn.setup().roots[screen].root;
+    let win = find_window(&conn, root);
+    conn.configure_window(win, &ConfigureWindowAux::new().width(2 * W).height(2 * H))
+        .unwrap();
+    conn.flush().unwrap();
+    let (diff, size) = wait_for_window(&x.display, 2 * W, 2 * H, |x, y| {
+        last.get_pixel(x / 2, y / 2).0
+    });
+    assert_eq!(
+        diff,
+        Some(0),
+        "after the resize to {}x{} (window {size:?}): twice the image, nearest",
+        2 * W,
+        2 * H
+    );
+    // 3 W x 2 H: the image at 2x (320x240), centred, black bars of W/2 left and right.
+    conn.configure_window(win, &ConfigureWindowAux::new().width(3 * W).height(2 * H))
+        .unwrap();
+    conn.flush().unwrap();
+    let (diff, size) = wait_for_window(&x.display, 3 * W, 2 * H, |x, y| {
+        let bar = W / 2;
+        if x < bar || x >= bar + 2 * W {
+            [0, 0, 0]
+        } else {
+            last.get_pixel((x - bar) / 2, y / 2).0
+        }
+    });
+    assert_eq!(diff, Some(0), "pillar-boxed at 3W x 2H (window {size:?})");
+    // Closing the window (WM_DELETE_WINDOW, as a window manager sends it) ends the linger.
+    let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
+    let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
+    let event = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
+    conn.send_event(false, win, EventMask::NO_EVENT, event)
+        .unwrap();
+    conn.flush().unwrap();
+    let code = wait_exit(&mut child, Duration::from_secs(30));
+    let err = stderr_of(&out);
+    assert_eq!(code, 0, "exit code after closing the window: {err}");
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "complete");
+}
+
+/// Frames of the slow runs: 1.9 s apart (paced as recorded), so that the run is still
+/// going when the test acts.
+const SLOW_FRAMES: usize = 6;
+
+/// Waits until the window shows one of the slow run's frames (at most 60 s).
+fn wait_for_any_frame(display: &str) {
+    let frames: Vec<image::RgbImage> = (0..SLOW_FRAMES).map(colour).collect();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(60) {
+        if let Some(c) = xwd(display) {
+            if frames
+                .iter()
+                .any(|f| max_diff(&c, W, H, |x, y| f.get_pixel(x, y).0) == Some(0))
+            {
+                return;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("the window never showed a frame");
+}
+
+#[test]
+fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
+    let x = Xvfb::start();
+    let tmp = common::temp_dir("present-close");
+    let input = tmp.path().join("tum");
+    write_tum(&input, SLOW_FRAMES, 1.9);
+    let out = tmp.path().join("out");
+    let mut child = spawn_run(&x.display, &input, &out, &[]);
+    let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
+    let root = conn.setup().roots[screen].root;
+    let win = find_window(&conn, root);
+    wait_for_any_frame(&x.display);
+    let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
+    let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
+    let event = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
+    conn.send_event(false, win, EventMask::NO_EVENT, event)
+        .unwrap();
+    conn.flush().unwrap();
+    let code = wait_exit(&mut child, Duration::from_secs(60));
+    let err = stderr_of(&out);
+    assert_eq!(code, 0, "exit code after closing the window: {err}");
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "complete");
+    let processed = report["frames"]["processed"].as_u64().unwrap();
+    assert!(
+        (1..SLOW_FRAMES as u64).contains(&processed),
+        "closed mid-run, yet {processed} frames of {SLOW_FRAMES} processed"
+    );
+    assert!(out.join("trajectory.txt").is_file() && out.join("lights.json").is_file());
+}
+
+#[test]
+fn sigint_while_presenting_frames_is_an_interrupted_run() {
+    let x = Xvfb::start();
+    let tmp = common::temp_dir("present-sigint");
+    let input = tmp.path().join("tum");
+    write_tum(&input, SLOW_FRAMES, 1.9);
+    let out = tmp.path().join("out");
+    let mut child = spawn_run(&x.display, &input, &out, &[]);
+    wait_for_any_frame(&x.display);
+    signal(&child, "INT");
+    let code = wait_exit(&mut child, Duration::from_secs(60));
+    let err = stderr_of(&out);
+    assert_eq!(code, 130, "exit code after SIGINT mid-run: {err}");
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "interrupted");
+    assert!(report["frames"]["processed"].as_u64().unwrap() < SLOW_FRAMES as u64);
+    assert!(report["present"]["frames"].as_u64().unwrap() >= 1);
+}
+
+#[test]
+fn present_needs_a_display_and_an_unreachable_one_means_headless() {
+    let tmp = common::temp_dir("present-nodisplay");
+    let out = tmp.path().join("out");
+    let o = out.to_str().unwrap();
+    let run = |args: &[&str], display: Option<&str>| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_arlight"));
+        c.args(args)
+            .env_remove("WAYLAND_DISPLAY")
+            .env("ARLIGHT_VALIDATION", "1");
+        match display {
+            Some(d) => c.env("DISPLAY", d),
+            None => c.env_remove("DISPLAY"),
+        };
+        let r = c.output().unwrap();
+        (
+            r.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&r.stderr).into_owned(),
+        )
+    };
+    let small = [
+        "--set",
+        "synthetic.width=64",
+        "--set",
+        "synthetic.height=48",
+        "--frames",
+        "1",
+    ];
+    // --present with no display: exit 2 naming both variables.
+    let mut args = vec!["run", "--present", "--out", o];
+    args.extend(small);
+    let (code, err) = run(&args, None);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("DISPLAY") && err.contains("WAYLAND_DISPLAY") && err.lines().count() == 1,
+        "{err}"
+    );
+    // --present with --headless: exit 2.
+    let mut args = vec!["run", "--present", "--headless", "--out", o];
+    args.extend(small);
+    let (code, err) = run(&args, Some(":1"));
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--present") && err.contains("--headless"),
+        "{err}"
+    );
+    // --present with an unreachable display: exit 2 naming it.
+    let mut args = vec!["run", "--present", "--out", o];
+    args.extend(small);
+    let (code, err) = run(&args, Some(":12345"));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("DISPLAY=:12345"), "{err}");
+    // Neither flag, an unreachable display: headless, with a warning.
+    let mut args = vec!["run", "--out", o];
+    args.extend(small);
+    let (code, err) = run(&args, Some(":12345"));
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("not presenting") && err.contains("headless"),
+        "{err}"
+    );
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "complete");
+    assert!(report.get("present").is_none(), "{report}");
+}
