@@ -37,7 +37,7 @@ impl Xvfb {
                 "1",
                 "-screen",
                 "0",
-                "1024x768x24",
+                "1600x1200x24",
                 "-nolisten",
                 "tcp",
             ])
@@ -549,4 +549,124 @@ fn present_needs_a_display_and_an_unreachable_one_means_headless() {
     let report = common::read_json(&out.join("report.json"));
     assert_eq!(report["status"], "complete");
     assert!(report.get("present").is_none(), "{report}");
+}
+
+/// The library's device path, which the views stage will use: `Presenter::show` of a
+/// `Frame::Device` buffer. Run in a child (this test binary again, with the Xvfb's DISPLAY in
+/// its own environment: winit reads DISPLAY, and one process makes one event loop).
+#[test]
+fn a_device_buffer_is_shown_pixel_for_pixel() {
+    let x = Xvfb::start();
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "device_buffer_child",
+            "--ignored",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
+        .env("DISPLAY", &x.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("ARLIGHT_PRESENT_CHILD", "1")
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.status.success() && text.contains("1 passed"),
+        "the child test failed: {text}"
+    );
+    for line in text
+        .lines()
+        .filter_map(|l| l.find("present: ").map(|i| &l[i..]))
+    {
+        println!("{line}");
+    }
+}
+
+/// The child of [`a_device_buffer_is_shown_pixel_for_pixel`] (fails when run by itself).
+#[test]
+#[ignore = "run by a_device_buffer_is_shown_pixel_for_pixel, under its Xvfb"]
+fn device_buffer_child() {
+    use arlight::config::{Pace, PresentConfig};
+    use arlight::gpu::{Buffer, Context, ContextOptions, Fit, Memory};
+    use arlight::present::{Frame, PresentOptions, Presenter};
+    assert!(
+        std::env::var("ARLIGHT_PRESENT_CHILD").is_ok(),
+        "run by a_device_buffer_is_shown_pixel_for_pixel only"
+    );
+    let display = std::env::var("DISPLAY").unwrap();
+    let config = PresentConfig {
+        pace: Pace::Asap,
+        linger: 0.0,
+    };
+    let mut presenter = Presenter::open(PresentOptions::new(&config, Fit::Scale, false)).unwrap();
+    let options = ContextOptions {
+        validation: true,
+        device_filter: None,
+    };
+    let ctx = Context::with_instance(presenter.instance(true).unwrap(), &options, None).unwrap();
+    presenter.attach(&ctx).unwrap();
+    // A side-by-side-sized image, as the stereo layout will be: 1280 x 480 fits the screen
+    // (1600 x 1200; on 1024 x 768 the window is scaled down, to 921 x 345).
+    let (w, h) = (1280u32, 480u32);
+    let pattern = |i: u32, x: u32, y: u32| -> [u8; 3] {
+        [
+            (x % 256) as u8,
+            ((y * 3 + i * 40) % 256) as u8,
+            ((x / 256 * 50 + y / 2) % 256) as u8,
+        ]
+    };
+    let mut times = Vec::new();
+    let frames = 8;
+    let mut device =
+        Buffer::<u32>::new(&ctx, "test.layout", (w * h) as usize, Memory::Device).unwrap();
+    for i in 0..frames {
+        let words: Vec<u32> = (0..w * h)
+            .map(|p| {
+                let c = pattern(i, p % w, p / w);
+                c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000
+            })
+            .collect();
+        let up = Buffer::from_slice(&ctx, "test.upload", &words).unwrap();
+        // A fresh device buffer each frame, the last one dropped while its copy may be in
+        // flight: the presenter's submit keeps it alive.
+        device = Buffer::<u32>::new(&ctx, "test.layout", (w * h) as usize, Memory::Device).unwrap();
+        ctx.submit(None, |rec| {
+            rec.copy(&up, &device);
+            Ok(())
+        })
+        .unwrap();
+        let t = Instant::now();
+        presenter
+            .show(Frame::Device(&device), w, h, i as f64 / 30.0)
+            .unwrap();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let stats = presenter.stats();
+    assert_eq!(stats.frames + stats.dropped, frames as u64);
+    let last = frames - 1;
+    // The last frame may have been dropped (no image free at once): show it again by waiting
+    // (a linger of a moment presents a frame that was not presented).
+    let (diff, size) = wait_for_window(&display, w, h, |x, y| pattern(last, x, y));
+    assert_eq!(
+        diff,
+        Some(0),
+        "the window ({size:?}) is not the last {w}x{h} buffer (stats {stats:?})"
+    );
+    common::assert_no_validation_messages(&ctx);
+    times.sort_by(f64::total_cmp);
+    println!(
+        "present: {w}x{h} device buffer, show() host ms median {:.3} (min {:.3}, max {:.3}) over {frames} frames, {} presented, {} dropped",
+        times[times.len() / 2],
+        times[0],
+        times[times.len() - 1],
+        stats.frames,
+        stats.dropped
+    );
+    drop(device);
 }
