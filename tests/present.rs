@@ -461,6 +461,12 @@ fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
         (1..SLOW_FRAMES as u64).contains(&processed),
         "closed mid-run, yet {processed} frames of {SLOW_FRAMES} processed"
     );
+    let p = &report["present"];
+    let shown = p["frames"].as_u64().unwrap() + p["dropped"].as_u64().unwrap();
+    assert_eq!(
+        shown, processed,
+        "every processed frame presented or dropped: {p}"
+    );
     assert!(out.join("trajectory.txt").is_file() && out.join("lights.json").is_file());
 }
 

@@ -118,7 +118,8 @@ pub struct PresentStats {
     pub mode: &'static str,
     /// Frames presented.
     pub frames: u64,
-    /// Frames not presented: no swapchain image free at once, or the window minimised.
+    /// Frames not presented: no swapchain image free at once, the window minimised, or
+    /// closed while the frame waited. `frames + dropped` is the frames shown to the presenter.
     pub dropped: u64,
     /// Swapchains made after the first (resizes, out of date).
     pub recreated: u32,
@@ -383,6 +384,8 @@ impl Presenter {
         let start = Instant::now();
         self.pump(Duration::ZERO);
         if self.app.closed {
+            // The run ends with this frame, which the closed window cannot show.
+            self.dropped += 1;
             return Ok(());
         }
         if self.sized_for != Some((width, height)) {
