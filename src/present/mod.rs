@@ -24,6 +24,7 @@
 
 mod pace;
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -97,6 +98,8 @@ pub struct PresentOptions {
     pub fit: Fit,
     /// A live source (a sensor): frames are shown as they come, whatever the pace.
     pub live: bool,
+    /// Once set (SIGINT, SIGTERM), a pacing wait ends at once.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 impl PresentOptions {
@@ -106,6 +109,7 @@ impl PresentOptions {
             linger_s: config.linger,
             fit,
             live,
+            stop: None,
         }
     }
 }
@@ -374,7 +378,9 @@ impl Presenter {
         }
         let wait = self.pacer.delay(self.clock.now(), timestamp);
         let until = self.clock.now() + wait;
-        while !self.app.closed {
+        let stop = self.options.stop.clone();
+        let stopped = || stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        while !self.app.closed && !stopped() {
             let left = until.saturating_sub(self.clock.now());
             if left.is_zero() {
                 break;

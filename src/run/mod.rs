@@ -117,11 +117,14 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
         crate::config::Layout::Interleaved => crate::gpu::Fit::OneToOne,
         _ => crate::gpu::Fit::Scale,
     };
-    let present_options = PresentOptions::new(
-        &config.present,
-        fit,
-        matches!(options.input, Input::OpenNi(_)),
-    );
+    let present_options = PresentOptions {
+        stop: options.stop.clone(),
+        ..PresentOptions::new(
+            &config.present,
+            fit,
+            matches!(options.input, Input::OpenNi(_)),
+        )
+    };
     let (ctx, mut presenter) = crate::present::start(
         options.present,
         present_options,
