@@ -155,6 +155,11 @@ impl Engine {
         self.boxes.as_ref().map(|b| &b.0)
     }
 
+    /// The last frame's composite (packed sRGB8), on the device.
+    pub fn composite_image(&self) -> &Buffer<u32> {
+        &self.composite.image
+    }
+
     /// The Vulkan context.
     pub fn context(&self) -> &Arc<Context> {
         &self.ctx
