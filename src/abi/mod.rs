@@ -16,3 +16,4 @@ pub mod scene;
 pub mod source;
 pub mod synthetic;
 pub mod tracking;
+pub mod views;

@@ -8,3 +8,4 @@ pub mod lights;
 pub mod maps;
 pub mod source;
 pub mod tracking;
+pub mod views;

@@ -9,3 +9,4 @@ pub mod maps;
 pub mod objects;
 pub mod source;
 pub mod tracking;
+pub mod views;
