@@ -774,19 +774,28 @@ impl Config {
         }
         let v = &self.views;
         if !(1..=MAX_VIEWS).contains(&v.count) {
-            return bad("views.count", &format!("1..{MAX_VIEWS} views"));
+            return bad(
+                "views.count",
+                &format!("1..{MAX_VIEWS} views, got {}", v.count),
+            );
         }
         if !nonnegative(v.baseline as f64) {
-            return bad("views.baseline", "a baseline >= 0 m");
+            return bad(
+                "views.baseline",
+                &format!("a baseline >= 0 m, got {}", v.baseline),
+            );
         }
         if v.layout == Layout::Anaglyph && v.count != 2 {
             return bad(
                 "views.layout",
-                &format!("anaglyph takes exactly 2 views, not {}", v.count),
+                &format!("2 views for anaglyph, got views.count = {}", v.count),
             );
         }
         if !positive(v.jump as f64) {
-            return bad("views.jump", "a positive share of depth");
+            return bad(
+                "views.jump",
+                &format!("a positive share of depth, got {}", v.jump),
+            );
         }
         if !v.slant.is_finite() {
             return bad("views.slant", "a finite number of views per row");

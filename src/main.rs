@@ -11,7 +11,7 @@ use std::sync::Arc;
 use clap::{Args, Parser, Subcommand};
 
 use arlight::camera::Intrinsics;
-use arlight::config::{Config, VirtualObject};
+use arlight::config::{Config, Layout, VirtualObject};
 use arlight::run::{BenchOptions, Input, RunOptions};
 use arlight::{Error, Result};
 
@@ -55,6 +55,16 @@ struct Common {
     /// TUM depth PNG units per metre (default 5000).
     #[arg(long, value_parser = depth_scale, allow_hyphen_values = true)]
     depth_scale: Option<f64>,
+    /// Number of views, 1..16 (views.count; 1 = the camera's only).
+    #[arg(long, value_parser = view_count, allow_hyphen_values = true)]
+    views: Option<u32>,
+    /// Distance between neighbouring views along the camera's x, metres (views.baseline).
+    #[arg(long, value_parser = baseline, allow_hyphen_values = true)]
+    baseline: Option<f32>,
+    /// How the views are laid out (views.layout): side-by-side, top-bottom, per-view,
+    /// interleaved or anaglyph.
+    #[arg(long, value_parser = layout, allow_hyphen_values = true)]
+    layout: Option<Layout>,
 }
 
 #[derive(Subcommand)]
@@ -170,6 +180,35 @@ fn depth_scale(text: &str) -> std::result::Result<f64, String> {
     }
 }
 
+/// `--views`: a whole number of views, 1..16.
+fn view_count(text: &str) -> std::result::Result<u32, String> {
+    let max = arlight::config::MAX_VIEWS;
+    match text.parse::<u32>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("expected 1..{max} views, got '{text}'")),
+    }
+}
+
+/// `--baseline`: a finite distance >= 0 in metres.
+fn baseline(text: &str) -> std::result::Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(b) if b.is_finite() && b >= 0.0 => Ok(b),
+        _ => Err(format!(
+            "expected a baseline of 0 or more metres, got '{text}'"
+        )),
+    }
+}
+
+/// `--layout`: one of the layout names (as in the config).
+fn layout(text: &str) -> std::result::Result<Layout, String> {
+    let value = toml::Value::String(text.to_string());
+    value.try_into::<Layout>().map_err(|_| {
+        format!(
+            "expected side-by-side, top-bottom, per-view, interleaved or anaglyph, got '{text}'"
+        )
+    })
+}
+
 fn load_config(common: &Common) -> Result<Config> {
     let mut config = match &common.config {
         Some(path) => Config::from_toml(
@@ -183,6 +222,15 @@ fn load_config(common: &Common) -> Result<Config> {
     }
     if let Some(scale) = common.depth_scale {
         config.source.depth_scale = scale;
+    }
+    if let Some(n) = common.views {
+        config.views.count = n;
+    }
+    if let Some(b) = common.baseline {
+        config.views.baseline = b;
+    }
+    if let Some(l) = common.layout {
+        config.views.layout = l;
     }
     config.validate()?;
     Ok(config)

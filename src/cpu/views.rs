@@ -99,14 +99,7 @@ impl Row<'_> {
 /// depth z moves by -`shift` / z pixels (`shift` = fx * offset, as
 /// [`crate::abi::views::view_shift`] gives it); triangles across a jump of more than `jump`
 /// times their nearest depth are dropped; holes are filled from their row's farther neighbour.
-pub fn view(
-    depth: &[f32],
-    background: &[u32],
-    w: usize,
-    h: usize,
-    shift: f32,
-    jump: f32,
-) -> View {
+pub fn view(depth: &[f32], background: &[u32], w: usize, h: usize, shift: f32, jump: f32) -> View {
     let n = w * h;
     let mut out_depth = vec![0.0f32; n];
     let mut out_colour = vec![0u32; n];
