@@ -18,65 +18,43 @@
 //
 // Holes (pixels no triangle covers: disoccluded by the shift, missing depth, the border) take
 // the colour and depth of the farther of their run's two neighbours on the row (the background
-// side, never the foreground's); a run at the border takes its one neighbour; a row with no
-// covered pixel at all keeps the camera's own colour with depth 0. holes[y] counts the filled
-// pixels of the row.
+// side, never the foreground's; the left one on a tie); a run at the border takes its one
+// neighbour; a row with no covered pixel at all keeps the camera's own colour with depth 0.
+// holes[y] counts the filled pixels of the row.
+//
+// Measured on lavapipe (640x480, 2 views, load ~10 on 2 cores; the figures are that noisy):
+// the hole filling as nested loops over each run took 40-50 ms of 104; two straight passes
+// over the row take less, as lavapipe runs every lane through the longest loop. What costs is
+// each load and store of a lane (a gather or scatter of 8 rows): the walk reads one texel per
+// vertex (views_mesh.comp) and the depth test reads and writes depth and colour as one texel.
 #extension GL_GOOGLE_include_directive : require
 #include "views.glsl"
 
 layout(local_size_x = 8) in;
 
-layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
-layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer background;
-layout(set = 0, binding = 2, r32f) uniform imageBuffer view_depth;
-layout(set = 0, binding = 3, r32ui) uniform uimageBuffer view_colour;
+layout(set = 0, binding = 0, rgba32f) uniform readonly imageBuffer mesh;
+// The view as it is drawn: (depth, colour's 24 bits as an exact float, -, -) per pixel, one
+// load and one store per depth test; the host clears it to 0 (no surface).
+layout(set = 0, binding = 1, rgba32f) uniform imageBuffer drawn;
+layout(set = 0, binding = 2, r32f) uniform writeonly imageBuffer view_depth;
+layout(set = 0, binding = 3, r32ui) uniform writeonly uimageBuffer view_colour;
 layout(std430, set = 0, binding = 4) writeonly buffer Holes { uint holes[]; };
 
 int W;
 int row;
 
-// The depth of pixel (x, y), 0 when missing or outside the image. Depths outside
-// [MIN_DEPTH, MAX_DEPTH] count as missing (and NaN fails both tests), so that shift / z stays
-// finite.
-float depth_at(int x, int y) {
-    if (x < 0 || y < 0 || x >= W || y >= int(pc.height)) {
-        return 0.0;
-    }
-    float d = imageLoad(depth, y * W + x).x;
-    return (d >= MIN_DEPTH && d <= MAX_DEPTH) ? d : 0.0;
-}
-
-// Whether a triangle with vertex depths a, b, c is kept (none missing, no jump).
-bool kept(float a, float b, float c) {
-    float lo = min(a, min(b, c));
-    float hi = max(a, max(b, c));
-    precise float spread = hi - lo;
-    precise float limit = pc.jump * lo;
-    return lo > 0.0 && spread <= limit;
-}
-
-// The depth test at pixel px of this row.
+// The depth test at pixel px of this row; `colour` is the 24 bits of a packed sRGB8 colour.
 void plot(int px, float z, uint colour) {
     int i = row + px;
-    float old = imageLoad(view_depth, i).x;
+    float old = imageLoad(drawn, i).x;
     if (old == 0.0 || z < old) {
-        imageStore(view_depth, i, vec4(z));
-        imageStore(view_colour, i, uvec4(colour));
+        imageStore(drawn, i, vec4(z, float(colour & 0xffffffu), 0.0, 0.0));
     }
 }
 
-// Vertex x of this row at depth z, alone on the row: it covers a pixel only on its centre.
-void draw_point(int x, float z, uint colour) {
-    precise float u = float(x) - pc.shift / z;
-    if (u == floor(u) && u >= 0.0 && u <= float(W - 1)) {
-        plot(int(u), z, colour);
-    }
-}
-
-// The segment between vertices x and x+1 of this row.
-void draw_segment(int x, float z0, float z1, uint c0, uint c1) {
-    precise float u0 = float(x) - pc.shift / z0;
-    precise float u1 = float(x + 1) - pc.shift / z1;
+// The segment between vertices x and x+1 of this row: at depths z0, z1 (inverses iz0, iz1),
+// projected to u0, u1.
+void draw_segment(float u0, float u1, float z0, float z1, float iz0, float iz1, uint c0, uint c1) {
     float lo = max(min(u0, u1), -1.0);
     float hi = min(max(u0, u1), float(W));
     if (lo > hi) {
@@ -99,9 +77,9 @@ void draw_segment(int x, float z0, float z1, uint c0, uint c1) {
             z = z1;
             c = c1;
         } else {
-            precise float iz = (1.0 - l) / z0 + l / z1;
+            precise float iz = (1.0 - l) * iz0 + l * iz1;
             precise float zi = 1.0 / iz;
-            precise float t = (l / z1) / iz;
+            precise float t = (l * iz1) * zi;
             precise vec3 m = a * (1.0 - t) + b * t;
             z = zi;
             c = pack_srgb8(m);
@@ -117,64 +95,72 @@ void main() {
     }
     W = int(pc.width);
     row = y * W;
+    // *0 is vertex x, *1 vertex x+1; the column beyond the image is no vertex.
+    vec4 m0 = imageLoad(mesh, row);
+    float c0 = m0.x;
+    precise float iz0 = m0.y;
+    uint col0 = uint(m0.z);
+    uint flags0 = uint(m0.w);
+    // A vertex at depth z projects to u' = x - shift / z, computed as x - shift * (1 / z).
+    precise float u0 = 0.0 - pc.shift * iz0;
     for (int x = 0; x < W; x++) {
-        imageStore(view_depth, row + x, vec4(0.0));
-    }
-    // A sliding window: a = row y-1, c = row y, b = row y+1; *0 at x, *1 at x+1, bm at x-1.
-    float a0 = depth_at(0, y - 1);
-    float c0 = depth_at(0, y);
-    float bm = 0.0;
-    float b0 = depth_at(0, y + 1);
-    uint col0 = imageLoad(background, row).x;
-    for (int x = 0; x < W; x++) {
-        float a1 = depth_at(x + 1, y - 1);
-        float c1 = depth_at(x + 1, y);
-        uint col1 = x + 1 < W ? imageLoad(background, row + x + 1).x : 0u;
-        if (c0 > 0.0) {
-            // T1(x, y-1) = (x, y-1), (x+1, y-1), (x, y); T2(x-1, y) = (x, y), (x, y+1), (x-1, y+1).
-            if (kept(a0, a1, c0) || kept(c0, b0, bm)) {
-                draw_point(x, c0, col0);
-            }
-            // T1(x, y) = (x, y), (x+1, y), (x, y+1); T2(x, y-1) = (x+1, y-1), (x+1, y), (x, y).
-            if (c1 > 0.0 && (kept(c0, c1, b0) || kept(a1, c1, c0))) {
-                draw_segment(x, c0, c1, col0, col1);
-            }
+        vec4 m1 = x + 1 < W ? imageLoad(mesh, row + x + 1) : vec4(0.0);
+        float c1 = m1.x;
+        precise float iz1 = m1.y;
+        uint col1 = uint(m1.z);
+        precise float u1 = float(x + 1) - pc.shift * iz1;
+        if ((flags0 & MESH_POINT) != 0u && u0 == floor(u0) && u0 >= 0.0 && u0 <= float(W - 1)) {
+            plot(int(u0), c0, col0);
         }
-        a0 = a1;
+        if ((flags0 & MESH_SEGMENT) != 0u) {
+            draw_segment(u0, u1, c0, c1, iz0, iz1, col0, col1);
+        }
         c0 = c1;
-        bm = b0;
-        b0 = depth_at(x + 1, y + 1);
+        iz0 = iz1;
         col0 = col1;
+        flags0 = uint(m1.w);
+        u0 = u1;
     }
-    // Holes along the row, each run from its farther neighbour.
-    uint filled = 0u;
-    int x = 0;
-    while (x < W) {
-        if (imageLoad(view_depth, row + x).x > 0.0) {
-            x++;
-            continue;
-        }
-        int first = x;
-        while (x < W && imageLoad(view_depth, row + x).x == 0.0) {
-            x++;
-        }
-        int last = x - 1;
-        float dl = first > 0 ? imageLoad(view_depth, row + first - 1).x : 0.0;
-        float dr = last < W - 1 ? imageLoad(view_depth, row + last + 1).x : 0.0;
-        filled += uint(last - first + 1);
-        if (dl > 0.0 || dr > 0.0) {
-            int src = row + (dl >= dr ? first - 1 : last + 1);
-            float d = imageLoad(view_depth, src).x;
-            uint c = imageLoad(view_colour, src).x;
-            for (int p = first; p <= last; p++) {
-                imageStore(view_depth, row + p, vec4(d));
-                imageStore(view_colour, row + p, uvec4(c));
-            }
+    // Holes along the row, in two straight passes. Right to left: a hole takes its nearest
+    // drawn pixel on the right (its colour, and its depth negated: a hole's mark), -inf when
+    // there is none. Left to right: a hole whose nearest drawn pixel on the left is at least
+    // as far (or that has none on the right) takes the left one instead; every pixel goes out.
+    float rd = -1.0 / 0.0;
+    float rc = 0.0;
+    for (int x = W - 1; x >= 0; x--) {
+        vec4 v = imageLoad(drawn, row + x);
+        if (v.x > 0.0) {
+            rd = -v.x;
+            rc = v.y;
         } else {
-            for (int p = first; p <= last; p++) {
-                imageStore(view_colour, row + p, uvec4(imageLoad(background, row + p).x));
-            }
+            imageStore(drawn, row + x, vec4(rd, rc, 0.0, 0.0));
         }
+    }
+    if (isinf(rd)) {
+        // Nothing drawn on the row: the camera's own colour, no surface.
+        for (int x = 0; x < W; x++) {
+            imageStore(view_depth, row + x, vec4(0.0));
+            imageStore(view_colour, row + x, uvec4(uint(imageLoad(mesh, row + x).z) | 0xff000000u));
+        }
+        holes[y] = uint(W);
+        return;
+    }
+    float ld = 0.0;
+    float lc = 0.0;
+    uint filled = 0u;
+    for (int x = 0; x < W; x++) {
+        vec4 v = imageLoad(drawn, row + x);
+        vec2 o = v.xy;
+        if (v.x > 0.0) {
+            ld = v.x;
+            lc = v.y;
+        } else {
+            filled++;
+            float r = -v.x;
+            o = (ld > 0.0 && (isinf(r) || ld >= r)) ? vec2(ld, lc) : vec2(r, v.y);
+        }
+        imageStore(view_depth, row + x, vec4(o.x));
+        imageStore(view_colour, row + x, uvec4(uint(o.y) | 0xff000000u));
     }
     holes[y] = filled;
 }

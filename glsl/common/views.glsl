@@ -23,6 +23,10 @@ const float MIN_DEPTH = 1e-6;
 const float MAX_DEPTH = 1e6;
 const float MAX_SHIFT = 1e30;
 
+// views_mesh.comp's flags of a vertex.
+const uint MESH_POINT = 1u;
+const uint MESH_SEGMENT = 2u;
+
 // A packed sRGB8 colour (RGBA8, r in the low byte) as 0..255 floats.
 vec3 unpack_srgb8(uint c) {
     return vec3(float(c & 0xffu), float((c >> 8) & 0xffu), float((c >> 16) & 0xffu));

@@ -36,7 +36,6 @@ struct Row<'a> {
     depth: &'a mut [f32],
     colour: &'a mut [u32],
     w: i32,
-    shift: f32,
 }
 
 impl Row<'_> {
@@ -49,16 +48,20 @@ impl Row<'_> {
         }
     }
 
-    fn point(&mut self, x: i32, z: f32, colour: u32) {
-        let u = x as f32 - self.shift / z;
-        if u == u.floor() && u >= 0.0 && u <= (self.w - 1) as f32 {
-            self.plot(u as i32, z, colour);
-        }
-    }
-
-    fn segment(&mut self, x: i32, z0: f32, z1: f32, c0: u32, c1: u32) {
-        let u0 = x as f32 - self.shift / z0;
-        let u1 = (x + 1) as f32 - self.shift / z1;
+    /// The segment between two vertices of the row at depths `z0`, `z1` (inverses `iz0`,
+    /// `iz1`) projected to `u0`, `u1`.
+    #[allow(clippy::too_many_arguments)]
+    fn segment(
+        &mut self,
+        u0: f32,
+        u1: f32,
+        z0: f32,
+        z1: f32,
+        iz0: f32,
+        iz1: f32,
+        c0: u32,
+        c1: u32,
+    ) {
         let lo = u0.min(u1).max(-1.0);
         let hi = u0.max(u1).min(self.w as f32);
         if lo > hi {
@@ -84,10 +87,11 @@ impl Row<'_> {
             } else if l == 1.0 {
                 (z1, c1)
             } else {
-                let iz = (1.0 - l) / z0 + l / z1;
-                let t = (l / z1) / iz;
+                let iz = (1.0 - l) * iz0 + l * iz1;
+                let z = 1.0 / iz;
+                let t = (l * iz1) * z;
                 let m = [0, 1, 2].map(|k| a[k] * (1.0 - t) + b[k] * t);
-                (1.0 / iz, pack_srgb8(m))
+                (z, pack_srgb8(m))
             };
             self.plot(px, z, c);
         }
@@ -96,11 +100,14 @@ impl Row<'_> {
 
 /// View synthesis for one view: the mesh of `depth` (m, 0 = missing), coloured by
 /// `background` (packed sRGB8), seen from the camera moved along its x so that a point at
-/// depth z moves by -`shift` / z pixels (`shift` = fx * offset, as
+/// depth z moves by -`shift` * (1 / z) pixels (`shift` = fx * offset, as
 /// [`crate::abi::views::view_shift`] gives it); triangles across a jump of more than `jump`
 /// times their nearest depth are dropped; holes are filled from their row's farther neighbour.
 pub fn view(depth: &[f32], background: &[u32], w: usize, h: usize, shift: f32, jump: f32) -> View {
     let n = w * h;
+    // The views carry the colour's 24 bits; alpha is 255.
+    let background: Vec<u32> = background.iter().map(|c| c | 0xff00_0000).collect();
+    let background = background.as_slice();
     let mut out_depth = vec![0.0f32; n];
     let mut out_colour = vec![0u32; n];
     let (wi, hi) = (w as i32, h as i32);
@@ -118,10 +125,13 @@ pub fn view(depth: &[f32], background: &[u32], w: usize, h: usize, shift: f32, j
             depth: &mut out_depth[row..row + w],
             colour: &mut out_colour[row..row + w],
             w: wi,
-            shift,
         };
         let (mut a0, mut c0, mut bm, mut b0) = (at(0, y - 1), at(0, y), 0.0, at(0, y + 1));
         let mut col0 = background[row];
+        // A vertex at depth z projects to x - shift * (1 / z).
+        let inv = |z: f32| if z > 0.0 { 1.0 / z } else { 0.0 };
+        let mut iz0 = inv(c0);
+        let mut u0 = 0.0 - shift * iz0;
         for x in 0..wi {
             let a1 = at(x + 1, y - 1);
             let c1 = at(x + 1, y);
@@ -130,12 +140,20 @@ pub fn view(depth: &[f32], background: &[u32], w: usize, h: usize, shift: f32, j
             } else {
                 0
             };
+            let iz1 = inv(c1);
+            let u1 = (x + 1) as f32 - shift * iz1;
             if c0 > 0.0 {
-                if kept(a0, a1, c0, jump) || kept(c0, b0, bm, jump) {
-                    r.point(x, c0, col0);
+                // Alone on the row in T1(x, y-1) or T2(x-1, y): a pixel only on its centre.
+                if u0 == u0.floor()
+                    && u0 >= 0.0
+                    && u0 <= (wi - 1) as f32
+                    && (kept(a0, a1, c0, jump) || kept(c0, b0, bm, jump))
+                {
+                    r.plot(u0 as i32, c0, col0);
                 }
+                // On the row's edge of T1(x, y) or T2(x, y-1).
                 if c1 > 0.0 && (kept(c0, c1, b0, jump) || kept(a1, c1, c0, jump)) {
-                    r.segment(x, c0, c1, col0, col1);
+                    r.segment(u0, u1, c0, c1, iz0, iz1, col0, col1);
                 }
             }
             a0 = a1;
@@ -143,6 +161,8 @@ pub fn view(depth: &[f32], background: &[u32], w: usize, h: usize, shift: f32, j
             bm = b0;
             b0 = at(x + 1, y + 1);
             col0 = col1;
+            iz0 = iz1;
+            u0 = u1;
         }
         filled += fill_row(r.depth, r.colour, &background[row..row + w]);
     }

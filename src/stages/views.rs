@@ -55,7 +55,10 @@ pub struct ViewTarget<'a> {
 
 /// The views stage: its kernels, each view's images and the layout image.
 pub struct Views {
+    mesh_kernel: Kernel,
     raster: Kernel,
+    /// Per source pixel, what the row walk needs: (z, 1 / z, colour, flags) (`views_mesh.comp`).
+    mesh: Buffer<[f32; 4]>,
     layout_kernel: Kernel,
     cfg: ViewsConfig,
     width: u32,
@@ -69,6 +72,8 @@ pub struct Views {
     /// The layout image (`layout_size()` pixels, packed sRGB8); `per-view` lays out
     /// side-by-side (what a presenter shows).
     pub layout: Buffer<u32>,
+    /// Per view, the view as the raster draws it: (depth, colour, -, -) per pixel.
+    drawn: Vec<Buffer<[f32; 4]>>,
     /// Per view, the filled pixels of each row (read by [`Views::hole_share`]).
     holes: Vec<Buffer<u32>>,
     /// Readback twins of the layout and of each view's colour ([`Views::record_readback`]).
@@ -88,10 +93,12 @@ impl Views {
         let mut depth = Vec::with_capacity(views);
         let mut colour = Vec::with_capacity(views);
         let mut holes = Vec::with_capacity(views);
+        let mut drawn = Vec::with_capacity(views);
         let mut colour_read = Vec::new();
         for i in 0..views {
             depth.push(Buffer::new(ctx, &each("depth", i), n, Memory::Device)?.with_texels()?);
             colour.push(Buffer::new(ctx, &each("colour", i), n, Memory::Device)?.with_texels()?);
+            drawn.push(Buffer::new(ctx, &each("drawn", i), n, Memory::Device)?.with_texels()?);
             holes.push(Buffer::new(
                 ctx,
                 &each("holes", i),
@@ -116,11 +123,20 @@ impl Views {
                 Push::of::<ViewsPush>(),
                 &[],
             )?,
+            mesh_kernel: Kernel::new(
+                ctx,
+                "views_mesh",
+                spirv!("views_mesh"),
+                &[t, t, t],
+                Push::of::<ViewsPush>(),
+                &[],
+            )?,
+            mesh: Buffer::new(ctx, "views.mesh", n, Memory::Device)?.with_texels()?,
             layout_kernel: Kernel::new(
                 ctx,
                 "views_layout",
                 spirv!("views_layout"),
-                &[t, Binding::Buffer],
+                &[t, t],
                 Push::of::<ViewsPush>(),
                 &[],
             )?,
@@ -129,8 +145,9 @@ impl Views {
             height,
             depth,
             colour,
-            layout: Buffer::new(ctx, "views.layout", layout_len, Memory::Device)?,
+            layout: Buffer::new(ctx, "views.layout", layout_len, Memory::Device)?.with_texels()?,
             holes,
+            drawn,
             layout_read: Buffer::new(ctx, "views.layout.read", layout_read_len, Memory::Readback)?,
             colour_read,
         })
@@ -210,13 +227,25 @@ impl Views {
         let rows = [self.height.div_ceil(self.raster.local_size()[0]), 1, 1];
         let grid = self.layout_kernel.groups_for(self.width, self.height);
         rec.scope("views", |rec| {
+            // The raster's depth test starts from 0 (no surface).
+            rec.parallel(|rec| {
+                for d in &self.drawn {
+                    rec.fill(d, 0);
+                }
+                rec.dispatch(
+                    &self.mesh_kernel,
+                    &[&depth.texels(), &background.texels(), &self.mesh.texels()],
+                    &self.push(0, k),
+                    grid,
+                );
+            });
             rec.parallel(|rec| {
                 for i in 0..self.depth.len() {
                     rec.dispatch(
                         &self.raster,
                         &[
-                            &depth.texels(),
-                            &background.texels(),
+                            &self.mesh.texels(),
+                            &self.drawn[i].texels(),
                             &self.depth[i].texels(),
                             &self.colour[i].texels(),
                             &self.holes[i],
@@ -241,7 +270,7 @@ impl Views {
             for i in 0..self.colour.len() {
                 rec.dispatch(
                     &self.layout_kernel,
-                    &[&self.colour[i].texels(), &self.layout],
+                    &[&self.colour[i].texels(), &self.layout.texels()],
                     &self.push(i, k),
                     grid,
                 );
