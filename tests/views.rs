@@ -630,3 +630,20 @@ fn one_view_skips_the_stage() {
     let _: &Buffer<u32> = &views.layout;
     common::assert_no_validation_messages(&ctx);
 }
+
+#[test]
+fn a_layout_is_written_as_an_rgb_png() {
+    let tmp = common::temp_dir("views-png");
+    let path = tmp.path().join("000000.png");
+    let pixels: Vec<u32> = (0..6u32)
+        .map(|i| 0xff00_0000 | (10 * i) | (20 * i) << 8 | (30 * i) << 16)
+        .collect();
+    arlight::io::png::write_packed(&path, 3, 2, &pixels).unwrap();
+    let img = image::open(&path).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (3, 2));
+    for (i, p) in img.pixels().enumerate() {
+        let i = i as u8;
+        assert_eq!(p.0, [10 * i, 20 * i, 30 * i]);
+    }
+    assert!(arlight::io::png::write_packed(&path, 4, 2, &pixels).is_err());
+}

@@ -64,6 +64,25 @@ pub fn write_rgb(path: &Path, img: &image::RgbImage) -> Result<()> {
     .map_err(|e| Error::file(path, format!("cannot write PNG: {e}")))
 }
 
+/// Writes `width` x `height` packed sRGB8 pixels (RGBA8, r in the low byte, as the GPU
+/// stages' colour buffers; alpha dropped) as an RGB PNG: the `stereo/` and `views/` images.
+pub fn write_packed(path: &Path, width: u32, height: u32, pixels: &[u32]) -> Result<()> {
+    if pixels.len() != (width as usize) * (height as usize) {
+        return Err(Error::Internal(format!(
+            "{}: {} pixels for a {width}x{height} image",
+            path.display(),
+            pixels.len()
+        )));
+    }
+    let rgb: Vec<u8> = pixels
+        .iter()
+        .flat_map(|&c| [c as u8, (c >> 8) as u8, (c >> 16) as u8])
+        .collect();
+    let img = image::RgbImage::from_raw(width, height, rgb)
+        .ok_or_else(|| Error::Internal(format!("{}: bad image size", path.display())))?;
+    write_rgb(path, &img)
+}
+
 /// Linear to sRGB 8-bit (IEC 61966-2-1).
 pub fn linear_to_srgb8(c: f32) -> u8 {
     (crate::abi::colour::linear_to_srgb(c) * 255.0).round() as u8

@@ -1,10 +1,11 @@
 //! Stage 11, `views` (paper §4.3; DESIGN.md, Views): n views centred on the camera, view i
 //! moved by (i - (n - 1) / 2) * baseline along the camera's own x with the same orientation
 //! and intrinsics. The mesh of the accumulated depth (a vertex per valid pixel, no triangle
-//! with a missing vertex or across a jump) coloured by the shadowed background is rasterised
-//! into each view with a depth test, and its holes are filled from the background side
-//! (`glsl/views_raster.comp`); then the views are laid out (`glsl/views_layout.comp`). Every
-//! buffer is made once: memory stays constant over a run.
+//! with a missing vertex or across a jump) coloured by the shadowed background is built once
+//! (`glsl/views_mesh.comp`), rasterised row by row into each view with a depth test, and its
+//! holes are filled from the background side (`glsl/views_raster.comp`); then the views are
+//! laid out (`glsl/views_layout.comp`). Every buffer is made once: memory stays constant over a
+//! run. The views' colours carry the background's 24 colour bits with alpha 255.
 //!
 //! **Objects per eye.** [`Views::record_with`] calls its `per_view` argument once per view,
 //! after that view's mesh is rasterised and filled and before the layout, inside the `views`
@@ -305,7 +306,8 @@ impl Views {
     }
 
     /// The last frame's mean share of filled (hole) pixels per view, 0..1 (after its submit
-    /// completed); 0 with one view.
+    /// completed); 0 with one view. report.json's `views.hole_share` is its mean over the
+    /// processed frames.
     pub fn hole_share(&self) -> Result<f64> {
         if !self.active() {
             return Ok(0.0);
