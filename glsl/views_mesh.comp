@@ -18,7 +18,9 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer background;
-layout(set = 0, binding = 2, rgba32f) uniform writeonly imageBuffer mesh;
+// Written as a storage buffer (a texel store costs 3 to 5 times as much on lavapipe), read by
+// views_raster.comp through texels.
+layout(std430, set = 0, binding = 2) writeonly buffer Mesh { vec4 mesh[]; };
 
 float depth_at(int x, int y) {
     if (x < 0 || y < 0 || x >= int(pc.width) || y >= int(pc.height)) {
@@ -62,5 +64,5 @@ void main() {
         }
     }
     uint rgb = imageLoad(background, i).x & 0xffffffu;
-    imageStore(mesh, i, vec4(c0, iz, float(rgb), float(flags)));
+    mesh[i] = vec4(c0, iz, float(rgb), float(flags));
 }

@@ -34,10 +34,13 @@ layout(local_size_x = 8) in;
 
 layout(set = 0, binding = 0, rgba32f) uniform readonly imageBuffer mesh;
 // The view as it is drawn: (depth, colour's 24 bits as an exact float, -, -) per pixel, one
-// load and one store per depth test; the host clears it to 0 (no surface).
+// load and one store per depth test; the host clears it to 0 (no surface). Each pixel of it
+// is read three times and written about once, so through texels (measured on lavapipe: a
+// texel load is the cheaper read, a storage-buffer store the cheaper write, 3 to 5 times a
+// texel store); the outputs, written once, are storage buffers.
 layout(set = 0, binding = 1, rgba32f) uniform imageBuffer drawn;
-layout(set = 0, binding = 2, r32f) uniform writeonly imageBuffer view_depth;
-layout(set = 0, binding = 3, r32ui) uniform writeonly uimageBuffer view_colour;
+layout(std430, set = 0, binding = 2) writeonly buffer ViewDepth { float view_depth[]; };
+layout(std430, set = 0, binding = 3) writeonly buffer ViewColour { uint view_colour[]; };
 layout(std430, set = 0, binding = 4) writeonly buffer Holes { uint holes[]; };
 
 int W;
@@ -139,8 +142,8 @@ void main() {
     if (isinf(rd)) {
         // Nothing drawn on the row: the camera's own colour, no surface.
         for (int x = 0; x < W; x++) {
-            imageStore(view_depth, row + x, vec4(0.0));
-            imageStore(view_colour, row + x, uvec4(uint(imageLoad(mesh, row + x).z) | 0xff000000u));
+            view_depth[row + x] = 0.0;
+            view_colour[row + x] = uint(imageLoad(mesh, row + x).z) | 0xff000000u;
         }
         holes[y] = uint(W);
         return;
@@ -159,8 +162,8 @@ void main() {
             float r = -v.x;
             o = (ld > 0.0 && (isinf(r) || ld >= r)) ? vec2(ld, lc) : vec2(r, v.y);
         }
-        imageStore(view_depth, row + x, vec4(o.x));
-        imageStore(view_colour, row + x, uvec4(uint(o.y) | 0xff000000u));
+        view_depth[row + x] = o.x;
+        view_colour[row + x] = uint(o.y) | 0xff000000u;
     }
     holes[y] = filled;
 }

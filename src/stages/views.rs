@@ -89,7 +89,7 @@ impl Views {
         let views = if cfg.count > 1 { cfg.count as usize } else { 0 };
         let (lw, lh) = layout_size(cfg.layout, cfg.count, width, height);
         let layout_len = if views > 0 { (lw * lh) as usize } else { 1 };
-        let t = Binding::Texels;
+        let (t, b) = (Binding::Texels, Binding::Buffer);
         let each = |what: &str, i: usize| format!("views.{what}.{i}");
         let mut depth = Vec::with_capacity(views);
         let mut colour = Vec::with_capacity(views);
@@ -120,7 +120,7 @@ impl Views {
                 ctx,
                 "views_raster",
                 spirv!("views_raster"),
-                &[t, t, t, t, Binding::Buffer],
+                &[t, t, b, b, b],
                 Push::of::<ViewsPush>(),
                 &[],
             )?,
@@ -128,7 +128,7 @@ impl Views {
                 ctx,
                 "views_mesh",
                 spirv!("views_mesh"),
-                &[t, t, t],
+                &[t, t, b],
                 Push::of::<ViewsPush>(),
                 &[],
             )?,
@@ -137,7 +137,7 @@ impl Views {
                 ctx,
                 "views_layout",
                 spirv!("views_layout"),
-                &[t, t],
+                &[t, b],
                 Push::of::<ViewsPush>(),
                 &[],
             )?,
@@ -235,7 +235,7 @@ impl Views {
                 }
                 rec.dispatch(
                     &self.mesh_kernel,
-                    &[&depth.texels(), &background.texels(), &self.mesh.texels()],
+                    &[&depth.texels(), &background.texels(), &self.mesh],
                     &self.push(0, k),
                     grid,
                 );
@@ -247,8 +247,8 @@ impl Views {
                         &[
                             &self.mesh.texels(),
                             &self.drawn[i].texels(),
-                            &self.depth[i].texels(),
-                            &self.colour[i].texels(),
+                            &self.depth[i],
+                            &self.colour[i],
                             &self.holes[i],
                         ],
                         &self.push(i, k),
@@ -271,7 +271,7 @@ impl Views {
             for i in 0..self.colour.len() {
                 rec.dispatch(
                     &self.layout_kernel,
-                    &[&self.colour[i].texels(), &self.layout.texels()],
+                    &[&self.colour[i].texels(), &self.layout],
                     &self.push(i, k),
                     grid,
                 );
