@@ -8,9 +8,9 @@
 // T1(x, y) = (x, y), (x+1, y), (x, y+1) or T2(x, y-1) = (x+1, y-1), (x+1, y), (x, y).
 // A triangle is kept when no vertex is missing and max - min <= jump * min of its depths.
 //
-// Measured on lavapipe (640x480, load ~10 on 2 cores): the row walk reading these four
-// values in one load per pixel instead of six depths and a colour took the stage from ~90 to
-// see views_raster.comp's header.
+// Measured on lavapipe (640x480, 2 views, load ~10 on 2 cores, noisy): with the walk reading
+// six depths and a colour per vertex itself, the stage took 80 to 90 ms; with this pass, 55
+// to 65 ms.
 #extension GL_GOOGLE_include_directive : require
 #include "views.glsl"
 
