@@ -24,6 +24,7 @@ use crate::stages::maps::{MapSet, Maps};
 use crate::stages::objects::{out_of_memory, ObjectLayer, Objects};
 use crate::stages::source::Source;
 use crate::stages::tracking::{Begin, Tracking, TrackingResult, TrackingState};
+use crate::stages::views::Views;
 
 /// Profiler scopes in one frame besides tracking's one per Gauss-Newton iteration (7 stages
 /// now, with room to spare).
@@ -34,7 +35,8 @@ const STAGE_SCOPES: u32 = 32;
 pub struct Readback {
     /// The filtered depth (metres), when asked for (the raw depth is the frame's own).
     pub filtered_depth: Option<Vec<f32>>,
-    /// The composite (packed sRGB8, r in the low byte), with `output.composite_png`.
+    /// The composite (packed sRGB8, r in the low byte), with `output.composite_png` (or
+    /// `output.stereo_png` and one view).
     pub composite: Option<Vec<u32>>,
 }
 
@@ -76,6 +78,7 @@ pub struct Engine {
     filtered_read: Buffer<f32>,
     composite: Composite,
     composite_read: Buffer<u32>,
+    views: Views,
     /// The shadow factor per pixel (1: not shadowed).
     factor: Buffer<f32>,
     /// The objects' layer: premultiplied linear colour and coverage per pixel.
@@ -120,6 +123,7 @@ impl Engine {
             filtered_read: Buffer::new(ctx, "readback.filtered_depth", n, Memory::Readback)?,
             composite: Composite::new(ctx, width, height)?,
             composite_read: Buffer::new(ctx, "readback.composite", n, Memory::Readback)?,
+            views: Views::new(ctx, &config.views, width, height)?,
             factor: Buffer::new(ctx, "shadows.factor", n, Memory::Device)?.with_texels()?,
             layer: Buffer::new(ctx, "objects.layer", n, Memory::Device)?.with_texels()?,
             given_model: None,
@@ -160,6 +164,22 @@ impl Engine {
         &self.composite.image
     }
 
+    /// The views stage: its layout and views of the last frame (read back with
+    /// `output.stereo_png`).
+    pub fn views(&self) -> &Views {
+        &self.views
+    }
+
+    /// The image to show: the views' layout, or the composite with one view.
+    pub fn shown_image(&self) -> (&Buffer<u32>, u32, u32) {
+        if self.views.active() {
+            let (w, h) = self.views.layout_size();
+            (&self.views.layout, w, h)
+        } else {
+            (&self.composite.image, self.width, self.height)
+        }
+    }
+
     /// The Vulkan context.
     pub fn context(&self) -> &Arc<Context> {
         &self.ctx
@@ -168,15 +188,17 @@ impl Engine {
     /// Runs every stage on `frame`, in DESIGN.md's order: [`Engine::prepare`],
     /// [`Engine::track`], [`Engine::integrate`]. With `given` (a `--poses` pose, camera to
     /// world), the pose replaces tracking; otherwise the frame is tracked against the
-    /// accumulated model. Reads back the filtered depth when `read_depth`, and the composite
-    /// with `output.composite_png`.
+    /// accumulated model. Reads back the filtered depth when `read_depth`, the composite with
+    /// `output.composite_png` and the views with `output.stereo_png`.
     pub fn process(
         &mut self,
         frame: &Capture,
         given: Option<&DMat4>,
         read_depth: bool,
     ) -> Result<FrameOutput> {
-        let read_composite = self.config.output.composite_png;
+        // With one view the composite is also the stereo image.
+        let out = &self.config.output;
+        let read_composite = out.composite_png || (out.stereo_png && !self.views.active());
         self.source.upload(frame)?;
         self.profiler.begin_frame();
         let k = frame.intrinsics;
@@ -369,8 +391,9 @@ impl Engine {
     }
 
     /// The last submit, after the host's light update (so that a frame is shaded with its own
-    /// lights): `objects`, `shadows` and `composite`. A lost frame's composite is the plain
-    /// camera image. Returns the lights used.
+    /// lights): `objects`, `shadows`, `composite`, then `views` (each view's mesh of the
+    /// shadowed background, the objects rendered anew from its camera over it). A lost frame's
+    /// composite is the plain camera image. Returns the lights used.
     fn render(
         &mut self,
         frame: &Capture,
@@ -389,12 +412,14 @@ impl Engine {
                 .objects
                 .update(lights, &ambient, mean_linear_colour(&frame.colour))?;
         }
+        let read_views = self.config.output.stereo_png;
         let Engine {
             ctx,
             profiler,
             source,
             composite,
             composite_read,
+            views,
             factor,
             boxes,
             scene,
@@ -402,10 +427,15 @@ impl Engine {
             layer: empty_layer,
             ..
         } = self;
+        // The objects and their boxes, on a frame that shades them.
+        let shading = match (shade, scene.as_ref(), boxes.as_ref()) {
+            (true, Some(scene), Some((envbox, _))) => Some((scene, envbox)),
+            _ => None,
+        };
         ctx.submit(Some(profiler), |rec| {
             rec.fill(factor, 1f32.to_bits());
-            let layer = match (shade, scene.as_ref(), boxes.as_ref()) {
-                (true, Some(scene), Some((envbox, _))) => {
+            let layer = match shading {
+                Some((scene, envbox)) => {
                     let depth = accumulate.depth();
                     let out = &scene.layer;
                     scene
@@ -413,7 +443,7 @@ impl Engine {
                         .record(rec, &result.pose, &k, size, depth, envbox, out)?;
                     &out.colour
                 }
-                _ => {
+                None => {
                     rec.fill(empty_layer, 0);
                     &*empty_layer
                 }
@@ -421,6 +451,22 @@ impl Engine {
             composite.record(rec, &source.colour, factor, layer);
             if read {
                 rec.copy(&composite.image, composite_read);
+            }
+            let mut failed = Ok(());
+            let background = &composite.background;
+            views.record_with(rec, accumulate.depth(), background, &k, |rec, v| {
+                if let (Some((scene, envbox)), Ok(())) = (shading, &failed) {
+                    let pose = result.pose * v.pose;
+                    let out = &scene.layer;
+                    failed = scene
+                        .objects
+                        .record(rec, &pose, &k, size, v.depth, envbox, out);
+                    composite.record_over(rec, &out.colour, v.colour);
+                }
+            });
+            failed?;
+            if read_views {
+                views.record_readback(rec);
             }
             Ok(())
         })?;

@@ -21,6 +21,15 @@ pub fn median(v: &[f64]) -> f64 {
     percentile(v, 0.5)
 }
 
+/// Mean of `v`; 0 for an empty slice.
+pub fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
 /// The `q` quantile of `v` by linear interpolation between order statistics.
 pub fn percentile(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -124,6 +133,9 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "envbox",
     "depth",
     "composite",
+    "stereo",
+    "views",
+    "keyframes.txt",
 ];
 
 /// Removes the outputs of an earlier run from `out` ([`RUN_OUTPUTS`] and the temporary files

@@ -203,6 +203,8 @@ pub struct Recorder<'a> {
     commands: u32,
     /// The profiler scopes opened in this command buffer (named when the device is lost).
     scopes: Vec<&'static str>,
+    /// Per open scope: whether it is nested in another (and so not timed on its own).
+    nested: Vec<bool>,
     /// The pass of the parallel group being recorded, if any.
     group: Option<Group>,
     error: Option<Error>,
@@ -222,9 +224,16 @@ impl<'a> Recorder<'a> {
             barriers: 0,
             commands: 0,
             scopes: Vec::new(),
+            nested: Vec::new(),
             group: None,
             error: None,
         }
+    }
+
+    fn open_in_profiler(&self) -> bool {
+        self.profiler
+            .as_deref()
+            .is_some_and(|p| p.open_scope().is_some())
     }
 
     /// The profiler scopes opened in this command buffer.
@@ -819,11 +828,18 @@ impl<'a> Recorder<'a> {
     }
 
     /// Opens the profiler scope `name` (a stage name): its GPU time is measured by timestamps.
+    /// A scope opened inside another is counted in the outer one (a stage that another stage
+    /// calls, as `views` calls `objects` per view, is timed as part of its caller).
     pub fn begin_scope(&mut self, name: &'static str) {
         if matches!(self.group, Some(Group::Declare { .. })) {
             return;
         }
         self.scopes.push(name);
+        let nested = !self.nested.is_empty() || self.open_in_profiler();
+        self.nested.push(nested);
+        if nested {
+            return;
+        }
         if let Some(p) = self.profiler.as_deref_mut() {
             if let Err(e) = p.begin(&self.ctx.device, self.cmd, name) {
                 self.error.get_or_insert(e);
@@ -834,6 +850,9 @@ impl<'a> Recorder<'a> {
     /// Closes the open profiler scope.
     pub fn end_scope(&mut self) {
         if matches!(self.group, Some(Group::Declare { .. })) {
+            return;
+        }
+        if self.nested.pop().unwrap_or(false) {
             return;
         }
         if let Some(p) = self.profiler.as_deref_mut() {

@@ -144,6 +144,14 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
     if config.output.composite_png {
         create_dir(&composite_dir)?;
     }
+    let stereo_dir = out.join(match config.views.layout {
+        crate::config::Layout::PerView => "views",
+        _ => "stereo",
+    });
+    if config.output.stereo_png {
+        create_dir(&stereo_dir)?;
+    }
+    let mut hole_shares = Vec::new();
     let mut trajectory =
         crate::io::trajectory::TrajectoryWriter::create(out.join("trajectory.txt"))?;
     let mut reports = RunOutputs::new(out)?;
@@ -231,18 +239,29 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
                 outputs::write_depth_png(&depth_dir, &frame, filtered, config)?;
                 reports.host_span("write depth png", t2);
             }
-            if let Some(composite) = &output.readback.composite {
+            if let Some(composite) = output
+                .readback
+                .composite
+                .as_ref()
+                .filter(|_| config.output.composite_png)
+            {
                 let t2 = reports.now_us();
                 outputs::write_composite_png(&composite_dir, &frame, composite)?;
                 reports.host_span("write composite png", t2);
+            }
+            hole_shares.push(engine.views().hole_share()?);
+            if config.output.stereo_png {
+                let t2 = reports.now_us();
+                outputs::write_views(&stereo_dir, &engine, &frame, &output.readback)?;
+                reports.host_span("write stereo png", t2);
             }
             if live && frame.index % 30 == 0 {
                 outputs::print_coverage(&objects, &output.lights);
             }
             if let Some(p) = presenter.as_mut() {
                 let t3 = reports.now_us();
-                let image = Frame::Device(engine.composite_image());
-                p.show(image, frame.width, frame.height, frame.timestamp)?;
+                let (image, w, h) = engine.shown_image();
+                p.show(Frame::Device(image), w, h, frame.timestamp)?;
                 reports.host_span("present", t3);
             }
             last = LastFrame {
@@ -287,6 +306,16 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
     if let Some(p) = &presenter {
         reports.section("present", serde_json::json!(p.stats()));
     }
+    let views = &config.views;
+    reports.section(
+        "views",
+        serde_json::json!({
+            "count": views.count,
+            "baseline_m": views.baseline,
+            "layout": views.layout,
+            "hole_share": crate::report::mean(&hole_shares),
+        }),
+    );
     let finished = reports.finish(
         &status,
         &source.describe(),

@@ -7,9 +7,9 @@ use std::path::Path;
 use glam::DVec3;
 
 use crate::capture::Capture;
-use crate::config::{Config, VirtualObject};
+use crate::config::{Config, Layout, VirtualObject};
 use crate::error::{Error, Result};
-use crate::frame::Engine;
+use crate::frame::{Engine, Readback};
 use crate::report::write_json;
 use crate::stages::lights::{Light, ObjectLights};
 
@@ -52,6 +52,32 @@ pub(super) fn write_depth_png(
 pub(super) fn write_composite_png(dir: &Path, frame: &Capture, composite: &[u32]) -> Result<()> {
     let path = dir.join(format!("{:06}.png", frame.index));
     crate::io::png::write_packed_rgb(&path, composite, frame.width, frame.height)
+}
+
+/// Writes the frame's views: `stereo/<index>.png` (the layout), or `views/<index>_<i>.png`
+/// per view for `per-view`; with one view, the composite is the stereo image.
+pub(super) fn write_views(
+    dir: &Path,
+    engine: &Engine,
+    frame: &Capture,
+    readback: &Readback,
+) -> Result<()> {
+    let views = engine.views();
+    let name = |suffix: String| dir.join(format!("{:06}{suffix}.png", frame.index));
+    let (w, h) = (frame.width, frame.height);
+    if !views.active() {
+        // The engine reads the composite back for it (`Engine::process`).
+        let c = readback.composite.as_deref().unwrap_or_default();
+        return crate::io::png::write_packed_rgb(&name(String::new()), c, w, h);
+    }
+    if views.config().layout == Layout::PerView {
+        for (i, img) in views.read_views()?.iter().enumerate() {
+            crate::io::png::write_packed_rgb(&name(format!("_{i}")), img, w, h)?;
+        }
+        return Ok(());
+    }
+    let (lw, lh) = views.layout_size();
+    crate::io::png::write_packed_rgb(&name(String::new()), views.read_layout()?, lw, lh)
 }
 
 /// For a live sensor: each object's coverage and where to look next, on stderr.
