@@ -13,6 +13,7 @@ pub mod lights;
 pub mod maps;
 pub mod packing;
 pub mod scene;
+pub mod shadows;
 pub mod source;
 pub mod synthetic;
 pub mod tracking;

@@ -6,5 +6,6 @@ pub mod colour;
 pub mod envbox;
 pub mod lights;
 pub mod maps;
+pub mod shadows;
 pub mod source;
 pub mod tracking;

@@ -7,5 +7,6 @@ pub mod envbox;
 pub mod lights;
 pub mod maps;
 pub mod objects;
+pub mod shadows;
 pub mod source;
 pub mod tracking;

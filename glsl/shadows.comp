@@ -1,0 +1,105 @@
+#version 460
+// Stage 9, `shadows` (paper §4.1, fig. 6; DESIGN.md, soft shadows): the factor each camera
+// pixel is multiplied by. Its world point p comes from the accumulated depth; per light in
+// front of the surface, 1 + k rays to the light and to its circle (shadows.glsl); o_n is the
+// share that hits an object, and factor = 1 - (1 - floor) sum w_n o_n / sum w_n over the lights
+// in front (exact integer sums: shadows.glsl).
+//
+// - Missing depth: factor 1 (nothing to shade).
+// - Missing normal (next to missing depth, the image border): every light counts as in front
+//   (the paper's rule, which has no n.l test).
+// - With FLAG_CULL the pixel casts only the lights its tile keeps (shadows_tiles.comp) and a
+//   tile that keeps none writes 1 and exits; without it, every light (brute force). The bytes
+//   are the same (shadows_tiles.comp says why).
+// - The denominator loops over every light, but only where some ray was blocked: elsewhere the
+//   factor is 1 whatever it is.
+//
+// An 8x8 workgroup lies inside one 16x16 tile, so the light loop is the same for all its
+// invocations (uniform loads, no divergence but the rays').
+#extension GL_GOOGLE_include_directive : require
+#include "scene.glsl"
+#include "camera.glsl"
+#include "packing.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
+// Packed camera-frame normals (packing.glsl), 0 = none: the maps stage's format.
+layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer normal;
+layout(std430, set = 0, binding = 2) readonly buffer Objects { SceneObject objects[]; };
+layout(std430, set = 0, binding = 3) readonly buffer Lights { SceneLight lights[]; };
+// q_n, light n's weight in fixed point.
+layout(std430, set = 0, binding = 4) readonly buffer Weights { uint weights[]; };
+layout(std430, set = 0, binding = 5) readonly buffer Masks { uint masks[]; };
+layout(std430, set = 0, binding = 6) writeonly buffer Factor { float factor[]; };
+// (num, den) per pixel, with FLAG_SUMS.
+layout(std430, set = 0, binding = 7) writeonly buffer Sums { uvec2 sums[]; };
+
+#include "shadows.glsl"
+
+void write(uint i, float f, uint num, uint den) {
+    factor[i] = f;
+    if ((pc.flags & FLAG_SUMS) != 0u) {
+        sums[i] = uvec2(num, den);
+    }
+}
+
+void main() {
+    uvec2 px = gl_GlobalInvocationID.xy;
+    if (px.x >= pc.width || px.y >= pc.height) {
+        return;
+    }
+    uint i = px.y * pc.width + px.x;
+    bool cull = (pc.flags & FLAG_CULL) != 0u;
+    uint base = ((px.y / TILE) * pc.tiles_x + px.x / TILE) * pc.words;
+    bool any = !cull && pc.lights > 0u;
+    if (cull) {
+        for (uint w = 0u; w < pc.words; ++w) {
+            any = any || masks[base + w] != 0u;
+        }
+    }
+    float z = imageLoad(depth, int(i)).x;
+    if (!(z > 0.0) || !any) {
+        write(i, 1.0, 0u, 0u);
+        return;
+    }
+    vec3 p = world_point(px, z);
+    uint packed = imageLoad(normal, int(i)).x;
+    bool has_normal = packed != 0u;
+    vec3 n = has_normal ? mat3(pc.t_wc) * unpack_normal(packed) : vec3(0.0);
+
+    uint num = 0u;
+    for (uint w = 0u; w < pc.words; ++w) {
+        uint bits;
+        if (cull) {
+            bits = masks[base + w];
+        } else {
+            uint left = pc.lights - 32u * w;
+            bits = left >= 32u ? 0xffffffffu : (1u << left) - 1u;
+        }
+        while (bits != 0u) {
+            uint b = uint(findLSB(bits));
+            bits &= bits - 1u;
+            uint ln = 32u * w + b;
+            SceneLight l = lights[ln];
+            if (!in_front(has_normal, n, p, l.position.xyz)) {
+                continue;
+            }
+            uint hits = light_hits(p, l);
+            num += hits * (pc.ray_lcm / (1u + l.rays)) * weights[ln];
+        }
+    }
+    uint den = 0u;
+    float f = 1.0;
+    if (num > 0u || (pc.flags & FLAG_SUMS) != 0u) {
+        for (uint ln = 0u; ln < pc.lights; ++ln) {
+            if (in_front(has_normal, n, p, lights[ln].position.xyz)) {
+                den += weights[ln];
+            }
+        }
+    }
+    if (num > 0u) {
+        f = 1.0 - (1.0 - pc.floor_factor) * (float(num) / (float(den) * float(pc.ray_lcm)));
+    }
+    write(i, f, num, den);
+}

@@ -1,0 +1,129 @@
+//! The Rust twin of `glsl/common/shadows.glsl`: the push constants of the shadows kernels and
+//! the fixed point of the lights' weights, whose sums are exact integers (so that culling and
+//! the order of the lights change no bit).
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::abi::scene::SceneLight;
+
+/// `ShadowsPush::flags`: cast only the lights the tiles keep (else brute force).
+pub const FLAG_CULL: u32 = 1;
+/// `ShadowsPush::flags`: also write each pixel's (num, den).
+pub const FLAG_SUMS: u32 = 2;
+/// Pixels per side of a culling tile.
+pub const TILE: u32 = 16;
+/// The largest weight scale S (weights in 1/65536).
+pub const MAX_WEIGHT_SCALE: u32 = 1 << 16;
+
+/// Twin of `ShadowsPush` in `glsl/common/shadows.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ShadowsPush {
+    /// Camera-to-world pose, column-major.
+    pub t_wc: [f32; 16],
+    /// fx, fy, cx, cy in pixels.
+    pub intrinsics: [f32; 4],
+    pub width: u32,
+    pub height: u32,
+    pub lights: u32,
+    pub objects: u32,
+    /// Words of one tile's light mask: ceil(lights / 32), at least 1.
+    pub words: u32,
+    pub tiles_x: u32,
+    /// R: the least common multiple of every light's ray count 1 + k.
+    pub ray_lcm: u32,
+    pub flags: u32,
+    /// `[shadows] floor`.
+    pub floor_factor: f32,
+}
+
+/// The lights' weights in fixed point, as the kernels sum them.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FixedWeights {
+    /// q_n = round(w_n S), w_n clamped to 0..1.
+    pub weights: Vec<u32>,
+    /// S, a power of two.
+    pub scale: u32,
+    /// R, the least common multiple of every light's 1 + k (1 without lights).
+    pub ray_lcm: u32,
+}
+
+fn gcd(a: u64, b: u64) -> u64 {
+    if b == 0 {
+        a
+    } else {
+        gcd(b, a % b)
+    }
+}
+
+/// The fixed point of `lights`' weights: S is the largest power of two up to
+/// [`MAX_WEIGHT_SCALE`] with R times the sum of every q_n below 2^32, so that the numerator
+/// `sum hits_n (R / rays_n) q_n <= R sum q_n` fits a u32. `None` when even S = 1 does not (over
+/// 2^32 / R lights; R is 26 for the ray counts 1, 2 and 13 that the weights give).
+pub fn fixed_weights(lights: &[SceneLight]) -> Option<FixedWeights> {
+    let mut lcm = 1u64;
+    for l in lights {
+        let rays = 1 + l.rays as u64;
+        lcm = lcm / gcd(lcm, rays) * rays;
+        if lcm > u32::MAX as u64 {
+            return None;
+        }
+    }
+    let quantise = |scale: u32| -> Vec<u32> {
+        lights
+            .iter()
+            .map(|l| {
+                let w = (l.position[3] as f64).clamp(0.0, 1.0);
+                (w * scale as f64).round() as u32
+            })
+            .collect()
+    };
+    let mut scale = MAX_WEIGHT_SCALE;
+    loop {
+        let weights = quantise(scale);
+        let total: u64 = weights.iter().map(|&q| q as u64).sum();
+        if total * lcm <= u32::MAX as u64 {
+            return Some(FixedWeights {
+                weights,
+                scale,
+                ray_lcm: lcm as u32,
+            });
+        }
+        if scale == 1 {
+            return None;
+        }
+        scale /= 2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::abi::scene::extra_rays;
+
+    fn light(w: f32) -> SceneLight {
+        SceneLight {
+            position: [0.0, 0.0, 0.0, w],
+            rays: extra_rays(w as f64),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn weights_fit_and_keep_their_ratio() {
+        let lights: Vec<SceneLight> = [0.46, 0.6, 0.8, 1.0].map(light).to_vec();
+        let f = fixed_weights(&lights).unwrap();
+        // Ray counts 1, 2, 13, 13: R = 26.
+        assert_eq!(f.ray_lcm, 26);
+        assert_eq!(f.scale, MAX_WEIGHT_SCALE);
+        assert_eq!(f.weights[3], 65536);
+        assert_eq!(f.weights[0], (0.46f32 as f64 * 65536.0).round() as u32);
+        // Many heavy lights: the scale halves until R sum q fits 32 bits.
+        let many = vec![light(1.0); 5000];
+        let f = fixed_weights(&many).unwrap();
+        assert!(f.scale < MAX_WEIGHT_SCALE);
+        assert!(26 * 5000 * f.scale as u64 <= u32::MAX as u64);
+        assert!(26 * 5000 * 2 * f.scale as u64 > u32::MAX as u64);
+        assert_eq!(fixed_weights(&[]).unwrap().ray_lcm, 1);
+    }
+}

@@ -1,0 +1,191 @@
+//! Reference of `glsl/shadows.comp` (and of the culling it leaves out, which changes nothing):
+//! every pixel's shadow factor in f64, brute force over every light and ray (DESIGN.md, soft
+//! shadows; paper §4.1, fig. 6), with the exact sums the kernel forms and the rays whose hit
+//! is too close to call between f32 and f64.
+
+use glam::{DMat3, DMat4, DVec3};
+
+use crate::abi::packing::unpack_normal;
+use crate::abi::scene::{intersect_object, SceneLight, SceneObject};
+use crate::camera::Intrinsics;
+
+/// A ray is "grazing" when growing or shrinking every object by this much (m) changes whether
+/// it hits: its hit is within rounding of a miss.
+pub const GRAZING: f64 = 1e-6;
+
+/// What the reference finds at one pixel.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelShadow {
+    /// 1 - (1 - floor) sum w_n o_n / sum w_n over the lights in front, with the lights' own
+    /// weights (1 where no ray is blocked, or the depth is missing).
+    pub factor: f64,
+    /// The kernel's numerator: sum over lights in front of hits_n (R / rays_n) q_n.
+    pub num: u64,
+    /// The kernel's denominator: sum over lights in front of q_n.
+    pub den: u64,
+    /// Rays that hit an object.
+    pub hits: u32,
+    /// Some ray is grazing, or some light lies within [`GRAZING`] of the surface's plane: the
+    /// pixel's sums are left out of an exact comparison.
+    pub ambiguous: bool,
+}
+
+/// The inputs of one frame, as the GPU gets them.
+pub struct Frame<'a> {
+    pub width: u32,
+    pub height: u32,
+    /// Accumulated depth, metres, 0 = missing.
+    pub depth: &'a [f32],
+    /// Packed camera-frame normals (`abi::packing`), 0 = none.
+    pub normal: &'a [u32],
+    /// Camera-to-world pose; used as f32, as the kernel receives it.
+    pub t_wc: &'a DMat4,
+    /// Intrinsics; used as f32, as the kernel receives them.
+    pub k: &'a Intrinsics,
+    pub objects: &'a [SceneObject],
+    pub lights: &'a [SceneLight],
+    /// The lights' weights in fixed point (`abi::shadows::fixed_weights`).
+    pub weights: &'a [u32],
+    /// R (`abi::shadows::fixed_weights`).
+    pub ray_lcm: u32,
+    /// `[shadows] floor`.
+    pub floor: f64,
+}
+
+/// An orthonormal basis (u, v) across the unit vector `d`: twin of `basis` in shadows.glsl
+/// (Duff et al., JCGT 2017).
+pub fn basis(d: DVec3) -> (DVec3, DVec3) {
+    let s = if d.z >= 0.0 { 1.0 } else { -1.0 };
+    let a = -1.0 / (s + d.z);
+    let b = d.x * d.y * a;
+    (
+        DVec3::new(1.0 + s * d.x * d.x * a, s * b, -s * d.x),
+        DVec3::new(b, s + d.y * d.y * a, -d.y),
+    )
+}
+
+/// The targets of light `l`'s 1 + k rays (fig. 6): its position, then k points evenly spaced
+/// on the circle of its disc's radius around it, across the ray from `p`.
+pub fn ray_targets(p: DVec3, l: &SceneLight) -> Vec<DVec3> {
+    let centre = DVec3::new(
+        l.position[0] as f64,
+        l.position[1] as f64,
+        l.position[2] as f64,
+    );
+    let rho = l.colour[3] as f64;
+    let mut out = vec![centre];
+    if l.rays > 0 {
+        let (u, v) = basis((centre - p).normalize());
+        for i in 0..l.rays {
+            let a = std::f64::consts::TAU * i as f64 / l.rays as f64;
+            out.push(centre + rho * (a.cos() * u + a.sin() * v));
+        }
+    }
+    out
+}
+
+/// `object` with its radius (half-size) grown by `by` metres.
+fn grown(object: &SceneObject, by: f64) -> SceneObject {
+    let mut o = *object;
+    o.centre[3] = (object.centre[3] as f64 + by).max(0.0) as f32;
+    o
+}
+
+/// Whether the segment from `p` to `q` hits an object (as `blocked` in shadows.glsl), and
+/// whether that is within rounding: grown or shrunk by [`GRAZING`], some object answers
+/// otherwise.
+pub fn segment_hits(p: DVec3, q: DVec3, objects: &[SceneObject]) -> (bool, bool) {
+    let to = q - p;
+    let len = to.length();
+    let d = to / len;
+    let mut hit = false;
+    let mut grazing = false;
+    for o in objects {
+        let test = |by: f64| intersect_object(&grown(o, by), p, d, 0.0, len).is_some();
+        hit |= test(0.0);
+        grazing |= test(GRAZING) != test(-GRAZING);
+    }
+    (hit, grazing)
+}
+
+/// Every pixel's shadow (row-major).
+pub fn shadows(f: &Frame) -> Vec<PixelShadow> {
+    let t_wc = f.t_wc.as_mat4().as_dmat4();
+    let rot = DMat3::from_mat4(t_wc);
+    let k = Intrinsics {
+        fx: f.k.fx as f32 as f64,
+        fy: f.k.fy as f32 as f64,
+        cx: f.k.cx as f32 as f64,
+        cy: f.k.cy as f32 as f64,
+    };
+    let lights: Vec<(DVec3, &SceneLight)> = f
+        .lights
+        .iter()
+        .map(|l| {
+            (
+                DVec3::new(
+                    l.position[0] as f64,
+                    l.position[1] as f64,
+                    l.position[2] as f64,
+                ),
+                l,
+            )
+        })
+        .collect();
+    let mut out = Vec::with_capacity(f.depth.len());
+    for y in 0..f.height {
+        for x in 0..f.width {
+            let i = (y * f.width + x) as usize;
+            let z = f.depth[i] as f64;
+            if z <= 0.0 || f.objects.is_empty() || f.lights.is_empty() {
+                out.push(PixelShadow {
+                    factor: 1.0,
+                    ..Default::default()
+                });
+                continue;
+            }
+            let pc = DVec3::new(
+                (x as f64 - k.cx) / k.fx * z,
+                (y as f64 - k.cy) / k.fy * z,
+                z,
+            );
+            let p = t_wc.transform_point3(pc);
+            let normal = (f.normal[i] != 0).then(|| rot * unpack_normal(f.normal[i]).as_dvec3());
+            let mut px = PixelShadow::default();
+            let (mut sum_w, mut sum_wo) = (0.0, 0.0);
+            for (n, (centre, l)) in lights.iter().enumerate() {
+                if let Some(nw) = normal {
+                    let to = *centre - p;
+                    let d = nw.dot(to);
+                    if d.abs() <= GRAZING * to.length() {
+                        px.ambiguous = true;
+                    }
+                    if d <= 0.0 {
+                        continue;
+                    }
+                }
+                let targets = ray_targets(p, l);
+                let mut hits = 0u32;
+                for q in &targets {
+                    let (hit, grazing) = segment_hits(p, *q, f.objects);
+                    hits += hit as u32;
+                    px.ambiguous |= grazing;
+                }
+                let rays = targets.len() as u64;
+                let w = l.position[3] as f64;
+                sum_w += w;
+                sum_wo += w * hits as f64 / rays as f64;
+                px.hits += hits;
+                px.den += f.weights[n] as u64;
+                px.num += hits as u64 * (f.ray_lcm as u64 / rays) * f.weights[n] as u64;
+            }
+            px.factor = if sum_wo > 0.0 {
+                1.0 - (1.0 - f.floor) * sum_wo / sum_w
+            } else {
+                1.0
+            };
+            out.push(px);
+        }
+    }
+    out
+}
