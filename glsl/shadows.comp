@@ -26,11 +26,12 @@ layout(local_size_x = 8, local_size_y = 8) in;
 layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 // Packed camera-frame normals (packing.glsl), 0 = none: the maps stage's format.
 layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer normal;
-layout(std430, set = 0, binding = 2) readonly buffer Objects { SceneObject objects[]; };
-layout(std430, set = 0, binding = 3) readonly buffer Lights { SceneLight lights[]; };
+layout(set = 0, binding = 2, rgba32f) uniform readonly imageBuffer object_texels;
+layout(set = 0, binding = 3, rgba32f) uniform readonly imageBuffer light_texels;
 // q_n, light n's weight in fixed point.
-layout(std430, set = 0, binding = 4) readonly buffer Weights { uint weights[]; };
-layout(std430, set = 0, binding = 5) readonly buffer Masks { uint masks[]; };
+layout(set = 0, binding = 4, r32ui) uniform readonly uimageBuffer weights;
+// shadows_tiles.comp's masks.
+layout(set = 0, binding = 5, r32ui) uniform readonly uimageBuffer masks;
 layout(std430, set = 0, binding = 6) writeonly buffer Factor { float factor[]; };
 // (num, den) per pixel, with FLAG_SUMS.
 layout(std430, set = 0, binding = 7) writeonly buffer Sums { uvec2 sums[]; };
@@ -55,7 +56,7 @@ void main() {
     bool any = !cull && pc.lights > 0u;
     if (cull) {
         for (uint w = 0u; w < pc.words; ++w) {
-            any = any || masks[base + w] != 0u;
+            any = any || imageLoad(masks, int(base + w)).x != 0u;
         }
     }
     float z = imageLoad(depth, int(i)).x;
@@ -72,7 +73,7 @@ void main() {
     for (uint w = 0u; w < pc.words; ++w) {
         uint bits;
         if (cull) {
-            bits = masks[base + w];
+            bits = imageLoad(masks, int(base + w)).x;
         } else {
             uint left = pc.lights - 32u * w;
             bits = left >= 32u ? 0xffffffffu : (1u << left) - 1u;
@@ -81,20 +82,20 @@ void main() {
             uint b = uint(findLSB(bits));
             bits &= bits - 1u;
             uint ln = 32u * w + b;
-            SceneLight l = lights[ln];
+            SceneLight l = load_light(ln);
             if (!in_front(has_normal, n, p, l.position.xyz)) {
                 continue;
             }
             uint hits = light_hits(p, l);
-            num += hits * (pc.ray_lcm / (1u + l.rays)) * weights[ln];
+            num += hits * (pc.ray_lcm / (1u + l.rays)) * imageLoad(weights, int(ln)).x;
         }
     }
     uint den = 0u;
     float f = 1.0;
     if (num > 0u || (pc.flags & FLAG_SUMS) != 0u) {
         for (uint ln = 0u; ln < pc.lights; ++ln) {
-            if (in_front(has_normal, n, p, lights[ln].position.xyz)) {
-                den += weights[ln];
+            if (in_front(has_normal, n, p, imageLoad(light_texels, int(3u * ln)).xyz)) {
+                den += imageLoad(weights, int(ln)).x;
             }
         }
     }

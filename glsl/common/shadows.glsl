@@ -11,8 +11,15 @@
 //   num = sum over lights in front of hits_n (R / rays_n) q_n,   den = sum over lights in front of q_n,
 //   factor = 1 - (1 - floor) num / (R den)   (1 where num = 0).
 //
-// Include it after scene.glsl, camera.glsl and packing.glsl and after the kernel's binding of
-// `objects[]` (SceneObject records), which its functions read.
+// Include it after scene.glsl, camera.glsl and packing.glsl and after the kernel's bindings
+// `object_texels` and `light_texels` (rgba32f texel buffers), which its functions read.
+//
+// The objects and lights come as texels, 3 vec4 per record (`abi::shadows::object_texels`,
+// `light_texels`: the record's vec4s, then its integers as float values), not as std430
+// records: on lavapipe a storage buffer's load in divergent code is a loop over the lanes, one
+// word at a time, where a texel load is one gather (measured on the synthetic room's last
+// frames, 164 lights, the machine loaded ~10 on 2 cores: 1.3 s for the stage with std430
+// records, 0.37 s with texels).
 
 layout(push_constant, std430) uniform ShadowsPush {
     mat4 t_wc;          // camera-to-world pose of the depth's camera
@@ -36,6 +43,20 @@ const uint FLAG_SUMS = 2u;
 const uint TILE = 16u;
 const float TWO_PI = 6.28318530717958647692;
 
+SceneObject load_object(uint j) {
+    vec4 c = imageLoad(object_texels, int(3u * j + 2u));
+    return SceneObject(imageLoad(object_texels, int(3u * j)),
+                       imageLoad(object_texels, int(3u * j + 1u)),
+                       uint(c.x), uint(c.y), uint(c.z), uint(c.w));
+}
+
+SceneLight load_light(uint n) {
+    vec4 c = imageLoad(light_texels, int(3u * n + 2u));
+    return SceneLight(imageLoad(light_texels, int(3u * n)),
+                      imageLoad(light_texels, int(3u * n + 1u)),
+                      uint(c.x), uint(c.y), 0u, 0u);
+}
+
 // The world point of pixel px at depth z (m): x and y the pixel's centre as `back_project`
 // takes them (integer coordinates, as maps_normal.comp).
 vec3 world_point(uvec2 px, float z) {
@@ -50,42 +71,51 @@ float bounding_radius(SceneObject obj) {
     return max(obj.colour.w, own * 1.000001);
 }
 
-// Whether some object's bounding sphere comes within `reach` of the segment a -> b (the test
-// is conservative: see shadows_tiles.comp for why, and for the slack it adds).
+// Whether object `obj`'s bounding sphere comes within (1 - s) ra + s rb of the point at s of
+// the segment a -> b, for some s in [0, 1]: whether a ray from a point within ra of a to a
+// point within rb of b can meet it (its point at s lies within (1 - s) ra + s rb of the
+// segment's; shadows_tiles.comp says why this culls nothing that could hit).
+//
+// The least of |C - (a + s u)| - (rb - ra) s over s (u = b - a) is convex in s: with s0 the
+// foot of C on the line, h its distance from it and g = (rb - ra) / |u|, it is where
+// |u| (s - s0) = g h / sqrt(1 - g^2), clamped to [0, 1].
 //
 // Slack for f32: a ray's hit is decided from quantities of the size of the ray's length D
 // squared (intersect_object's discriminant b^2 - |oc|^2 + r^2, with |oc| <= D), each rounded
 // by a few units in the last place (6e-8 relative): the test may say "hit" for a ray whose true
 // closest approach exceeds the bounding radius B by up to ~8 ulp D^2 / (2 B) = 2.4e-7 D^2 / B.
-// The slack here is 40 times that, 1e-5 D^2 / B, plus 1e-4 m for the world points' own
-// rounding; it only ever keeps more.
-bool segment_near_object(vec3 a, vec3 b, float reach) {
-    vec3 ab = b - a;
-    float len2 = dot(ab, ab);
-    float len = sqrt(len2);
-    for (uint j = 0u; j < pc.objects; ++j) {
-        SceneObject obj = objects[j];
-        vec3 c = obj.centre.xyz;
-        float s = len2 > 0.0 ? clamp(dot(c - a, ab) / len2, 0.0, 1.0) : 0.0;
-        float dist = length(c - (a + s * ab));
-        // Bounds every ray's length and its origin's distance to the object: a ray from within
-        // `reach` of a to within `reach` of b.
-        float big = len + 2.0 * reach + length(c - a);
-        float br = bounding_radius(obj);
-        float slack = 1e-4 + 1e-5 * big * big / br;
-        if (dist <= br + reach + slack) {
-            return true;
+// The slack here is 40 times that, 1e-5 D^2 / B, plus 1e-4 m for the points' own rounding
+// and the minimum's (f is flat there); it only ever keeps more.
+bool cone_near_object(SceneObject obj, vec3 a, vec3 b, float ra, float rb) {
+    vec3 u = b - a;
+    vec3 w = obj.centre.xyz - a;
+    float len = length(u);
+    float gamma = rb - ra;
+    float s = 0.0;
+    if (len > 0.0) {
+        float s0 = dot(w, u) / (len * len);
+        float h = length(w - s0 * u);
+        float g = gamma / len;
+        if (g >= 0.999999) {
+            s = 1.0;
+        } else if (g <= -0.999999) {
+            s = 0.0;
+        } else {
+            s = clamp(s0 + g * h / (sqrt(1.0 - g * g) * len), 0.0, 1.0);
         }
     }
-    return false;
+    float gap = length(w - s * u) - ra - gamma * s;
+    // Bounds every ray's length and its origin's distance to the object.
+    float big = len + ra + rb + length(w);
+    float br = bounding_radius(obj);
+    float slack = 1e-4 + 1e-5 * big * big / br;
+    return gap <= br + slack;
 }
 
-// Whether the ray o + t d (d unit), 0 < t < t_max, hits any object.
-bool blocked(vec3 o, vec3 d, float t_max) {
+// Whether some object's bounding sphere can meet a ray from within ra of a to within rb of b.
+bool cone_near_objects(vec3 a, vec3 b, float ra, float rb) {
     for (uint j = 0u; j < pc.objects; ++j) {
-        float t;
-        vec3 n;
-        if (intersect_object(objects[j], o, d, 0.0, t_max, t, n)) {
+        if (cone_near_object(load_object(j), a, b, ra, rb)) {
             return true;
         }
     }
@@ -112,30 +142,44 @@ bool in_front(bool has_normal, vec3 n, vec3 p, vec3 l) {
 }
 
 // How many of light l's 1 + k rays from p hit an object (fig. 6): one to its centre and k to
-// points evenly spaced on the circle of its disc's radius around it, across the ray. With
-// FLAG_CULL, none is cast when every one of them passes clear of every object.
+// points evenly spaced on the circle of its disc's radius around it, across the ray (angles
+// 2 pi i / k, by rotation). Object by object, each ray only until one hits it. With FLAG_CULL
+// an object is not tried when every one of the rays passes clear of its bounding sphere; the
+// hits are the same (the rays that could hit it are all tried).
 uint light_hits(vec3 p, SceneLight l) {
     vec3 centre = l.position.xyz;
     float rho = l.colour.w;
-    // Every point of a ray from p to a point within rho of the centre lies within rho of the
-    // segment p -> centre (at parameter s, within s rho of its point there).
-    if ((pc.flags & FLAG_CULL) != 0u && !segment_near_object(p, centre, rho)) {
-        return 0u;
-    }
+    bool cull = (pc.flags & FLAG_CULL) != 0u;
     vec3 to = centre - p;
-    float dist = length(to);
-    vec3 d = to / dist;
-    uint hits = blocked(p, d, dist) ? 1u : 0u;
+    vec3 d = normalize(to);
+    vec3 u, v;
+    basis(d, u, v);
     uint k = l.rays;
-    if (k > 0u) {
-        vec3 u, v;
-        basis(d, u, v);
+    float step = TWO_PI / float(max(k, 1u));
+    vec2 rot = vec2(cos(step), sin(step));
+    uint blocked = 0u; // bit i: ray i hits (0: to the centre, i: to circle point i - 1)
+    for (uint j = 0u; j < pc.objects; ++j) {
+        SceneObject obj = load_object(j);
+        if (cull && !cone_near_object(obj, p, centre, 0.0, rho)) {
+            continue;
+        }
+        float t;
+        vec3 n;
+        float dist = length(to);
+        if ((blocked & 1u) == 0u && intersect_object(obj, p, to / dist, 0.0, dist, t, n)) {
+            blocked |= 1u;
+        }
+        vec2 cs = vec2(1.0, 0.0);
         for (uint i = 0u; i < k; ++i) {
-            float a = TWO_PI * float(i) / float(k);
-            vec3 q = centre + rho * (cos(a) * u + sin(a) * v) - p;
-            float lq = length(q);
-            hits += blocked(p, q / lq, lq) ? 1u : 0u;
+            if ((blocked & (2u << i)) == 0u) {
+                vec3 q = centre + rho * (cs.x * u + cs.y * v) - p;
+                float lq = length(q);
+                if (intersect_object(obj, p, q / lq, 0.0, lq, t, n)) {
+                    blocked |= 2u << i;
+                }
+            }
+            cs = vec2(cs.x * rot.x - cs.y * rot.y, cs.x * rot.y + cs.y * rot.x);
         }
     }
-    return hits;
+    return uint(bitCount(blocked));
 }

@@ -4,7 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::abi::scene::SceneLight;
+use crate::abi::scene::{SceneLight, SceneObject};
 
 /// `ShadowsPush::flags`: cast only the lights the tiles keep (else brute force).
 pub const FLAG_CULL: u32 = 1;
@@ -12,6 +12,8 @@ pub const FLAG_CULL: u32 = 1;
 pub const FLAG_SUMS: u32 = 2;
 /// Pixels per side of a culling tile.
 pub const TILE: u32 = 16;
+/// The most extra rays of one light (`light_hits` keeps a bit per ray in a word).
+pub const MAX_EXTRA_RAYS: u32 = 30;
 /// The largest weight scale S (weights in 1/65536).
 pub const MAX_WEIGHT_SCALE: u32 = 1 << 16;
 
@@ -46,6 +48,39 @@ pub struct FixedWeights {
     pub scale: u32,
     /// R, the least common multiple of every light's 1 + k (1 without lights).
     pub ray_lcm: u32,
+}
+
+/// Texels (rgba32f) per object or light record in the kernels' texel buffers.
+pub const TEXELS_PER_RECORD: usize = 3;
+
+/// `objects` as the kernels read them (`load_object` in shadows.glsl): per object its centre,
+/// its colour, then (kind, material, box, flags) as float values.
+pub fn object_texels(objects: &[SceneObject]) -> Vec<[f32; 4]> {
+    objects
+        .iter()
+        .flat_map(|o| {
+            [
+                o.centre,
+                o.colour,
+                [o.kind, o.material, o.box_index, o.flags].map(|v| v as f32),
+            ]
+        })
+        .collect()
+}
+
+/// `lights` as the kernels read them (`load_light` in shadows.glsl): per light its position
+/// and weight, its colour and disc radius, then (box, extra rays, 0, 0) as float values.
+pub fn light_texels(lights: &[SceneLight]) -> Vec<[f32; 4]> {
+    lights
+        .iter()
+        .flat_map(|l| {
+            [
+                l.position,
+                l.colour,
+                [l.box_index as f32, l.rays as f32, 0.0, 0.0],
+            ]
+        })
+        .collect()
 }
 
 fn gcd(a: u64, b: u64) -> u64 {

@@ -12,7 +12,10 @@ use std::sync::Arc;
 use glam::{DMat4, DVec3};
 
 use crate::abi::scene::{SceneLight, SceneObject};
-use crate::abi::shadows::{fixed_weights, ShadowsPush, FLAG_CULL, FLAG_SUMS, TILE};
+use crate::abi::shadows::{
+    fixed_weights, light_texels, object_texels, ShadowsPush, FLAG_CULL, FLAG_SUMS, MAX_EXTRA_RAYS,
+    TEXELS_PER_RECORD, TILE,
+};
 use crate::camera::Intrinsics;
 use crate::config::ShadowsConfig;
 use crate::error::{Error, Result};
@@ -70,12 +73,14 @@ pub struct Shadows {
     tiles_y: u32,
     tiles: Kernel,
     kernel: Kernel,
-    objects: Buffer<SceneObject>,
+    /// The objects as texels (`abi::shadows::object_texels`).
+    objects: Buffer<[f32; 4]>,
     object_count: u32,
-    /// Staging of the lights and their fixed-point weights, written by `set_lights`.
-    lights_upload: Buffer<SceneLight>,
+    /// Staging of the lights (as texels) and their fixed-point weights, written by
+    /// `set_lights`.
+    lights_upload: Buffer<[f32; 4]>,
     weights_upload: Buffer<u32>,
-    lights: Buffer<SceneLight>,
+    lights: Buffer<[f32; 4]>,
     weights: Buffer<u32>,
     /// Per tile, `words` words of one bit per light.
     masks: Buffer<u32>,
@@ -108,7 +113,7 @@ impl Shadows {
             ctx,
             "shadows_tiles",
             spirv!("shadows_tiles"),
-            &[t, b, b, b],
+            &[t, t, t, b],
             Push::of::<ShadowsPush>(),
             &[],
         )?;
@@ -116,12 +121,14 @@ impl Shadows {
             ctx,
             "shadows",
             spirv!("shadows"),
-            &[t, t, b, b, b, b, b, b],
+            &[t, t, t, t, t, t, b, b],
             Push::of::<ShadowsPush>(),
             &[],
         )?;
-        let upload = Buffer::from_slice(ctx, "shadows.objects.upload", objects)?;
-        let device = Buffer::new(ctx, "shadows.objects", objects.len(), Memory::Device)?;
+        let texels = object_texels(objects);
+        let upload = Buffer::from_slice(ctx, "shadows.objects.upload", &texels)?;
+        let device =
+            Buffer::new(ctx, "shadows.objects", texels.len(), Memory::Device)?.with_texels()?;
         if !objects.is_empty() {
             ctx.submit(None, |rec| {
                 rec.copy(&upload, &device);
@@ -162,23 +169,25 @@ impl Shadows {
         capacity: usize,
         tiles: u32,
     ) -> Result<(
-        Buffer<SceneLight>,
+        Buffer<[f32; 4]>,
         Buffer<u32>,
-        Buffer<SceneLight>,
+        Buffer<[f32; 4]>,
         Buffer<u32>,
         Buffer<u32>,
     )> {
+        let texels = TEXELS_PER_RECORD * capacity;
         Ok((
-            Buffer::new(ctx, "shadows.lights.upload", capacity, Memory::Upload)?,
+            Buffer::new(ctx, "shadows.lights.upload", texels, Memory::Upload)?,
             Buffer::new(ctx, "shadows.weights.upload", capacity, Memory::Upload)?,
-            Buffer::new(ctx, "shadows.lights", capacity, Memory::Device)?,
-            Buffer::new(ctx, "shadows.weights", capacity, Memory::Device)?,
+            Buffer::new(ctx, "shadows.lights", texels, Memory::Device)?.with_texels()?,
+            Buffer::new(ctx, "shadows.weights", capacity, Memory::Device)?.with_texels()?,
             Buffer::new(
                 ctx,
                 "shadows.masks",
                 tiles as usize * capacity.div_ceil(32),
                 Memory::Device,
-            )?,
+            )?
+            .with_texels()?,
         ))
     }
 
@@ -202,6 +211,12 @@ impl Shadows {
                 lights.len()
             ))
         })?;
+        if let Some(l) = lights.iter().find(|l| l.rays > MAX_EXTRA_RAYS) {
+            return Err(Error::input(format!(
+                "a light with {} extra rays: expected at most {MAX_EXTRA_RAYS}",
+                l.rays
+            )));
+        }
         if lights.len() > self.capacity {
             let capacity = lights.len().next_power_of_two();
             let (lu, wu, l, w, m) =
@@ -215,7 +230,7 @@ impl Shadows {
             ) = (lu, wu, l, w, m);
             self.capacity = capacity;
         }
-        self.lights_upload.write(lights)?;
+        self.lights_upload.write(&light_texels(lights))?;
         self.weights_upload.write(&fixed.weights)?;
         self.count = lights.len() as u32;
         self.ray_lcm = fixed.ray_lcm;
@@ -284,9 +299,14 @@ impl Shadows {
             if self.cfg.cull {
                 rec.dispatch(
                     &self.tiles,
-                    &[&depth.texels(), &self.objects, &self.lights, &self.masks],
+                    &[
+                        &depth.texels(),
+                        &self.objects.texels(),
+                        &self.lights.texels(),
+                        &self.masks,
+                    ],
                     &push,
-                    [self.tiles_x, self.tiles_y, 1],
+                    self.tiles.groups_for(self.tiles_x * self.tiles_y, 1),
                 );
             }
             rec.dispatch(
@@ -294,10 +314,10 @@ impl Shadows {
                 &[
                     &depth.texels(),
                     &normal.texels(),
-                    &self.objects,
-                    &self.lights,
-                    &self.weights,
-                    &self.masks,
+                    &self.objects.texels(),
+                    &self.lights.texels(),
+                    &self.weights.texels(),
+                    &self.masks.texels(),
                     factor,
                     &self.sums,
                 ],
