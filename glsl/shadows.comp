@@ -82,11 +82,12 @@ void main() {
             uint b = uint(findLSB(bits));
             bits &= bits - 1u;
             uint ln = 32u * w + b;
-            SceneLight l = load_light(ln);
+            vec2 rot;
+            SceneLight l = load_light(ln, rot);
             if (!in_front(has_normal, n, p, l.position.xyz)) {
                 continue;
             }
-            uint hits = light_hits(p, l);
+            uint hits = light_hits(p, l, rot);
             num += hits * (pc.ray_lcm / (1u + l.rays)) * imageLoad(weights, int(ln)).x;
         }
     }

@@ -70,7 +70,8 @@ void main() {
                 if (n >= pc.lights) {
                     break;
                 }
-                SceneLight l = load_light(n);
+                vec2 rot;
+                SceneLight l = load_light(n, rot);
                 if (cone_near_objects(c, l.position.xyz, radius, l.colour.w)) {
                     bits |= 1u << b;
                 }

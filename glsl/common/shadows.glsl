@@ -28,6 +28,7 @@ layout(push_constant, std430) uniform ShadowsPush {
     uint height;        // image height, pixels
     uint lights;        // lights this frame (the union of every box's)
     uint objects;       // virtual objects
+    uint spheres;       // of which the first `spheres` are spheres, the others cubes
     uint words;         // 32-bit words of one tile's light mask: ceil(lights / 32), at least 1
     uint tiles_x;       // 16x16 tiles per row
     uint ray_lcm;       // R: the least common multiple of every light's 1 + k
@@ -50,8 +51,10 @@ SceneObject load_object(uint j) {
                        uint(c.x), uint(c.y), uint(c.z), uint(c.w));
 }
 
-SceneLight load_light(uint n) {
+// Light n, and in `rot` the cosine and sine of 2 pi / k.
+SceneLight load_light(uint n, out vec2 rot) {
     vec4 c = imageLoad(light_texels, int(3u * n + 2u));
+    rot = c.zw;
     return SceneLight(imageLoad(light_texels, int(3u * n)),
                       imageLoad(light_texels, int(3u * n + 1u)),
                       uint(c.x), uint(c.y), 0u, 0u);
@@ -141,45 +144,60 @@ bool in_front(bool has_normal, vec3 n, vec3 p, vec3 l) {
     return !has_normal || d > 0.0;
 }
 
-// How many of light l's 1 + k rays from p hit an object (fig. 6): one to its centre and k to
-// points evenly spaced on the circle of its disc's radius around it, across the ray (angles
-// 2 pi i / k, by rotation). Object by object, each ray only until one hits it. With FLAG_CULL
-// an object is not tried when every one of the rays passes clear of its bounding sphere; the
-// hits are the same (the rays that could hit it are all tried).
-uint light_hits(vec3 p, SceneLight l) {
+// Light l's rays from p against one object, the first `count` of them (1 + k, or 0 for none):
+// ray 0 to the light's centre, ray i > 0 to the point at angle 2 pi (i - 1) / k of the circle
+// of radius rho across the ray (basis u, v; the angles by the rotation `rot`, whose cosine and
+// sine the host computes); a ray already blocked (its bit set in `blocked`) is not tried again.
+// Returns `blocked` with the hits added.
+uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, uint blocked) {
     vec3 centre = l.position.xyz;
     float rho = l.colour.w;
-    bool cull = (pc.flags & FLAG_CULL) != 0u;
-    vec3 to = centre - p;
-    vec3 d = normalize(to);
     vec3 u, v;
-    basis(d, u, v);
-    uint k = l.rays;
-    float step = TWO_PI / float(max(k, 1u));
-    vec2 rot = vec2(cos(step), sin(step));
-    uint blocked = 0u; // bit i: ray i hits (0: to the centre, i: to circle point i - 1)
-    for (uint j = 0u; j < pc.objects; ++j) {
-        SceneObject obj = load_object(j);
-        if (cull && !cone_near_object(obj, p, centre, 0.0, rho)) {
-            continue;
-        }
-        float t;
-        vec3 n;
-        float dist = length(to);
-        if ((blocked & 1u) == 0u && intersect_object(obj, p, to / dist, 0.0, dist, t, n)) {
-            blocked |= 1u;
-        }
-        vec2 cs = vec2(1.0, 0.0);
-        for (uint i = 0u; i < k; ++i) {
-            if ((blocked & (2u << i)) == 0u) {
-                vec3 q = centre + rho * (cs.x * u + cs.y * v) - p;
-                float lq = length(q);
-                if (intersect_object(obj, p, q / lq, 0.0, lq, t, n)) {
-                    blocked |= 2u << i;
-                }
+    basis(normalize(centre - p), u, v);
+    vec2 cs = vec2(1.0, 0.0);
+    for (uint i = 0u; i < count; ++i) {
+        uint bit = 1u << i;
+        if ((blocked & bit) == 0u) {
+            vec3 q = (i == 0u ? centre : centre + rho * (cs.x * u + cs.y * v)) - p;
+            float lq = length(q);
+            float t;
+            vec3 n;
+            if (intersect_object(obj, p, q / lq, 0.0, lq, t, n)) {
+                blocked |= bit;
             }
+        }
+        if (i > 0u) {
             cs = vec2(cs.x * rot.x - cs.y * rot.y, cs.x * rot.y + cs.y * rot.x);
         }
+    }
+    return blocked;
+}
+
+// How many of light l's 1 + k rays from p hit an object (fig. 6): one to its centre and k to
+// points evenly spaced on the circle of its disc's radius around it, across the ray. Object by
+// object, each ray only until one hits it. With FLAG_CULL an object is not tried when every one
+// of the rays passes clear of its bounding sphere; the hits are the same (every ray that could
+// hit it is tried). `rot`: the cosine and sine of 2 pi / k.
+//
+// lavapipe runs both sides of a branch (masked) and a loop as often as its longest lane, so
+// the work is in loops and the kinds in loops of their own (the host puts the spheres first):
+// `intersect_object` is called with the kind fixed, and each copy keeps only its own half
+// (constant folding).
+uint light_hits(vec3 p, SceneLight l, vec2 rot) {
+    bool cull = (pc.flags & FLAG_CULL) != 0u;
+    uint rays = 1u + l.rays;
+    uint blocked = 0u;
+    for (uint j = 0u; j < pc.spheres; ++j) {
+        SceneObject obj = load_object(j);
+        obj.kind = KIND_SPHERE;
+        bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
+        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked);
+    }
+    for (uint j = pc.spheres; j < pc.objects; ++j) {
+        SceneObject obj = load_object(j);
+        obj.kind = KIND_CUBE;
+        bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
+        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked);
     }
     return uint(bitCount(blocked));
 }

@@ -4,7 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::abi::scene::{SceneLight, SceneObject};
+use crate::abi::scene::{SceneLight, SceneObject, KIND_SPHERE};
 
 /// `ShadowsPush::flags`: cast only the lights the tiles keep (else brute force).
 pub const FLAG_CULL: u32 = 1;
@@ -29,6 +29,8 @@ pub struct ShadowsPush {
     pub height: u32,
     pub lights: u32,
     pub objects: u32,
+    /// Of which the first `spheres` are spheres, the others cubes ([`sorted_objects`]).
+    pub spheres: u32,
     /// Words of one tile's light mask: ceil(lights / 32), at least 1.
     pub words: u32,
     pub tiles_x: u32,
@@ -68,17 +70,31 @@ pub fn object_texels(objects: &[SceneObject]) -> Vec<[f32; 4]> {
         .collect()
 }
 
+/// `objects` in the order the kernels take them: the spheres, then the cubes (each in their
+/// order), and the number of spheres.
+pub fn sorted_objects(objects: &[SceneObject]) -> (Vec<SceneObject>, u32) {
+    let (spheres, cubes): (Vec<SceneObject>, Vec<SceneObject>) =
+        objects.iter().partition(|o| o.kind == KIND_SPHERE);
+    let n = spheres.len() as u32;
+    (spheres.into_iter().chain(cubes).collect(), n)
+}
+
 /// `lights` as the kernels read them (`load_light` in shadows.glsl): per light its position
-/// and weight, its colour and disc radius, then (box, extra rays, 0, 0) as float values.
+/// and weight, its colour and disc radius, then (box, extra rays) as float values and the
+/// cosine and sine of 2 pi / k (of 2 pi for no extra rays).
 pub fn light_texels(lights: &[SceneLight]) -> Vec<[f32; 4]> {
     lights
         .iter()
         .flat_map(|l| {
-            [
-                l.position,
-                l.colour,
-                [l.box_index as f32, l.rays as f32, 0.0, 0.0],
-            ]
+            [l.position, l.colour, {
+                let step = std::f64::consts::TAU / l.rays.max(1) as f64;
+                [
+                    l.box_index as f32,
+                    l.rays as f32,
+                    step.cos() as f32,
+                    step.sin() as f32,
+                ]
+            }]
         })
         .collect()
 }

@@ -13,8 +13,8 @@ use glam::{DMat4, DVec3};
 
 use crate::abi::scene::{SceneLight, SceneObject};
 use crate::abi::shadows::{
-    fixed_weights, light_texels, object_texels, ShadowsPush, FLAG_CULL, FLAG_SUMS, MAX_EXTRA_RAYS,
-    TEXELS_PER_RECORD, TILE,
+    fixed_weights, light_texels, object_texels, sorted_objects, ShadowsPush, FLAG_CULL, FLAG_SUMS,
+    MAX_EXTRA_RAYS, TEXELS_PER_RECORD, TILE,
 };
 use crate::camera::Intrinsics;
 use crate::config::ShadowsConfig;
@@ -30,6 +30,7 @@ crate::push_constants!(ShadowsPush {
     height,
     lights,
     objects,
+    spheres,
     words,
     tiles_x,
     ray_lcm,
@@ -76,6 +77,7 @@ pub struct Shadows {
     /// The objects as texels (`abi::shadows::object_texels`).
     objects: Buffer<[f32; 4]>,
     object_count: u32,
+    spheres: u32,
     /// Staging of the lights (as texels) and their fixed-point weights, written by
     /// `set_lights`.
     lights_upload: Buffer<[f32; 4]>,
@@ -125,7 +127,8 @@ impl Shadows {
             Push::of::<ShadowsPush>(),
             &[],
         )?;
-        let texels = object_texels(objects);
+        let (sorted, spheres) = sorted_objects(objects);
+        let texels = object_texels(&sorted);
         let upload = Buffer::from_slice(ctx, "shadows.objects.upload", &texels)?;
         let device =
             Buffer::new(ctx, "shadows.objects", texels.len(), Memory::Device)?.with_texels()?;
@@ -150,6 +153,7 @@ impl Shadows {
             kernel,
             objects: device,
             object_count: objects.len() as u32,
+            spheres,
             lights_upload,
             weights_upload,
             lights,
@@ -287,6 +291,7 @@ impl Shadows {
             height: self.height,
             lights: self.count,
             objects: self.object_count,
+            spheres: self.spheres,
             words: self.count.div_ceil(32).max(1),
             tiles_x: self.tiles_x,
             ray_lcm: self.ray_lcm,
