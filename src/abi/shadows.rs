@@ -170,11 +170,13 @@ mod tests {
         assert_eq!(f.weights[3], 65536);
         assert_eq!(f.weights[0], (0.46f32 as f64 * 65536.0).round() as u32);
         // Many heavy lights: the scale halves until R sum q fits 32 bits.
-        let many = vec![light(1.0); 5000];
+        // (8000 lights of 13 rays: R = 13.)
+        let many = vec![light(1.0); 8000];
         let f = fixed_weights(&many).unwrap();
+        assert_eq!(f.ray_lcm, 13);
         assert!(f.scale < MAX_WEIGHT_SCALE);
-        assert!(26 * 5000 * f.scale as u64 <= u32::MAX as u64);
-        assert!(26 * 5000 * 2 * f.scale as u64 > u32::MAX as u64);
+        assert!(13 * 8000 * f.scale as u64 <= u32::MAX as u64);
+        assert!(13 * 8000 * 2 * f.scale as u64 > u32::MAX as u64);
         assert_eq!(fixed_weights(&[]).unwrap().ray_lcm, 1);
     }
 }
