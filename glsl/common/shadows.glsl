@@ -144,6 +144,22 @@ bool in_front(bool has_normal, vec3 n, vec3 p, vec3 l) {
     return !has_normal || d > 0.0;
 }
 
+// Whether the segment from p to p + q meets the boundary of the sphere of centre p + w and
+// radius^2 r2 (ww = |w|^2): the same answer as intersect_object's for the ray from p towards
+// p + q with t_max = |q|, without its roots. A segment with one end inside the sphere crosses
+// it; one with both outside does where its closest point to the centre lies strictly between
+// its ends, nearer than r: with a = |q|^2 and b = w.q, 0 < b < a and |w|^2 - b^2 / a < r^2;
+// one with both inside never does (intersect_object: the exit lies beyond t_max).
+bool segment_hits_sphere(vec3 w, float ww, float r2, vec3 q) {
+    vec3 e = w - q;
+    bool in_p = ww < r2;
+    bool in_q = dot(e, e) < r2;
+    float a = dot(q, q);
+    float b = dot(w, q);
+    bool crosses = b > 0.0 && b < a && ww * a - b * b < r2 * a;
+    return in_p != in_q || (!in_p && crosses);
+}
+
 // Light l's rays from p against one object, the first `count` of them (1 + k, or 0 for none):
 // ray 0 to the light's centre, ray i > 0 to the point at angle 2 pi (i - 1) / k of the circle
 // of radius rho across the ray (basis u, v; the angles by the rotation `rot`, whose cosine and
@@ -155,14 +171,24 @@ uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, ui
     vec3 u, v;
     basis(normalize(centre - p), u, v);
     vec2 cs = vec2(1.0, 0.0);
+    // A sphere's test without roots (see segment_hits_sphere), with what every ray shares.
+    vec3 w = obj.centre.xyz - p;
+    float ww = dot(w, w);
+    float r2 = obj.centre.w * obj.centre.w;
     for (uint i = 0u; i < count; ++i) {
         uint bit = 1u << i;
         if ((blocked & bit) == 0u) {
             vec3 q = (i == 0u ? centre : centre + rho * (cs.x * u + cs.y * v)) - p;
-            float lq = length(q);
-            float t;
-            vec3 n;
-            if (intersect_object(obj, p, q / lq, 0.0, lq, t, n)) {
+            bool hit;
+            if (obj.kind == KIND_SPHERE) {
+                hit = segment_hits_sphere(w, ww, r2, q);
+            } else {
+                float lq = length(q);
+                float t;
+                vec3 n;
+                hit = intersect_object(obj, p, q / lq, 0.0, lq, t, n);
+            }
+            if (hit) {
                 blocked |= bit;
             }
         }
