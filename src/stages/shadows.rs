@@ -5,7 +5,15 @@
 //! Culling is exact: `[shadows] cull = false` (brute force) gives the same bytes.
 //!
 //! Per frame, after the host's light update: [`Shadows::set_lights`] with every box's lights
-//! (their union is uploaded), then [`Shadows::record`].
+//! (their union is uploaded; it returns the count for frames.csv `lights`), then, in the next
+//! submit, [`Shadows::record`] with the accumulated depth and its normal map.
+//!
+//! - Missing depth: factor 1. Missing normal (next to missing depth, the 2-pixel border of the
+//!   maps' normals): every light counts as in front (the paper's rule; it has no n.l test).
+//! - No lights, or no objects: factor 1 everywhere.
+//! - An object's `FLAG_SKIPPED` (the camera inside it) is ignored here: it still casts its
+//!   shadows (DESIGN.md: an object out of view still casts them too).
+//! - The factor is exactly 1 wherever no ray is blocked, so composite can copy those bytes.
 
 use std::sync::Arc;
 
