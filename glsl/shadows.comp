@@ -17,6 +17,8 @@
 // An 8x8 workgroup lies inside one 16x16 tile, so the light loop is the same for all its
 // invocations (uniform loads, no divergence but the rays').
 #extension GL_GOOGLE_include_directive : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_arithmetic : require
 #include "scene.glsl"
 #include "camera.glsl"
 #include "packing.glsl"
@@ -47,36 +49,62 @@ void write(uint i, float f, uint num, uint den) {
 
 void main() {
     uvec2 px = gl_GlobalInvocationID.xy;
-    if (px.x >= pc.width || px.y >= pc.height) {
-        return;
-    }
+    bool inside = px.x < pc.width && px.y < pc.height;
     uint i = px.y * pc.width + px.x;
     bool cull = (pc.flags & FLAG_CULL) != 0u;
     uint base = ((px.y / TILE) * pc.tiles_x + px.x / TILE) * pc.words;
+    // The same for the whole workgroup (one tile).
     bool any = !cull && pc.lights > 0u;
     if (cull) {
         for (uint w = 0u; w < pc.words; ++w) {
             any = any || imageLoad(masks, int(base + w)).x != 0u;
         }
     }
-    float z = imageLoad(depth, int(i)).x;
-    if (!(z > 0.0) || !any) {
-        write(i, 1.0, 0u, 0u);
+    if (!any) {
+        if (inside) {
+            write(i, 1.0, 0u, 0u);
+        }
         return;
     }
-    vec3 p = world_point(px, z);
-    uint packed = imageLoad(normal, int(i)).x;
+    float z = inside ? imageLoad(depth, int(i)).x : 0.0;
+    bool valid = z > 0.0;
+    vec3 p = valid ? world_point(px, z) : vec3(0.0);
+    uint packed = valid ? imageLoad(normal, int(i)).x : 0u;
     bool has_normal = packed != 0u;
     vec3 n = has_normal ? mat3(pc.t_wc) * unpack_normal(packed) : vec3(0.0);
+    // With FLAG_CULL, the subgroup culls the tile's lights again for its own points (centre sc,
+    // radius sr: the same test and the same proof as shadows_tiles.comp's), its lanes testing
+    // the lights of a mask word side by side (every lane takes part, valid or not, so that every
+    // bit is tested), and shares the result (subgroupOr): the light loop below then runs for the
+    // lights that can shadow one of its pixels.
+    vec3 lo = subgroupMin(valid ? p : vec3(3.0e38));
+    vec3 hi = subgroupMax(valid ? p : vec3(-3.0e38));
+    bool some = lo.x <= hi.x;
+    vec3 sc = 0.5 * (lo + hi);
+    float sr = 0.5 * length(hi - lo) * 1.000001;
 
     uint num = 0u;
     for (uint w = 0u; w < pc.words; ++w) {
         uint bits;
         if (cull) {
             bits = imageLoad(masks, int(base + w)).x;
+            uint keep = 0u;
+            for (uint b = gl_SubgroupInvocationID; b < 32u; b += gl_SubgroupSize) {
+                if (some && (bits & (1u << b)) != 0u) {
+                    vec2 rot;
+                    SceneLight l = load_light(32u * w + b, rot);
+                    if (cone_near_objects(sc, l.position.xyz, sr, l.colour.w)) {
+                        keep |= 1u << b;
+                    }
+                }
+            }
+            bits = subgroupOr(keep);
         } else {
             uint left = pc.lights - 32u * w;
             bits = left >= 32u ? 0xffffffffu : (1u << left) - 1u;
+        }
+        if (!valid) {
+            bits = 0u;
         }
         while (bits != 0u) {
             uint b = uint(findLSB(bits));
@@ -93,7 +121,7 @@ void main() {
     }
     uint den = 0u;
     float f = 1.0;
-    if (num > 0u || (pc.flags & FLAG_SUMS) != 0u) {
+    if (valid && (num > 0u || (pc.flags & FLAG_SUMS) != 0u)) {
         for (uint ln = 0u; ln < pc.lights; ++ln) {
             if (in_front(has_normal, n, p, imageLoad(light_texels, int(3u * ln)).xyz)) {
                 den += imageLoad(weights, int(ln)).x;
@@ -103,5 +131,7 @@ void main() {
     if (num > 0u) {
         f = 1.0 - (1.0 - pc.floor_factor) * (float(num) / (float(den) * float(pc.ray_lcm)));
     }
-    write(i, f, num, den);
+    if (inside) {
+        write(i, f, num, den);
+    }
 }
