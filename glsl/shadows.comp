@@ -8,14 +8,15 @@
 // - Missing depth: factor 1 (nothing to shade).
 // - Missing normal (next to missing depth, the image border): every light counts as in front
 //   (the paper's rule, which has no n.l test).
-// - With FLAG_CULL the pixel casts only the lights its tile keeps (shadows_tiles.comp) and a
-//   tile that keeps none writes 1 and exits; without it, every light (brute force). The bytes
-//   are the same (shadows_tiles.comp says why).
+// - With FLAG_CULL the pixel casts only the lights its tile keeps (shadows_tiles.comp), and of
+//   those the ones its subgroup keeps for its own points, and per object only where one of the
+//   light's rays can meet it; a tile that keeps none writes 1 and exits. Without it, every ray
+//   of every light (brute force). The bytes are the same (shadows_tiles.comp says why).
 // - The denominator loops over every light, but only where some ray was blocked: elsewhere the
 //   factor is 1 whatever it is.
 //
-// An 8x8 workgroup lies inside one 16x16 tile, so the light loop is the same for all its
-// invocations (uniform loads, no divergence but the rays').
+// An 8x8 workgroup lies inside one 16x16 tile, so the tile's mask is the same for all its
+// invocations, and the light loop the same for a subgroup's.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require

@@ -16,7 +16,8 @@
 // B + (1 - s) R + s rho of C. A light the test rejects therefore has no ray that hits, o_n = 0
 // at every pixel of the tile, and the sums are exact integers (shadows.glsl), in which a term
 // of 0 left out changes nothing; its weight still counts in the denominator, which loops over
-// every light. shadows.comp's own per-pixel test is the same with R = 0. The f32 slack of
+// every light. shadows.comp's own tests are the same, per subgroup (its points' centre and
+// radius) and per pixel (R = 0). The f32 slack of
 // `cone_near_object` covers the rounding of the rays' own tests and of the points, which the
 // two kernels compute with the same formula.
 //

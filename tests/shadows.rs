@@ -484,7 +484,8 @@ fn culling_changes_no_bit() {
     let ctx = common::context();
     // 1. The reference test's corner, 20 lights, a sphere and a cube.
     // 2. 300 lights, four objects (two of them touching the floor), 160 x 120 with holes.
-    // 3. The ray-cast corner of the other kernel tests (a sphere and a box in the depth:
+    // 3. 100 x 75: workgroups and tiles that overhang the image (invocations outside it).
+    // 4. The ray-cast corner of the other kernel tests (a sphere and a box in the depth:
     //    steps, so tiles of large radius), with the maps stage's normals, 250 lights.
     let many_objects = vec![
         sphere([-0.25, 0.55, 1.7], 0.12),
@@ -522,6 +523,11 @@ fn culling_changes_no_bit() {
             }),
             many_objects,
             lights(300, 11),
+        ),
+        (
+            with_maps_normals(&ctx, corner(100, 75)),
+            corner_objects(),
+            lights(40, 3),
         ),
         (
             with_maps_normals(&ctx, ray_cast),
