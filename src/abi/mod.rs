@@ -15,6 +15,7 @@ pub mod maps;
 pub mod objects;
 pub mod packing;
 pub mod scene;
+pub mod shadows;
 pub mod source;
 pub mod synthetic;
 pub mod tracking;
