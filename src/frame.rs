@@ -19,9 +19,10 @@ use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
 use crate::stages::composite::Composite;
 use crate::stages::envbox::Envbox;
-use crate::stages::lights::{Lights, ObjectLights};
+use crate::stages::lights::{cell_angle, Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
-use crate::stages::objects::{out_of_memory, ObjectLayer, Objects};
+use crate::stages::objects::{out_of_memory, scene_object, ObjectLayer, Objects};
+use crate::stages::shadows::Shadows;
 use crate::stages::source::Source;
 use crate::stages::tracking::{Begin, Tracking, TrackingResult, TrackingState};
 use crate::stages::views::Views;
@@ -97,6 +98,7 @@ pub struct Engine {
 struct Scene {
     objects: Objects,
     layer: ObjectLayer,
+    shadows: Shadows,
 }
 
 impl Engine {
@@ -142,10 +144,14 @@ impl Engine {
         let envbox =
             Envbox::new(ctx, &cfg.envbox, objects, points).map_err(|e| out_of_memory(n, e))?;
         let lights = Lights::new(ctx, &cfg.lights, &envbox).map_err(|e| out_of_memory(n, e))?;
+        let records: Vec<_> = (objects.iter().enumerate())
+            .map(|(i, o)| scene_object(o, i, cfg.objects.colour))
+            .collect();
         let scene = (|| -> Result<Scene> {
             Ok(Scene {
                 objects: Objects::new(ctx, &cfg.objects, objects, cfg.envbox.face_size, w, h)?,
                 layer: ObjectLayer::new(ctx, "objects.layer", w, h)?,
+                shadows: Shadows::new(ctx, &cfg.shadows, &records, w, h)?,
             })
         })()
         .map_err(|e| out_of_memory(n, e))?;
@@ -404,13 +410,15 @@ impl Engine {
         let k = frame.intrinsics;
         let size = (self.width, self.height);
         let shade = result.state != TrackingState::Lost;
+        let mut lights_used = 0;
         if let (true, Some(scene), Some((_, cells))) = (shade, self.scene.as_mut(), &self.boxes) {
             let ambient = (0..lights.len())
                 .map(|i| cells.observed_mean(i))
                 .collect::<Result<Vec<_>>>()?;
-            scene
-                .objects
-                .update(lights, &ambient, mean_linear_colour(&frame.colour))?;
+            let frame_mean = mean_linear_colour(&frame.colour);
+            scene.objects.update(lights, &ambient, frame_mean)?;
+            let cell_angle = cell_angle(self.config.envbox.face_size, self.config.lights.cell);
+            lights_used = scene.shadows.set_lights(lights, cell_angle)?;
         }
         let read_views = self.config.output.stereo_png;
         let Engine {
@@ -424,6 +432,8 @@ impl Engine {
             boxes,
             scene,
             accumulate,
+            maps,
+            model_maps,
             layer: empty_layer,
             ..
         } = self;
@@ -433,17 +443,28 @@ impl Engine {
             _ => None,
         };
         ctx.submit(Some(profiler), |rec| {
-            rec.fill(factor, 1f32.to_bits());
             let layer = match shading {
                 Some((scene, envbox)) => {
                     let depth = accumulate.depth();
                     let out = &scene.layer;
+                    let pose = &result.pose;
                     scene
                         .objects
-                        .record(rec, &result.pose, &k, size, depth, envbox, out)?;
+                        .record(rec, pose, &k, size, depth, envbox, out)?;
+                    // The accumulated depth's normals, into the model's level 0 (the next
+                    // frame's maps recompute it from the same depth before tracking reads it).
+                    let l0 = &model_maps.levels[0];
+                    rec.scope("shadows", |rec| {
+                        rec.copy(depth, &l0.depth);
+                        maps.record_normal(rec, l0, &k);
+                        scene
+                            .shadows
+                            .record(rec, depth, &l0.normal, pose, &k, factor);
+                    });
                     &out.colour
                 }
                 None => {
+                    rec.fill(factor, 1f32.to_bits());
                     rec.fill(empty_layer, 0);
                     &*empty_layer
                 }
@@ -470,7 +491,7 @@ impl Engine {
             }
             Ok(())
         })?;
-        Ok(0)
+        Ok(lights_used)
     }
 }
 
