@@ -326,12 +326,15 @@ fn the_window_shows_the_last_frame_until_sigint_ends_the_linger_with_exit_0() {
     let out = tmp.path().join("out");
     let mut child = spawn_run(&x.display, &input, &out, &[]);
     wait_for_status(&mut child, &out, "complete", Duration::from_secs(240));
-    let last = colour(FRAMES - 1);
-    let (diff, size) = wait_for_window(&x.display, W, H, |x, y| last.get_pixel(x, y).0);
+    // What is shown is the views' layout: 2 views side by side by default.
+    let last = shown(&out, FRAMES - 1).expect("the last stereo PNG");
+    assert_eq!(last.dimensions(), (2 * W, H));
+    let (diff, size) = wait_for_window(&x.display, 2 * W, H, |x, y| last.get_pixel(x, y).0);
     assert_eq!(
         diff.map(|d| d <= 1),
         Some(true),
-        "the window ({size:?}) is not the last frame's {W}x{H} image within 1 LSB (largest difference {diff:?})"
+        "the window ({size:?}) is not the last stereo PNG ({}x{H}) within 1 LSB (largest difference {diff:?})",
+        2 * W
     );
     // SIGINT during the linger: the outputs are complete, so exit 0.
     signal(&child, "INT");
@@ -359,9 +362,11 @@ fn a_resized_window_gets_a_new_swapchain_and_the_image_scaled_to_fit() {
     let input = tmp.path().join("tum");
     write_tum(&input, FRAMES, 0.1);
     let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &["--set", "present.pace=asap"]);
+    // One view: the layout is the composite, W x H.
+    let extra = ["--set", "present.pace=asap", "--views", "1"];
+    let mut child = spawn_run(&x.display, &input, &out, &extra);
     wait_for_status(&mut child, &out, "complete", Duration::from_secs(240));
-    let last = colour(FRAMES - 1);
+    let last = shown(&out, FRAMES - 1).expect("the last stereo PNG");
     let (diff, _) = wait_for_window(&x.display, W, H, |x, y| last.get_pixel(x, y).0);
     assert_eq!(diff, Some(0), "before the resize");
     // Resize from outside (no window manager: the server applies it at once), to twice the
@@ -414,14 +419,20 @@ fn a_resized_window_gets_a_new_swapchain_and_the_image_scaled_to_fit() {
 /// going when the test acts.
 const SLOW_FRAMES: usize = 6;
 
-/// Waits until the window shows one of the slow run's frames (at most 60 s).
-fn wait_for_any_frame(display: &str) {
-    let frames: Vec<image::RgbImage> = (0..SLOW_FRAMES).map(colour).collect();
+/// The image a run showed for `frame`: its `stereo/` PNG (written before it is shown).
+fn shown(out: &Path, frame: usize) -> Option<image::RgbImage> {
+    let path = out.join("stereo").join(format!("{frame:06}.png"));
+    image::open(path).ok().map(|i| i.to_rgb8())
+}
+
+/// Waits until the window shows one of the slow run's frames (at most 60 s); the runs show one
+/// view (`--views 1`), W x H.
+fn wait_for_any_frame(display: &str, out: &Path) {
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(60) {
         if let Some(c) = xwd(display) {
-            if frames
-                .iter()
+            if (0..SLOW_FRAMES)
+                .filter_map(|i| shown(out, i))
                 .any(|f| max_diff(&c, W, H, |x, y| f.get_pixel(x, y).0) == Some(0))
             {
                 return;
@@ -439,11 +450,11 @@ fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
     let input = tmp.path().join("tum");
     write_tum(&input, SLOW_FRAMES, 1.9);
     let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &[]);
+    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
     let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
     let root = conn.setup().roots[screen].root;
     let win = find_window(&conn, root);
-    wait_for_any_frame(&x.display);
+    wait_for_any_frame(&x.display, &out);
     let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
     let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
     let event = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
@@ -477,8 +488,8 @@ fn sigint_while_presenting_frames_is_an_interrupted_run() {
     let input = tmp.path().join("tum");
     write_tum(&input, SLOW_FRAMES, 1.9);
     let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &[]);
-    wait_for_any_frame(&x.display);
+    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
+    wait_for_any_frame(&x.display, &out);
     signal(&child, "INT");
     let code = wait_exit(&mut child, Duration::from_secs(60));
     let err = stderr_of(&out);

@@ -30,10 +30,19 @@ fn profiler_is_consistent() {
         let t = engine.process(&frame, None, true).unwrap().timings;
         let names: Vec<&str> = t.scopes.iter().map(|s| s.name).collect();
         // One submit for source, bilateral and maps, one per tracking iteration, one for
-        // accumulate, envbox and lights: the profiler keeps every scope of the frame.
+        // accumulate, envbox and lights, one for objects, shadows, composite and views: the
+        // profiler keeps every scope of the frame.
         assert_eq!(names[..3], ["source", "bilateral", "maps"]);
         assert!(
-            names.ends_with(&["accumulate", "envbox", "lights"]),
+            names.ends_with(&[
+                "accumulate",
+                "envbox",
+                "lights",
+                "objects",
+                "shadows",
+                "composite",
+                "views"
+            ]),
             "{names:?}"
         );
         let stages = [
@@ -44,6 +53,10 @@ fn profiler_is_consistent() {
             "accumulate",
             "envbox",
             "lights",
+            "objects",
+            "shadows",
+            "composite",
+            "views",
         ];
         assert!(names.iter().all(|n| stages.contains(n)), "{names:?}");
         // Times are from the frame's earliest timestamp: the first scope submitted holds it.
