@@ -384,6 +384,94 @@ impl Default for TrackingConfig {
     }
 }
 
+/// Stage 4b, `keyframes`: copies of the model with their poses, re-anchoring to them, and
+/// their pose graph (`stages::keyframes`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct KeyframesConfig {
+    /// Keyframes, re-anchoring and the pose graph; false gives frame-to-model tracking alone.
+    pub enabled: bool,
+    /// The most keyframes kept; past it, the one anchored to least recently is evicted (never
+    /// the first, which defines the world, nor the current anchor).
+    pub max_keyframes: usize,
+    /// A new keyframe is made when the current view's overlap (share of its sampled points
+    /// that a keyframe sees within tracking.max_distance) with every keyframe is below this.
+    pub overlap: f64,
+    /// The frame re-anchors to another keyframe than its anchor (a revisit) when that one's
+    /// overlap beats the anchor's by more than this.
+    pub switch_margin: f64,
+    /// Align to the anchor again every this many frames (0: only on a revisit or a new
+    /// keyframe).
+    pub realign_every: u32,
+    /// Gauss-Newton iterations per pyramid level of an alignment to a keyframe, finest first
+    /// (as tracking.iterations).
+    pub iterations: Vec<u32>,
+    /// An alignment is refused when it moves the tracked pose by more than this, in metres.
+    pub max_correction: f64,
+    /// Sample every this many pixels, in x and y, of the current depth for the overlap.
+    pub stride: u32,
+    /// Levenberg-Marquardt iterations of the pose graph per optimisation.
+    pub graph_iterations: u32,
+    /// Scale of the pose graph's Cauchy kernel, in sigmas of an edge's information.
+    pub robust_scale: f64,
+    /// After a run of lost frames, try to re-anchor to a keyframe for this many frames before
+    /// the model starts anew (tracking.reinit_after applies when there is no keyframe).
+    pub relocate_for: u32,
+}
+
+impl Default for KeyframesConfig {
+    fn default() -> Self {
+        KeyframesConfig {
+            enabled: true,
+            max_keyframes: 64,
+            overlap: 0.7,
+            switch_margin: 0.1,
+            realign_every: 1,
+            iterations: vec![10, 5, 4],
+            max_correction: 0.1,
+            stride: 16,
+            graph_iterations: 10,
+            robust_scale: 3.0,
+            relocate_for: 300,
+        }
+    }
+}
+
+impl KeyframesConfig {
+    /// Checks the values' ranges (`levels`: maps.levels).
+    fn validate(&self, levels: u32) -> Result<()> {
+        let bad =
+            |key: &str, want: &str| Err(Error::input(format!("config {key}: expected {want}")));
+        if !(2..=1024).contains(&self.max_keyframes) {
+            return bad("keyframes.max_keyframes", "2..1024 keyframes");
+        }
+        if !(0.0..=1.0).contains(&self.overlap) || !(0.0..=1.0).contains(&self.switch_margin) {
+            return bad("keyframes.overlap / switch_margin", "shares in 0..1");
+        }
+        if self.iterations.len() != levels as usize
+            || self.iterations.iter().any(|&n| n > MAX_ITERATIONS)
+        {
+            return bad(
+                "keyframes.iterations",
+                &format!("one iteration count (0..{MAX_ITERATIONS}) per maps level, finest first"),
+            );
+        }
+        if !positive(self.max_correction) || !(1..=64).contains(&self.stride) {
+            return bad(
+                "keyframes.max_correction / stride",
+                "a positive distance in metres and a stride of 1..64 pixels",
+            );
+        }
+        if self.graph_iterations > 1000 || !positive(self.robust_scale) {
+            return bad(
+                "keyframes.graph_iterations / robust_scale",
+                "0..1000 iterations and a positive scale",
+            );
+        }
+        Ok(())
+    }
+}
+
 /// Stage 5, `accumulate`: eq. 1, the temporal merge of the depth and intensity.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -534,6 +622,7 @@ pub struct Config {
     pub bilateral: BilateralConfig,
     pub maps: MapsConfig,
     pub tracking: TrackingConfig,
+    pub keyframes: KeyframesConfig,
     pub accumulate: AccumulateConfig,
     pub envbox: EnvboxConfig,
     pub lights: LightsConfig,
@@ -689,6 +778,7 @@ impl Config {
                 "an update >= 0, a share in 0..1, a condition > 1",
             );
         }
+        self.keyframes.validate(self.maps.levels)?;
         if !positive(self.accumulate.delta as f64) || !(0.0..=1.0).contains(&self.accumulate.blend)
         {
             return bad(

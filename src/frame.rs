@@ -16,6 +16,7 @@ use crate::gpu::{Buffer, Context, FrameTimings, Memory, Profiler};
 use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
 use crate::stages::envbox::Envbox;
+use crate::stages::keyframes::{self, Keyframes};
 use crate::stages::lights::{Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
 use crate::stages::source::Source;
@@ -61,6 +62,7 @@ pub struct Engine {
     maps: Maps,
     tracking: Tracking,
     accumulate: Accumulate,
+    keyframes: Keyframes,
     /// The current frame's maps; level 0's depth is the bilateral output.
     frame_maps: MapSet,
     /// The model's maps (the accumulated map at the model camera).
@@ -81,7 +83,9 @@ impl Engine {
             ctx: ctx.clone(),
             profiler: Profiler::new(
                 ctx,
-                STAGE_SCOPES + config.tracking.iterations.iter().sum::<u32>(),
+                STAGE_SCOPES
+                    + config.tracking.iterations.iter().sum::<u32>()
+                    + Keyframes::scopes(&config.keyframes),
             )?,
             width,
             height,
@@ -90,6 +94,14 @@ impl Engine {
             maps: Maps::new(ctx, &config.maps)?,
             tracking: Tracking::new(ctx, &config.tracking, width, height)?,
             accumulate: Accumulate::new(ctx, &config.accumulate, width, height)?,
+            keyframes: Keyframes::new(
+                ctx,
+                &config.keyframes,
+                &config.tracking,
+                width,
+                height,
+                levels,
+            )?,
             frame_maps: MapSet::new(ctx, "maps.frame", width, height, levels)?,
             model_maps: MapSet::new(ctx, "maps.model", width, height, levels)?,
             filtered_read: Buffer::new(ctx, "readback.filtered_depth", n, Memory::Readback)?,
@@ -142,18 +154,31 @@ impl Engine {
                 health: None,
                 reinitialised: false,
                 colour_from_depth: None,
+                keyframe: None,
             },
             None => self.track(frame)?,
         };
-        // Eq. 1 merges a frame into the model when it was tracked (or starts the model); the
-        // boxes take every frame whose pose is trusted, never a lost one.
+        let tracked_pose = result.pose;
+        let result = self.anchor(frame, result)?;
+        // Eq. 1 merges a frame into the model when it was tracked, at the tracked motion (or
+        // starts the model, also where a lost frame was found again); the boxes take every
+        // frame whose pose is trusted, never a lost one.
         let merge = match (track, result.state, result.reinitialised) {
-            (true, _, true) => Some(None),
-            (true, TrackingState::Ok, false) => Some(Some(result.pose.inverse() * model_pose)),
+            (true, _, true) | (true, TrackingState::Relocated, _) => Some(None),
+            (true, TrackingState::Ok, false) => Some(Some(tracked_pose.inverse() * model_pose)),
             _ => None,
         };
         let update_boxes = result.state != TrackingState::Lost;
         self.integrate(&result, merge, update_boxes, &k)?;
+        let Engine {
+            ctx,
+            profiler,
+            maps,
+            accumulate,
+            keyframes,
+            ..
+        } = self;
+        keyframes.store(ctx, profiler, maps, accumulate, &k)?;
         let timings = self.profiler.end_frame()?;
         let filtered_depth = if read_depth {
             Some(self.filtered_read.read()?.to_vec())
@@ -244,6 +269,44 @@ impl Engine {
             solve.update(tracking.read_system()?);
         }
         Ok(tracking.finish(&solve, frame.timestamp))
+    }
+
+    /// The keyframe hook (`stages::keyframes`): re-anchors the tracked frame to a keyframe,
+    /// or finds a lost one again; its alignments are submits of their own.
+    fn anchor(&mut self, frame: &Capture, result: TrackingResult) -> Result<TrackingResult> {
+        let k = frame.intrinsics;
+        let Engine {
+            ctx,
+            profiler,
+            tracking,
+            frame_maps,
+            model_maps,
+            keyframes,
+            ..
+        } = self;
+        let mut gpu = keyframes::Gpu {
+            ctx,
+            profiler,
+            tracking,
+            frame_maps,
+            model_maps,
+            k: &k,
+        };
+        let (w, h) = (frame.width, frame.height);
+        keyframes.anchor(
+            &mut gpu,
+            &frame.depth,
+            w,
+            h,
+            frame.index,
+            frame.timestamp,
+            result,
+        )
+    }
+
+    /// The keyframes' figures and final poses (report.json, keyframes.txt).
+    pub fn keyframes(&self) -> &Keyframes {
+        &self.keyframes
     }
 
     /// The last submit: `accumulate` (eq. 1, when `merge`: `Some(None)` starts the model,

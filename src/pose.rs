@@ -68,6 +68,14 @@ pub fn rigid(r: DMat3, t: DVec3) -> DMat4 {
     m
 }
 
+/// The nearest rigid transform to `m` (its rotation block through a unit quaternion, its
+/// translation kept): products of rigid transforms drift from orthonormal by rounding, and a
+/// correction `a * rigid_inverse(b)` of transforms that are not quite rigid is not rigid
+/// either; applied frame after frame, that error compounds.
+pub fn orthonormal(m: &DMat4) -> DMat4 {
+    DMat4::from_rotation_translation(rotation_of(m), m.w_axis.truncate())
+}
+
 /// The inverse of a rigid transform (rotation transposed), exact to rounding.
 pub fn rigid_inverse(m: &DMat4) -> DMat4 {
     let r = DMat3::from_mat4(*m).transpose();

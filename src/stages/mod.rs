@@ -4,6 +4,7 @@
 pub mod accumulate;
 pub mod bilateral;
 pub mod envbox;
+pub mod keyframes;
 pub mod lights;
 pub mod maps;
 pub mod objects;

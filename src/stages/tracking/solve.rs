@@ -141,6 +141,11 @@ impl Solve {
         }
     }
 
+    /// The last reduced system (of the finest level run), when any.
+    pub fn last_system(&self) -> Option<System> {
+        self.last
+    }
+
     /// The current -> model camera estimate.
     pub fn t_mc(&self) -> DMat4 {
         self.t_mc

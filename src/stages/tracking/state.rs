@@ -6,7 +6,7 @@ use glam::DMat4;
 
 use super::solve::Solve;
 use crate::config::TrackingConfig;
-use crate::pose::{motion_scale, scale_motion};
+use crate::pose::{motion_scale, orthonormal, scale_motion};
 
 /// How tracking samples a frame whose colour was taken at another time than its depth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -57,15 +57,18 @@ pub enum TrackingState {
     Lost,
     /// Not tracked: the pose was given (`--poses`).
     Given,
+    /// Found again after lost frames: aligned to a keyframe, in the same world.
+    Relocated,
 }
 
 impl TrackingState {
-    /// `ok` or `lost` (frames.csv).
+    /// `ok`, `lost`, `given` or `relocated` (frames.csv).
     pub fn name(self) -> &'static str {
         match self {
             TrackingState::Ok => "ok",
             TrackingState::Lost => "lost",
             TrackingState::Given => "given",
+            TrackingState::Relocated => "relocated",
         }
     }
 }
@@ -84,6 +87,8 @@ pub struct TrackingResult {
     /// camera -> colour camera transform at the tracked motion (for the intensity merged into
     /// the model).
     pub colour_from_depth: Option<DMat4>,
+    /// The keyframe the frame is anchored to (its id), when any (`stages::keyframes`).
+    pub keyframe: Option<usize>,
 }
 
 /// The health figures of a tracked frame, from the last system of the finest level.
@@ -181,6 +186,7 @@ impl PoseState {
                 health: None,
                 reinitialised: true,
                 colour_from_depth: None,
+                keyframe: None,
             });
         }
         // The model camera -> this camera motion took this long.
@@ -222,6 +228,7 @@ impl PoseState {
                 health: Some(health),
                 reinitialised: false,
                 colour_from_depth: solve.colour_from_depth(),
+                keyframe: None,
             };
         }
         self.velocity = DMat4::IDENTITY;
@@ -238,6 +245,33 @@ impl PoseState {
             health: Some(health),
             reinitialised,
             colour_from_depth: None,
+            keyframe: None,
         }
+    }
+
+    /// The pose of the last frame (`T_wc`).
+    pub fn pose(&self) -> DMat4 {
+        self.pose
+    }
+
+    /// Moves the world under the tracker by `c` (a pose graph's correction, applied on the
+    /// left): the last pose and the model camera; the motion between frames stays.
+    pub fn correct(&mut self, c: &DMat4) {
+        let c = orthonormal(c);
+        self.pose = orthonormal(&(c * self.pose));
+        self.model_pose = orthonormal(&(c * self.model_pose));
+    }
+
+    /// The frame taken at `timestamp` was found again at `pose` (re-anchored to a keyframe
+    /// after lost frames): the pose and the model camera move there, the model starts anew
+    /// from this frame, and the motion is unknown.
+    pub fn relocate(&mut self, pose: &DMat4, timestamp: f64) {
+        self.pose = orthonormal(pose);
+        self.model_pose = self.pose;
+        self.model_time = timestamp;
+        self.velocity = DMat4::IDENTITY;
+        self.velocity_dt = 0.0;
+        self.lost_run = 0;
+        self.has_model = true;
     }
 }
