@@ -396,12 +396,17 @@ pub struct KeyframesConfig {
     pub max_keyframes: usize,
     /// A new keyframe is made when the current view's overlap (share of its sampled points
     /// that a keyframe sees within tracking.max_distance) with every keyframe is below this.
+    /// Measured (tum_fr3_teddy_48, each frame aligned from its tracked pose to a keyframe
+    /// that tracking had used): at overlaps of 0.82 to 0.98 the alignment agrees with
+    /// tracking within 0.8 mm; below 0.8 its error grows to 1-9 mm (0.76-0.72). So a
+    /// keyframe is made while the best one still overlaps by 0.85.
     pub overlap: f64,
     /// The frame re-anchors to another keyframe than its anchor (a revisit) when that one's
     /// overlap beats the anchor's by more than this.
     pub switch_margin: f64,
     /// Align to the anchor again every this many frames (0: only on a revisit or a new
-    /// keyframe).
+    /// keyframe). Measured: aligning every frame (fused with tracking) costs one alignment
+    /// per frame and lowers no ATE (tum_fr1_xyz_37 0.0055 -> 0.0065 m), so off by default.
     pub realign_every: u32,
     /// Gauss-Newton iterations per pyramid level of an alignment to a keyframe, finest first
     /// (as tracking.iterations).
@@ -424,9 +429,9 @@ impl Default for KeyframesConfig {
         KeyframesConfig {
             enabled: true,
             max_keyframes: 64,
-            overlap: 0.7,
+            overlap: 0.85,
             switch_margin: 0.1,
-            realign_every: 1,
+            realign_every: 0,
             iterations: vec![10, 5, 4],
             max_correction: 0.1,
             stride: 16,

@@ -155,6 +155,7 @@ impl Engine {
                 reinitialised: false,
                 colour_from_depth: None,
                 keyframe: None,
+                information: None,
             },
             None => self.track(frame)?,
         };
@@ -280,7 +281,6 @@ impl Engine {
             profiler,
             tracking,
             frame_maps,
-            model_maps,
             keyframes,
             ..
         } = self;
@@ -289,7 +289,6 @@ impl Engine {
             profiler,
             tracking,
             frame_maps,
-            model_maps,
             k: &k,
         };
         let (w, h) = (frame.width, frame.height);

@@ -13,6 +13,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::gpu::{DeviceInfo, FrameTimings};
 use crate::io::PairingStats;
+use crate::stages::keyframes::KeyframeStats;
 use crate::stages::lights::Coverage;
 use crate::stages::tracking::TrackingResult;
 
@@ -119,6 +120,7 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "trace.json",
     "lights.json",
     "trajectory.txt",
+    "keyframes.txt",
     "groundtruth.txt",
     "scene.json",
     "envbox",
@@ -172,6 +174,8 @@ struct Report<'a> {
     frames: &'a FrameCounts,
     stages: BTreeMap<&'static str, StageSummary>,
     tracking: TrackingSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    keyframes: Option<KeyframeStats>,
     lights: usize,
     coverage: &'a BTreeMap<String, &'a Coverage>,
 }
@@ -235,6 +239,7 @@ pub struct RunOutputs {
     trace_error: Option<Error>,
     start: std::time::Instant,
     rejected: Rejected,
+    keyframes: Option<KeyframeStats>,
 }
 
 impl RunOutputs {
@@ -253,7 +258,7 @@ impl RunOutputs {
         let mut frames_csv = BufWriter::new(file);
         writeln!(
             frames_csv,
-            "frame,timestamp,state,inlier_share,residual,condition,coverage"
+            "frame,timestamp,state,inlier_share,residual,condition,coverage,keyframe"
         )
         .map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(RunOutputs {
@@ -265,6 +270,7 @@ impl RunOutputs {
             trace_error: None,
             start: std::time::Instant::now(),
             rejected: Rejected::default(),
+            keyframes: None,
         })
     }
 
@@ -340,13 +346,19 @@ impl RunOutputs {
             None => ",,".to_string(),
         };
         let path = self.out.join("frames.csv");
+        let keyframe = t.keyframe.map_or(String::new(), |k| k.to_string());
         writeln!(
             self.frames_csv,
-            "{index},{timestamp:.6},{},{health},{coverage:.6}",
+            "{index},{timestamp:.6},{},{health},{coverage:.6},{keyframe}",
             t.state.name()
         )
         .and_then(|()| self.frames_csv.flush())
         .map_err(|e| Error::file(&path, e.to_string()))
+    }
+
+    /// The keyframes' figures for report.json (set before [`RunOutputs::finish`]).
+    pub fn set_keyframes(&mut self, stats: KeyframeStats) {
+        self.keyframes = Some(stats);
     }
 
     /// Per-stage GPU ms of every frame so far.
@@ -387,6 +399,7 @@ impl RunOutputs {
             tracking: TrackingSummary {
                 rejected: self.rejected,
             },
+            keyframes: self.keyframes,
             lights,
             coverage,
         };

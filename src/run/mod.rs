@@ -226,6 +226,12 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
     } else {
         outputs::write_lights_and_boxes(out, &engine, last.index, &lights)
     };
+    let written = written.and_then(|()| {
+        if let Some(stats) = outputs::write_keyframes(out, &engine)? {
+            reports.set_keyframes(stats);
+        }
+        Ok(())
+    });
     let messages = ctx.validation_messages();
     let result = result.and(written).and_then(|()| {
         if messages.is_empty() {

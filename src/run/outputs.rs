@@ -11,6 +11,7 @@ use crate::config::{Config, VirtualObject};
 use crate::error::{Error, Result};
 use crate::frame::Engine;
 use crate::report::write_json;
+use crate::stages::keyframes::KeyframeStats;
 use crate::stages::lights::{Light, ObjectLights};
 
 /// Writes the synthetic room's ground truth (TUM) and `scene.json` into `out`.
@@ -46,6 +47,27 @@ pub(super) fn write_depth_png(
         frame.height,
         config.output.depth_png_max,
     )
+}
+
+/// Writes `keyframes.txt` (TUM: each keyframe's final pose, at its frame's timestamp, in id
+/// order) when keyframes are on, and returns their figures for report.json.
+pub(super) fn write_keyframes(out: &Path, engine: &Engine) -> Result<Option<KeyframeStats>> {
+    let keyframes = engine.keyframes();
+    if !keyframes.enabled() {
+        return Ok(None);
+    }
+    let text: String = keyframes
+        .poses()
+        .iter()
+        .map(|(_, t, pose)| crate::io::trajectory::format_line(*t, pose) + "\n")
+        .collect();
+    let path = out.join("keyframes.txt");
+    std::fs::write(
+        &path,
+        format!("# keyframes' final poses: timestamp tx ty tz qx qy qz qw\n{text}"),
+    )
+    .map_err(|e| Error::file(&path, format!("cannot write: {e}")))?;
+    Ok(Some(keyframes.stats()))
 }
 
 /// For a live sensor: each object's coverage and where to look next, on stderr.

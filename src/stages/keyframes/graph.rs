@@ -123,7 +123,39 @@ pub fn solve_dense_spd(a: &[f64], b: &[f64]) -> Option<Vec<f64>> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// The adjoint of rigid transform `m` in these coordinates: a left perturbation x in m's
+/// frame (`m exp(x)`) is the left perturbation `adjoint(m) x` in the outer frame
+/// (`exp(adjoint(m) x) m`), to first order: rotation R w, translation R t + t_m x (R w).
+#[allow(clippy::needless_range_loop)] // the blocks' index form
+pub fn adjoint(m: &DMat4) -> [[f64; 6]; 6] {
+    let r = DMat3::from_mat4(*m);
+    let t = m.w_axis.truncate();
+    let rm = |i: usize, j: usize| r.col(j)[i];
+    let tx = [[0.0, -t.z, t.y], [t.z, 0.0, -t.x], [-t.y, t.x, 0.0]];
+    let mut a = [[0.0; 6]; 6];
+    for i in 0..3 {
+        for j in 0..3 {
+            a[i][j] = rm(i, j);
+            a[i + 3][j + 3] = rm(i, j);
+            a[i + 3][j] = (0..3).map(|k| tx[i][k] * rm(k, j)).sum();
+        }
+    }
+    a
+}
+
+/// The 6x6 product `a b`.
+pub fn mul6(a: &[[f64; 6]; 6], b: &[[f64; 6]; 6]) -> [[f64; 6]; 6] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..6).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+/// `a m a^T`: a covariance `m` carried through the linear map `a`.
+pub fn congruent6(a: &[[f64; 6]; 6], m: &[[f64; 6]; 6]) -> [[f64; 6]; 6] {
+    let at: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| a[j][i]));
+    mul6(&mul6(a, m), &at)
+}
+
 /// The inverse of a symmetric positive definite 6x6 matrix; `None` when it is not.
+#[allow(clippy::needless_range_loop)]
 pub fn inverse6(m: &[[f64; 6]; 6]) -> Option<[[f64; 6]; 6]> {
     let flat: Vec<f64> = m.iter().flatten().copied().collect();
     let mut inv = [[0.0; 6]; 6];
@@ -153,6 +185,7 @@ impl PoseGraph {
     /// perturbation of each node, central differences), and solves the damped normal
     /// equations. A step that does not lower the robust cost is undone and the damping raised.
     /// Stops when the step is below 1e-9 (radians and metres).
+    #[allow(clippy::needless_range_loop)] // the blocks' index form
     pub fn optimise(&mut self, iterations: u32, c: f64) -> Optimised {
         let n = self.poses.len();
         let before = self.cost(&self.poses, c);

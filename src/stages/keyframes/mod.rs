@@ -16,12 +16,15 @@
 //!   beats the anchor's by `switch_margin` (a revisit), the frame is aligned to it with the
 //!   same ICP kernels as tracking (scope `keyframes`), an edge joins the two keyframes, the
 //!   pose graph is optimised, and the frame re-anchors there. Every `realign_every` frames
-//!   the frame is aligned to its anchor again. An alignment sets the live pose to the
-//!   keyframe's pose times the aligned motion, and the tracker's pose and model camera move
-//!   by the same correction.
+//!   the frame is aligned to its anchor again (off by default). An alignment's pose (the
+//!   keyframe's pose times the aligned motion) is fused with the tracked pose by their
+//!   covariances ([`fuse`]): the tracked pose's grows with each frame's tracking covariance
+//!   since the last alignment, carried to the world frame. The tracker's pose and model
+//!   camera move by the same correction (kept rigid).
 //! - **Edges**: an alignment of frame c to keyframe b gives Z_bc and the 6x6 Gauss-Newton
 //!   system H of its last iteration; its information is H / s^2, with s^2 the mean squared
-//!   point-to-plane residual of its inliers (the Gauss-Newton covariance). A revisit from
+//!   point-to-plane residual of its inliers (the Gauss-Newton covariance,
+//!   `System::information`). A new keyframe's edge is its alignment to the best keyframe. A revisit from
 //!   anchor a joins b and a by Z_bc (T_a^-1 T_c)^-1, through the tracked motion since a.
 //! - **Lost and found**: while tracking is lost, each frame whose view (at the held pose)
 //!   overlaps a keyframe by at least tracking.min_inlier_share is aligned to the best one with
@@ -50,12 +53,41 @@ use crate::stages::maps::{MapSet, Maps};
 use crate::stages::tracking::{
     ColourWarp, Solve, Tracking, TrackingHealth, TrackingResult, TrackingState,
 };
-use graph::{Edge, PoseGraph};
+use graph::{adjoint, congruent6, inverse6, mul6, Edge, PoseGraph};
 
 /// Standard deviation assumed for an edge that no alignment measured (a keyframe made where
 /// the alignment to its neighbour failed): 0.01 rad and 0.01 m, a weak tie that any aligned
 /// edge outweighs.
 const UNALIGNED_SIGMA: f64 = 0.01;
+
+/// Fuses the tracked pose (covariance `tracked_cov`, world frame; `None`: unknown) with a
+/// measured one (`measured_cov`) on the tangent space at the tracked pose:
+/// `exp(K log(measured tracked^-1)) tracked` with the gain `K = P (P + Q)^-1`. Without a
+/// tracked covariance the measurement is taken; without a measured one, the tracked pose.
+/// Returns the pose and its covariance.
+fn fuse(
+    tracked: &DMat4,
+    tracked_cov: Option<&[[f64; 6]; 6]>,
+    measured: &DMat4,
+    measured_cov: Option<&[[f64; 6]; 6]>,
+) -> (DMat4, Option<[[f64; 6]; 6]>) {
+    let (Some(p), Some(q)) = (tracked_cov, measured_cov) else {
+        return match measured_cov {
+            Some(q) => (*measured, Some(*q)),
+            None => (*tracked, tracked_cov.copied()),
+        };
+    };
+    let sum: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| p[i][j] + q[i][j]));
+    let Some(inv) = inverse6(&sum) else {
+        return (*measured, Some(*q));
+    };
+    let gain = mul6(p, &inv);
+    let d = graph::log(&(*measured * rigid_inverse(tracked)));
+    let step: [f64; 6] = std::array::from_fn(|i| (0..6).map(|j| gain[i][j] * d[j]).sum());
+    let kp = mul6(&gain, p);
+    let cov = std::array::from_fn(|i| std::array::from_fn(|j| p[i][j] - kp[i][j]));
+    (crate::pose::update_matrix(&step) * *tracked, Some(cov))
+}
 
 /// One keyframe.
 pub struct Keyframe {
@@ -112,7 +144,6 @@ pub struct Gpu<'a> {
     pub profiler: &'a mut Profiler,
     pub tracking: &'a mut Tracking,
     pub frame_maps: &'a MapSet,
-    pub model_maps: &'a MapSet,
     pub k: &'a Intrinsics,
 }
 
@@ -127,6 +158,9 @@ pub struct Keyframes {
     anchor: Option<usize>,
     since_alignment: u32,
     lost_for: u32,
+    /// The covariance (world frame) of the live pose against its anchor's, grown by each
+    /// tracked frame's motion since the last alignment; `None` when unknown.
+    odometry: Option<[[f64; 6]; 6]>,
     pending: Option<Pending>,
     grid_read: Buffer<f32>,
     grid_level: usize,
@@ -159,6 +193,7 @@ impl Keyframes {
             anchor: None,
             since_alignment: 0,
             lost_for: 0,
+            odometry: None,
             pending: None,
             grid_read: Buffer::new(
                 ctx,
@@ -178,6 +213,11 @@ impl Keyframes {
     /// Profiler scopes one frame can add: one alignment, and one keyframe made.
     pub fn scopes(cfg: &KeyframesConfig) -> u32 {
         cfg.iterations.iter().sum::<u32>() + 2
+    }
+
+    /// Whether the stage is on (`keyframes.enabled`).
+    pub fn enabled(&self) -> bool {
+        self.cfg.enabled
     }
 
     /// The run's figures so far.
@@ -273,12 +313,7 @@ impl Keyframes {
         while let Some(mut it) = solve.next_iteration() {
             it.colour = colour;
             let tracking = &*gpu.tracking;
-            let model = if std::env::var("KFMODEL").is_ok() {
-                gpu.model_maps
-            } else {
-                &kf.maps
-            };
-            let (frame_maps, k) = (gpu.frame_maps, gpu.k);
+            let (frame_maps, model, k) = (gpu.frame_maps, &kf.maps, gpu.k);
             gpu.ctx.submit(Some(gpu.profiler), |rec| {
                 rec.scope("keyframes", |rec| {
                     tracking.record_iteration(rec, &it, frame_maps, model, k)
@@ -294,23 +329,14 @@ impl Keyframes {
             && health.condition <= self.align.max_condition
             && z.is_finite();
         let Some(s) = solve.last_system().filter(|_| ok) else {
-            if std::env::var("KFDBG").is_ok() {
-                eprintln!(
-                    "refused kf{index}: inl {:.2} cond {:.1e} init {:?} final {:?} it {}",
-                    health.inlier_share,
-                    health.condition,
-                    t_kc.w_axis.truncate(),
-                    z.w_axis.truncate(),
-                    health.iterations
-                );
-            }
             self.stats.refused += 1;
             return Ok(None);
         };
-        // The Gauss-Newton covariance: H over the residual's variance (at least 1 mm^2).
-        let var = (s.residual_depth / s.inliers.max(1.0)).max(1e-6);
-        let info = std::array::from_fn(|a| std::array::from_fn(|b| s.h[a][b] / var));
-        Ok(Some(Alignment { z, info, health }))
+        Ok(Some(Alignment {
+            z,
+            info: s.information(),
+            health,
+        }))
     }
 
     /// Whether an alignment's pose `aligned` is close enough to the tracked `pose` to trust.
@@ -359,13 +385,27 @@ impl Keyframes {
             return Ok(result);
         }
         self.lost_for = 0;
+        // The frame's motion from the model camera, as a covariance in the world frame.
+        let motion = result
+            .information
+            .and_then(|i| inverse6(&i))
+            .map(|c| congruent6(&adjoint(&result.pose), &c));
+        self.odometry = match (self.odometry, motion) {
+            (Some(o), Some(m)) => Some(std::array::from_fn(|i| {
+                std::array::from_fn(|j| o[i][j] + m[i][j])
+            })),
+            _ => None,
+        };
         if self.keyframes.is_empty() {
+            // The first keyframe is this frame's (the world's); it anchors itself.
+            self.odometry = Some([[0.0; 6]; 6]);
             self.pending = Some(Pending {
                 pose: result.pose,
                 frame,
                 timestamp,
                 edge: None,
             });
+            result.keyframe = Some(self.next_id);
             return Ok(result);
         }
         let overlaps: Vec<f64> = (0..self.keyframes.len())
@@ -391,38 +431,10 @@ impl Keyframes {
             None
         };
         let tracked = result.pose;
-        if std::env::var("KFDBG").is_ok() {
-            let r = glam::DMat3::from_mat4(tracked);
-            let e = r * r.transpose() - glam::DMat3::IDENTITY;
-            eprintln!(
-                "ortho {:.3e} {:.3e}",
-                e.x_axis.length() + e.y_axis.length() + e.z_axis.length(),
-                (tracked * rigid_inverse(&tracked) - DMat4::IDENTITY)
-                    .w_axis
-                    .length()
-            );
-            eprintln!(
-                "frame {frame} tracked {:?} best {best} {:.2} anchor {:?} {:?}",
-                tracked.w_axis.truncate(),
-                overlaps[best],
-                self.anchor,
-                anchor_overlap
-            );
-        }
         let mut aligned = None;
         if let Some(b) = target.filter(|&b| overlaps[b] >= self.align.min_inlier_share) {
             let t_bc = rigid_inverse(&self.graph.poses[b]) * tracked;
             if let Some(al) = self.align(gpu, b, t_bc, result.colour_from_depth)? {
-                if std::env::var("KFDBG").is_ok() {
-                    let d = rigid_inverse(&tracked) * (self.graph.poses[b] * al.z);
-                    let al_pose = self.graph.poses[b] * al.z;
-                    eprintln!(
-                        "POSE {timestamp} {} {}",
-                        crate::io::trajectory::format_line(timestamp, &tracked),
-                        crate::io::trajectory::format_line(timestamp, &al_pose)
-                    );
-                    eprintln!("f{frame} kf{b} ov {:.2} new {new_keyframe} rev {revisit} inl {:.2} res {:.4} it {} corr {:.4} m {:.4} rad", overlaps[b], al.health.inlier_share, al.health.residual, al.health.iterations, d.w_axis.truncate().length(), crate::pose::rotation_angle(&d));
-                }
                 if self.within_correction(&(self.graph.poses[b] * al.z), &tracked) {
                     aligned = Some((b, al));
                 } else {
@@ -432,6 +444,8 @@ impl Keyframes {
         }
         if let Some((b, al)) = &aligned {
             let b = *b;
+            // The tracked pose, moved with its anchor by the optimisation.
+            let mut base = tracked;
             if revisit {
                 if let Some(a) = self.anchor.filter(|&a| a != b) {
                     // b -> a through the frame: Z_bc (T_a^-1 T_c)^-1.
@@ -443,12 +457,25 @@ impl Keyframes {
                         info: al.info,
                     });
                     self.stats.revisit_edges += 1;
+                    let before = self.graph.poses[a];
                     self.graph
                         .optimise(self.cfg.graph_iterations, self.cfg.robust_scale);
                     self.stats.optimisations += 1;
+                    base = self.graph.poses[a] * rigid_inverse(&before) * tracked;
                 }
             }
-            let pose = orthonormal(&(self.graph.poses[b] * al.z));
+            // The alignment's pose, fused with the tracked one by their covariances.
+            let measured = self.graph.poses[b] * al.z;
+            let aligned_cov =
+                inverse6(&al.info).map(|c| congruent6(&adjoint(&self.graph.poses[b]), &c));
+            let (pose, cov) = fuse(
+                &base,
+                self.odometry.as_ref(),
+                &measured,
+                aligned_cov.as_ref(),
+            );
+            self.odometry = cov;
+            let pose = orthonormal(&pose);
             gpu.tracking
                 .state
                 .correct(&(pose * rigid_inverse(&tracked)));
@@ -519,6 +546,8 @@ impl Keyframes {
         };
         let pose = self.graph.poses[best] * al.z;
         gpu.tracking.state.relocate(&pose, timestamp);
+        self.odometry =
+            inverse6(&al.info).map(|c| congruent6(&adjoint(&self.graph.poses[best]), &c));
         self.stats.relocations += 1;
         self.anchor = Some(best);
         self.since_alignment = 0;
@@ -530,6 +559,7 @@ impl Keyframes {
             reinitialised: false,
             colour_from_depth: None,
             keyframe: Some(self.keyframes[best].id),
+            information: None,
         }))
     }
 
@@ -601,16 +631,6 @@ impl Keyframes {
             Ok(())
         })?;
         let grid = self.grid_read.read()?.to_vec();
-        if std::env::var("KFDBG").is_ok() {
-            let valid = grid.iter().filter(|&&d| d > 0.0).count();
-            eprintln!(
-                "make kf{} frame {} pose {:?} edge {:?} grid valid {valid}",
-                self.next_id,
-                p.frame,
-                p.pose.w_axis.truncate(),
-                p.edge.map(|e| (e.0, e.1.w_axis.truncate()))
-            );
-        }
         let index = self.keyframes.len();
         self.keyframes.push(Keyframe {
             id: self.next_id,

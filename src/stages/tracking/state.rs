@@ -89,6 +89,9 @@ pub struct TrackingResult {
     pub colour_from_depth: Option<DMat4>,
     /// The keyframe the frame is anchored to (its id), when any (`stages::keyframes`).
     pub keyframe: Option<usize>,
+    /// For a tracked frame: the information of its motion from the model camera
+    /// ([`super::System::information`] of its last system).
+    pub information: Option<[[f64; 6]; 6]>,
 }
 
 /// The health figures of a tracked frame, from the last system of the finest level.
@@ -187,6 +190,7 @@ impl PoseState {
                 reinitialised: true,
                 colour_from_depth: None,
                 keyframe: None,
+                information: None,
             });
         }
         // The model camera -> this camera motion took this long.
@@ -229,6 +233,7 @@ impl PoseState {
                 reinitialised: false,
                 colour_from_depth: solve.colour_from_depth(),
                 keyframe: None,
+                information: solve.last_system().map(|s| s.information()),
             };
         }
         self.velocity = DMat4::IDENTITY;
@@ -246,6 +251,7 @@ impl PoseState {
             reinitialised,
             colour_from_depth: None,
             keyframe: None,
+            information: None,
         }
     }
 

@@ -94,6 +94,14 @@ impl System {
         }
     }
 
+    /// The information of the solution (the Gauss-Newton covariance's inverse): H over the
+    /// inliers' mean squared point-to-plane residual (at least 1 mm^2), in the update's
+    /// coordinates (rotation first, in the model camera's frame).
+    pub fn information(&self) -> [[f64; 6]; 6] {
+        let var = (self.residual_depth / self.inliers.max(1.0)).max(1e-6);
+        std::array::from_fn(|a| std::array::from_fn(|b| self.h[a][b] / var))
+    }
+
     /// Solves H x = -b ([`pose::solve_spd`]); `None` when H is not positive definite.
     pub fn solve(&self) -> Option<[f64; 6]> {
         pose::solve_spd(&self.h, &self.b)
