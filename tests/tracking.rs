@@ -458,7 +458,9 @@ fn a_sudden_jump_is_lost_then_tracking_resumes() {
     let ctx = common::context();
     let (w, h) = (320u32, 240u32);
     let k = intrinsics(w);
-    let config = Config::default();
+    // The tracker's own rule, without keyframes (with them, see below).
+    let mut config = Config::default();
+    config.keyframes.enabled = false;
     let reinit = config.tracking.reinit_after as usize;
     let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
     // 4 frames of slow motion, then 1 m forward (every depth 1 m nearer: far outside the
@@ -498,6 +500,24 @@ fn a_sudden_jump_is_lost_then_tracking_resumes() {
             .all(|s| *s == TrackingState::Lost),
         "lost from the jump until the re-initialisation"
     );
+    // With keyframes, the jump's view overlaps no keyframe: its frames stay lost with the
+    // held pose instead of starting an unrelated world.
+    let config = Config::default();
+    let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+    let mut held = DMat4::IDENTITY;
+    for i in 0..4 + reinit + 4 {
+        let o = engine
+            .process(&render(Scene::Corner, &path(i), w, h, &k, i), None, false)
+            .unwrap();
+        assert_finite(&o);
+        if i == 3 {
+            held = o.pose();
+        }
+        if i >= 4 {
+            assert_eq!(o.tracking.state, TrackingState::Lost, "frame {i}");
+            assert_eq!(o.pose(), held, "frame {i} holds the pose");
+        }
+    }
     common::assert_no_validation_messages(&ctx);
 }
 
