@@ -409,9 +409,10 @@ pub struct KeyframesConfig {
     /// per frame and lowers no ATE (tum_fr1_xyz_37 0.0055 -> 0.0065 m), so off by default.
     pub realign_every: u32,
     /// Gauss-Newton iterations per pyramid level of an alignment to a keyframe, finest first
-    /// (as tracking.iterations).
+    /// (as tracking.iterations); levels beyond maps.levels or this list are not used.
     pub iterations: Vec<u32>,
-    /// An alignment is refused when it moves the tracked pose by more than this, in metres.
+    /// An alignment is refused when it moves the tracked pose by more than this, in metres
+    /// (and in radians of rotation): beyond tracking.max_distance no pair could have moved so far.
     pub max_correction: f64,
     /// Sample every this many pixels, in x and y, of the current depth for the overlap.
     pub stride: u32,
@@ -443,8 +444,8 @@ impl Default for KeyframesConfig {
 }
 
 impl KeyframesConfig {
-    /// Checks the values' ranges (`levels`: maps.levels).
-    fn validate(&self, levels: u32) -> Result<()> {
+    /// Checks the values' ranges.
+    fn validate(&self) -> Result<()> {
         let bad =
             |key: &str, want: &str| Err(Error::input(format!("config {key}: expected {want}")));
         if !(2..=1024).contains(&self.max_keyframes) {
@@ -453,12 +454,13 @@ impl KeyframesConfig {
         if !(0.0..=1.0).contains(&self.overlap) || !(0.0..=1.0).contains(&self.switch_margin) {
             return bad("keyframes.overlap / switch_margin", "shares in 0..1");
         }
-        if self.iterations.len() != levels as usize
+        if self.iterations.is_empty()
+            || self.iterations.len() > 6
             || self.iterations.iter().any(|&n| n > MAX_ITERATIONS)
         {
             return bad(
                 "keyframes.iterations",
-                &format!("one iteration count (0..{MAX_ITERATIONS}) per maps level, finest first"),
+                &format!("1 to 6 iteration counts (0..{MAX_ITERATIONS}), finest level first"),
             );
         }
         if !positive(self.max_correction) || !(1..=64).contains(&self.stride) {
@@ -783,7 +785,7 @@ impl Config {
                 "an update >= 0, a share in 0..1, a condition > 1",
             );
         }
-        self.keyframes.validate(self.maps.levels)?;
+        self.keyframes.validate()?;
         if !positive(self.accumulate.delta as f64) || !(0.0..=1.0).contains(&self.accumulate.blend)
         {
             return bad(

@@ -30,10 +30,16 @@ fn profiler_is_consistent() {
         let t = engine.process(&frame, None, true).unwrap().timings;
         let names: Vec<&str> = t.scopes.iter().map(|s| s.name).collect();
         // One submit for source, bilateral and maps, one per tracking iteration, one for
-        // accumulate, envbox and lights: the profiler keeps every scope of the frame.
+        // accumulate, envbox and lights (then one for a new keyframe's copy, or a revisit's
+        // alignment before accumulate: `keyframes`): the profiler keeps every scope.
         assert_eq!(names[..3], ["source", "bilateral", "maps"]);
+        let main: Vec<&str> = names
+            .iter()
+            .copied()
+            .filter(|n| *n != "keyframes")
+            .collect();
         assert!(
-            names.ends_with(&["accumulate", "envbox", "lights"]),
+            main.ends_with(&["accumulate", "envbox", "lights"]),
             "{names:?}"
         );
         let stages = [
@@ -44,6 +50,7 @@ fn profiler_is_consistent() {
             "accumulate",
             "envbox",
             "lights",
+            "keyframes",
         ];
         assert!(names.iter().all(|n| stages.contains(n)), "{names:?}");
         // Times are from the frame's earliest timestamp: the first scope submitted holds it.
