@@ -19,6 +19,7 @@ use crate::stages::accumulate::Accumulate;
 use crate::stages::bilateral::Bilateral;
 use crate::stages::composite::Composite;
 use crate::stages::envbox::Envbox;
+use crate::stages::keyframes::{self, Keyframes};
 use crate::stages::lights::{cell_angle, Lights, ObjectLights};
 use crate::stages::maps::{MapSet, Maps};
 use crate::stages::objects::{out_of_memory, scene_object, ObjectLayer, Objects};
@@ -72,6 +73,7 @@ pub struct Engine {
     maps: Maps,
     tracking: Tracking,
     accumulate: Accumulate,
+    keyframes: Keyframes,
     /// The current frame's maps; level 0's depth is the bilateral output.
     frame_maps: MapSet,
     /// The model's maps (the accumulated map at the model camera).
@@ -111,7 +113,9 @@ impl Engine {
             ctx: ctx.clone(),
             profiler: Profiler::new(
                 ctx,
-                STAGE_SCOPES + config.tracking.iterations.iter().sum::<u32>(),
+                STAGE_SCOPES
+                    + config.tracking.iterations.iter().sum::<u32>()
+                    + Keyframes::scopes(&config.keyframes),
             )?,
             width,
             height,
@@ -120,6 +124,14 @@ impl Engine {
             maps: Maps::new(ctx, &config.maps)?,
             tracking: Tracking::new(ctx, &config.tracking, width, height)?,
             accumulate: Accumulate::new(ctx, &config.accumulate, width, height)?,
+            keyframes: Keyframes::new(
+                ctx,
+                &config.keyframes,
+                &config.tracking,
+                width,
+                height,
+                levels,
+            )?,
             frame_maps: MapSet::new(ctx, "maps.frame", width, height, levels)?,
             model_maps: MapSet::new(ctx, "maps.model", width, height, levels)?,
             filtered_read: Buffer::new(ctx, "readback.filtered_depth", n, Memory::Readback)?,
@@ -226,21 +238,42 @@ impl Engine {
                 health: None,
                 reinitialised: false,
                 colour_from_depth: None,
+                keyframe: None,
+                information: None,
             },
             None => self.track(frame)?,
         };
-        // Eq. 1 merges a frame into the model when its pose is trusted (tracked, or given),
-        // or starts the model; the boxes take every such frame, never a lost one.
+        let tracked_pose = result.pose;
+        // A tracked frame may be re-anchored to a keyframe (given poses are the truth).
+        let result = match track {
+            true => self.anchor(frame, result)?,
+            false => result,
+        };
+        // Eq. 1 merges a frame into the model when its pose is trusted (tracked, at the
+        // tracked motion, or given), or starts the model (also where a lost frame was found
+        // again); the boxes take every such frame, never a lost one.
         let merge = match (result.state, result.reinitialised, model_pose) {
             (TrackingState::Lost, ..) => None,
-            (_, true, _) | (_, _, None) => Some(None),
-            (_, false, Some(model)) => Some(Some(result.pose.inverse() * model)),
+            (TrackingState::Relocated, ..) | (_, true, _) | (_, _, None) => Some(None),
+            (TrackingState::Given, false, Some(model)) => Some(Some(result.pose.inverse() * model)),
+            (_, false, Some(model)) => Some(Some(tracked_pose.inverse() * model)),
         };
         if given.is_some() {
             self.given_model = Some(result.pose);
         }
         let update_boxes = result.state != TrackingState::Lost;
         self.integrate(&result, merge, update_boxes, &k)?;
+        if track {
+            let Engine {
+                ctx,
+                profiler,
+                maps,
+                accumulate,
+                keyframes,
+                ..
+            } = self;
+            keyframes.store(ctx, profiler, maps, accumulate, &k)?;
+        }
         let filtered_depth = if read_depth {
             Some(self.filtered_read.read()?.to_vec())
         } else {
@@ -352,6 +385,42 @@ impl Engine {
             solve.update(tracking.read_system()?);
         }
         Ok(tracking.finish(&solve, frame.timestamp))
+    }
+
+    /// The keyframe hook (`stages::keyframes`): re-anchors the tracked frame to a keyframe,
+    /// or finds a lost one again; its alignments are submits of their own.
+    fn anchor(&mut self, frame: &Capture, result: TrackingResult) -> Result<TrackingResult> {
+        let k = frame.intrinsics;
+        let Engine {
+            ctx,
+            profiler,
+            tracking,
+            frame_maps,
+            keyframes,
+            ..
+        } = self;
+        let mut gpu = keyframes::Gpu {
+            ctx,
+            profiler,
+            tracking,
+            frame_maps,
+            k: &k,
+        };
+        let (w, h) = (frame.width, frame.height);
+        keyframes.anchor(
+            &mut gpu,
+            &frame.depth,
+            w,
+            h,
+            frame.index,
+            frame.timestamp,
+            result,
+        )
+    }
+
+    /// The keyframes' figures and final poses (report.json, keyframes.txt).
+    pub fn keyframes(&self) -> &Keyframes {
+        &self.keyframes
     }
 
     /// The last submit: `accumulate` (eq. 1, when `merge`: `Some(None)` starts the model,

@@ -13,6 +13,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::gpu::{DeviceInfo, FrameTimings};
 use crate::io::PairingStats;
+use crate::stages::keyframes::KeyframeStats;
 use crate::stages::lights::Coverage;
 use crate::stages::tracking::TrackingResult;
 
@@ -128,6 +129,7 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "trace.json",
     "lights.json",
     "trajectory.txt",
+    "keyframes.txt",
     "groundtruth.txt",
     "scene.json",
     "envbox",
@@ -135,7 +137,6 @@ pub const RUN_OUTPUTS: &[&str] = &[
     "composite",
     "stereo",
     "views",
-    "keyframes.txt",
 ];
 
 /// Removes the outputs of an earlier run from `out` ([`RUN_OUTPUTS`] and the temporary files
@@ -185,6 +186,8 @@ struct Report<'a> {
     frames: &'a FrameCounts,
     stages: BTreeMap<&'static str, StageSummary>,
     tracking: TrackingSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    keyframes: Option<KeyframeStats>,
     lights: usize,
     coverage: &'a BTreeMap<String, &'a Coverage>,
     #[serde(flatten)]
@@ -252,6 +255,7 @@ pub struct RunOutputs {
     rejected: Rejected,
     /// Sections report.json gains from the parts of a run that have one (`"present"`).
     sections: BTreeMap<&'static str, serde_json::Value>,
+    keyframes: Option<KeyframeStats>,
 }
 
 impl RunOutputs {
@@ -270,7 +274,7 @@ impl RunOutputs {
         let mut frames_csv = BufWriter::new(file);
         writeln!(
             frames_csv,
-            "frame,timestamp,state,inlier_share,residual,condition,coverage,lights"
+            "frame,timestamp,state,inlier_share,residual,condition,coverage,lights,keyframe"
         )
         .map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(RunOutputs {
@@ -283,6 +287,7 @@ impl RunOutputs {
             start: std::time::Instant::now(),
             rejected: Rejected::default(),
             sections: BTreeMap::new(),
+            keyframes: None,
         })
     }
 
@@ -360,9 +365,10 @@ impl RunOutputs {
             None => ",,".to_string(),
         };
         let path = self.out.join("frames.csv");
+        let keyframe = t.keyframe.map_or(String::new(), |k| k.to_string());
         writeln!(
             self.frames_csv,
-            "{index},{timestamp:.6},{},{health},{coverage:.6},{lights}",
+            "{index},{timestamp:.6},{},{health},{coverage:.6},{lights},{keyframe}",
             t.state.name()
         )
         .and_then(|()| self.frames_csv.flush())
@@ -372,6 +378,11 @@ impl RunOutputs {
     /// Adds the section `name` to report.json (written by [`RunOutputs::finish`]).
     pub fn section(&mut self, name: &'static str, value: serde_json::Value) {
         self.sections.insert(name, value);
+    }
+
+    /// The keyframes' figures for report.json (set before [`RunOutputs::finish`]).
+    pub fn set_keyframes(&mut self, stats: KeyframeStats) {
+        self.keyframes = Some(stats);
     }
 
     /// Per-stage GPU ms of every frame so far.
@@ -412,6 +423,7 @@ impl RunOutputs {
             tracking: TrackingSummary {
                 rejected: self.rejected,
             },
+            keyframes: self.keyframes,
             lights,
             coverage,
             sections: &self.sections,

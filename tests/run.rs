@@ -30,11 +30,17 @@ fn profiler_is_consistent() {
         let t = engine.process(&frame, None, true).unwrap().timings;
         let names: Vec<&str> = t.scopes.iter().map(|s| s.name).collect();
         // One submit for source, bilateral and maps, one per tracking iteration, one for
-        // accumulate, envbox and lights, one for objects, shadows, composite and views: the
-        // profiler keeps every scope of the frame.
+        // accumulate, envbox and lights (then one for a new keyframe's copy, or a revisit's
+        // alignment before accumulate: `keyframes`), one for objects, shadows, composite and
+        // views: the profiler keeps every scope.
         assert_eq!(names[..3], ["source", "bilateral", "maps"]);
+        let main: Vec<&str> = names
+            .iter()
+            .copied()
+            .filter(|n| *n != "keyframes")
+            .collect();
         assert!(
-            names.ends_with(&[
+            main.ends_with(&[
                 "accumulate",
                 "envbox",
                 "lights",
@@ -57,6 +63,7 @@ fn profiler_is_consistent() {
             "shadows",
             "composite",
             "views",
+            "keyframes",
         ];
         assert!(names.iter().all(|n| stages.contains(n)), "{names:?}");
         // Times are from the frame's earliest timestamp: the first scope submitted holds it.

@@ -5,6 +5,7 @@ pub mod accumulate;
 pub mod bilateral;
 pub mod composite;
 pub mod envbox;
+pub mod keyframes;
 pub mod lights;
 pub mod maps;
 pub mod objects;
