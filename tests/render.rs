@@ -74,12 +74,12 @@ fn the_default_sphere_shadows_the_table_where_the_room_lights_put_it() {
     let ctx = common::context();
     let config = path_config(640, 480);
     let sphere = room_object(ObjectKind::Sphere, Material::Phong, None);
-    let (shadowed, depth, t_wc, k) = last_composite(&ctx, &config, &[sphere.clone()]);
+    let (shadowed, depth, t_wc, k) = last_composite(&ctx, &config, std::slice::from_ref(&sphere));
     let mut unshadowed_config = config.clone();
     unshadowed_config.shadows.floor = 1.0;
-    let (plain, ..) = last_composite(&ctx, &unshadowed_config, &[sphere.clone()]);
+    let (plain, ..) = last_composite(&ctx, &unshadowed_config, std::slice::from_ref(&sphere));
     // Two runs of the same input give the same bytes.
-    let (again, ..) = last_composite(&ctx, &config, &[sphere.clone()]);
+    let (again, ..) = last_composite(&ctx, &config, std::slice::from_ref(&sphere));
     assert!(again == shadowed, "two runs differ");
     let (w, h) = (640usize, 480usize);
     let c = DVec3::from(sphere.centre);
