@@ -253,8 +253,10 @@ impl Engine {
         // tracked motion, or given), or starts the model (also where a lost frame was found
         // again); the boxes take every such frame, never a lost one.
         let merge = match (result.state, result.reinitialised, model_pose) {
+            // A re-initialisation starts the model anew, whatever the frame's state.
+            (_, true, _) => Some(None),
             (TrackingState::Lost, ..) => None,
-            (TrackingState::Relocated, ..) | (_, true, _) | (_, _, None) => Some(None),
+            (TrackingState::Relocated, ..) | (_, _, None) => Some(None),
             (TrackingState::Given, false, Some(model)) => Some(Some(result.pose.inverse() * model)),
             (_, false, Some(model)) => Some(Some(tracked_pose.inverse() * model)),
         };
