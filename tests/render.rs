@@ -5,7 +5,7 @@
 
 mod common;
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use arlight::camera::Intrinsics;
 use arlight::config::{Config, Layout, Material, ObjectKind, VirtualObject};
@@ -16,6 +16,12 @@ use arlight::io::tum::TumSource;
 use arlight::io::FrameSource;
 use arlight::stages::objects::screen_bounds;
 use glam::{DMat4, DVec3};
+
+/// One whole-frame engine at a time in this binary: each holds a 640² box and every stage's
+/// buffers, and lavapipe runs each on all cores anyway. (Once, under CI, this binary died of a
+/// SIGSEGV with its four tests in parallel; it did not recur in 2 reruns. Serialised, its tests
+/// no longer share the device between threads.)
+static ONE_ENGINE: Mutex<()> = Mutex::new(());
 
 /// The synthetic room's default object, as `material` (`kind` sphere or cube).
 fn room_object(kind: ObjectKind, material: Material, colour: Option<[f64; 3]>) -> VirtualObject {
@@ -71,6 +77,7 @@ fn project(t_wc: &DMat4, k: &Intrinsics, p: DVec3) -> [f64; 2] {
 
 #[test]
 fn the_default_sphere_shadows_the_table_where_the_room_lights_put_it() {
+    let _one = ONE_ENGINE.lock().unwrap_or_else(|e| e.into_inner());
     let ctx = common::context();
     let config = path_config(640, 480);
     let sphere = room_object(ObjectKind::Sphere, Material::Phong, None);
@@ -177,6 +184,7 @@ fn the_default_sphere_shadows_the_table_where_the_room_lights_put_it() {
 
 #[test]
 fn a_recording_with_no_light_keeps_its_camera_image_outside_the_object() {
+    let _one = ONE_ENGINE.lock().unwrap_or_else(|e| e.into_inner());
     let ctx = common::context();
     let dir = common::data_dir().join("tum_fr3_teddy_48");
     let mut config = Config::default();
@@ -237,6 +245,7 @@ fn a_recording_with_no_light_keeps_its_camera_image_outside_the_object() {
 
 #[test]
 fn each_view_shows_the_sphere_where_its_camera_projects_it() {
+    let _one = ONE_ENGINE.lock().unwrap_or_else(|e| e.into_inner());
     let ctx = common::context();
     let mut config = Config::default();
     config.views.count = 3;
@@ -288,6 +297,7 @@ fn each_view_shows_the_sphere_where_its_camera_projects_it() {
 
 #[test]
 fn golden_images_of_the_four_materials() {
+    let _one = ONE_ENGINE.lock().unwrap_or_else(|e| e.into_inner());
     let ctx = common::context();
     let config = path_config(320, 240);
     for (name, kind, material) in [
