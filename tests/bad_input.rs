@@ -2,6 +2,8 @@
 
 mod common;
 
+use common::{expect_bad, expect_bad_command};
+
 use std::path::{Path, PathBuf};
 
 /// A TUM folder with the first `n` entries of tum_fr1_xyz_37 (copied into a temp folder).
@@ -43,40 +45,6 @@ fn blank_depth_png(path: &Path, w: u32, h: u32) {
     image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(w, h)
         .save(path)
         .unwrap();
-}
-
-/// Runs `arlight run` on `args` and checks: exit 2, one line on stderr containing `needle`.
-fn expect_bad(args: &[&str], needle: &str) {
-    let out_tmp = common::temp_dir("out");
-    let out = out_tmp.path();
-    let mut all = vec!["run", "--headless", "--out", out.to_str().unwrap()];
-    all.extend_from_slice(args);
-    expect_bad_command(&all, needle);
-}
-
-/// Runs `arlight` on `args` (any command) and checks as [`expect_bad`] does.
-fn expect_bad_command(args: &[&str], needle: &str) {
-    let (code, _, err) = common::arlight(args);
-    assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
-    // One error line (log warnings before it, such as a default intrinsics notice, are not
-    // errors and may precede it).
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("arlight:")).collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "{args:?}: expected one error line, got: {err}"
-    );
-    assert!(
-        err.lines()
-            .all(|l| l.starts_with("arlight:") || l.contains(" WARN ")),
-        "{args:?}: {err}"
-    );
-    assert!(
-        lines[0].contains(needle),
-        "{args:?}: '{}' does not name '{needle}'",
-        lines[0]
-    );
-    assert!(!err.contains("panicked"), "{args:?}: {err}");
 }
 
 #[test]

@@ -601,8 +601,8 @@ fn mirror_shows_a_light_where_the_law_of_reflection_puts_it() {
 /// texel's angle at its face's centre (2 / n rad), a bound of the texel distance.
 fn texels_apart(c: DVec3, a: DVec3, b: DVec3, n: u32) -> f64 {
     let (da, db) = ((a - c).normalize(), (b - c).normalize());
-    let (fa, ua) = cpu::cube_face(da);
-    let (fb, ub) = cpu::cube_face(db);
+    let (fa, ua) = arlight::abi::envbox::cube_face_f64(da);
+    let (fb, ub) = arlight::abi::envbox::cube_face_f64(db);
     if fa == fb {
         ((ua[0] - ub[0]).powi(2) + (ua[1] - ub[1]).powi(2)).sqrt() * n as f64
     } else {

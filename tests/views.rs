@@ -547,47 +547,21 @@ fn a_step_edge_is_not_bridged_and_its_hole_takes_the_far_side() {
     common::assert_no_validation_messages(&ctx);
 }
 
-/// Runs `arlight run` on `args`: exit 2 and one error line that contains `needle`.
-fn expect_bad(args: &[&str], needle: &str) {
-    let out_tmp = common::temp_dir("views-out");
-    let mut all = vec![
-        "run",
-        "--headless",
-        "--out",
-        out_tmp.path().to_str().unwrap(),
-    ];
-    all.extend_from_slice(args);
-    let (code, _, err) = common::arlight(&all);
-    assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("arlight:")).collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "{args:?}: expected one error line, got: {err}"
-    );
-    assert!(
-        lines[0].contains(needle),
-        "{args:?}: '{}' does not name '{needle}'",
-        lines[0]
-    );
-    assert!(!err.contains("panicked"), "{args:?}: {err}");
-}
-
 #[test]
 fn bad_view_options_exit_2_naming_the_value() {
-    expect_bad(&["--views", "0"], "'0'");
-    expect_bad(&["--views", "17"], "'17'");
-    expect_bad(&["--set", "views.count=0"], "got 0");
-    expect_bad(&["--baseline", "-0.1"], "'-0.1'");
-    expect_bad(&["--set", "views.baseline=-1"], "got -1");
-    expect_bad(&["--layout", "diagonal"], "'diagonal'");
-    expect_bad(&["--layout", "anaglyph", "--views", "3"], "views.count = 3");
-    expect_bad(
+    common::expect_bad(&["--views", "0"], "'0'");
+    common::expect_bad(&["--views", "17"], "'17'");
+    common::expect_bad(&["--set", "views.count=0"], "got 0");
+    common::expect_bad(&["--baseline", "-0.1"], "'-0.1'");
+    common::expect_bad(&["--set", "views.baseline=-1"], "got -1");
+    common::expect_bad(&["--layout", "diagonal"], "'diagonal'");
+    common::expect_bad(&["--layout", "anaglyph", "--views", "3"], "views.count = 3");
+    common::expect_bad(
         &["--set", "views.layout=anaglyph", "--set", "views.count=5"],
         "views.count = 5",
     );
-    expect_bad(&["--set", "views.jump=0"], "views.jump");
-    expect_bad(&["--set", "views.jump=-0.5"], "got -0.5");
+    common::expect_bad(&["--set", "views.jump=0"], "views.jump");
+    common::expect_bad(&["--set", "views.jump=-0.5"], "got -0.5");
 }
 
 #[test]

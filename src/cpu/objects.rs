@@ -3,6 +3,7 @@
 //! centre ray and 4 rotated-grid sub-samples against every object, the real depth in front
 //! hiding a hit; Phong by eq. 3-4, mirror and glass from the box with the parallax correction.
 
+use crate::abi::envbox::cube_face_f64;
 use glam::{DMat4, DVec3, DVec4};
 
 use crate::abi::objects::{inside_object, SUBSAMPLES};
@@ -40,29 +41,6 @@ pub struct ShadeLight {
     pub colour: DVec3,
 }
 
-/// The face of direction `r` and its (u, v) in [0, 1], as `cube_face` in envbox.glsl, in f64.
-pub fn cube_face(r: DVec3) -> (usize, [f64; 2]) {
-    let a = r.abs();
-    let (face, ma, sc, tc) = if a.x >= a.y && a.x >= a.z {
-        if r.x >= 0.0 {
-            (0, a.x, -r.z, -r.y)
-        } else {
-            (1, a.x, r.z, -r.y)
-        }
-    } else if a.y >= a.z {
-        if r.y >= 0.0 {
-            (2, a.y, r.x, r.z)
-        } else {
-            (3, a.y, r.x, -r.z)
-        }
-    } else if r.z >= 0.0 {
-        (4, a.z, r.x, -r.y)
-    } else {
-        (5, a.z, -r.x, -r.y)
-    };
-    (face, [(sc / ma + 1.0) * 0.5, (tc / ma + 1.0) * 0.5])
-}
-
 /// V_n and the factor of each of an object's lights (`objects_lights.comp`): V_n = 0 where the
 /// box's observed texel in the light's direction holds a distance more than `tolerance` from
 /// the light's; 1 otherwise (unobserved: nothing known to block it).
@@ -93,7 +71,7 @@ pub fn shade_lights(
             let distance = to.length();
             let mut visible = 1.0;
             if distance > 0.0 {
-                let (face, uv) = cube_face(to);
+                let (face, uv) = cube_face_f64(to);
                 let t = |x: f64| ((x * n as f64).floor().max(0.0) as u32).min(n - 1);
                 let (i, j) = (t(uv[0]), t(uv[1]));
                 let idx = ((face as u32 * n + j) * n + i) as usize;
@@ -208,7 +186,7 @@ pub fn classify(scene: &Scene, view: &View, xy: [f64; 2]) -> Sample {
 /// unobserved texel counts as L_a) and the distance over the observed texels (None: none).
 pub fn box_lookup(bx: &BoxView, r: DVec3) -> (DVec3, Option<f64>) {
     let n = bx.face_size as i64;
-    let (face, uv) = cube_face(r);
+    let (face, uv) = cube_face_f64(r);
     let st = [uv[0] * n as f64 - 0.5, uv[1] * n as f64 - 0.5];
     let s0 = [st[0].floor(), st[1].floor()];
     let f = [st[0] - s0[0], st[1] - s0[1]];

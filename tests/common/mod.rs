@@ -123,3 +123,37 @@ pub fn pack_rgb(rgb: &[u8]) -> Vec<u32> {
         .map(|c| c[0] as u32 | (c[1] as u32) << 8 | (c[2] as u32) << 16 | 0xff00_0000)
         .collect()
 }
+
+/// Runs `arlight run` on `args` and checks: exit 2, one line on stderr containing `needle`.
+pub fn expect_bad(args: &[&str], needle: &str) {
+    let out_tmp = temp_dir("out");
+    let out = out_tmp.path();
+    let mut all = vec!["run", "--headless", "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    expect_bad_command(&all, needle);
+}
+
+/// Runs `arlight` on `args` (any command) and checks as [`expect_bad`] does.
+pub fn expect_bad_command(args: &[&str], needle: &str) {
+    let (code, _, err) = arlight(args);
+    assert_eq!(code, 2, "{args:?}: exit code {code}, stderr: {err}");
+    // One error line (log warnings before it, such as a default intrinsics notice, are not
+    // errors and may precede it).
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("arlight:")).collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "{args:?}: expected one error line, got: {err}"
+    );
+    assert!(
+        err.lines()
+            .all(|l| l.starts_with("arlight:") || l.contains(" WARN ")),
+        "{args:?}: {err}"
+    );
+    assert!(
+        lines[0].contains(needle),
+        "{args:?}: '{}' does not name '{needle}'",
+        lines[0]
+    );
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+}
