@@ -2,7 +2,8 @@
 // Stage 9, `shadows` (paper §4.1, fig. 6; DESIGN.md, soft shadows): the factor each camera
 // pixel is multiplied by. Its world point p comes from the accumulated depth; per light in
 // front of the surface, 1 + k rays to the light and to its circle (shadows.glsl); o_n is the
-// share that hits an object, and factor = 1 - (1 - floor) sum w_n o_n / sum w_n over the lights
+// share that hits an object with no real surface (the accumulated depth, as a height field)
+// between p and the hit (shadows.glsl, real occluders), and factor = 1 - (1 - floor) sum w_n o_n / sum w_n over the lights
 // in front (exact integer sums: shadows.glsl).
 //
 // - Missing depth: factor 1 (nothing to shade).
@@ -69,7 +70,9 @@ void main() {
     }
     float z = inside ? imageLoad(depth, int(i)).x : 0.0;
     bool valid = z > 0.0;
-    vec3 p = valid ? world_point(px, z) : vec3(0.0);
+    // The camera-frame point (the march's origin) and the world point (world_point's).
+    vec3 pcam = back_project(pc.intrinsics, vec2(px), z);
+    vec3 p = valid ? (pc.t_wc * vec4(pcam, 1.0)).xyz : vec3(0.0);
     uint packed = valid ? imageLoad(normal, int(i)).x : 0u;
     bool has_normal = packed != 0u;
     vec3 n = has_normal ? mat3(pc.t_wc) * unpack_normal(packed) : vec3(0.0);
@@ -116,7 +119,7 @@ void main() {
             if (!in_front(has_normal, n, p, l.position.xyz)) {
                 continue;
             }
-            uint hits = light_hits(p, l, rot);
+            uint hits = light_hits(p, pcam, px, l, rot);
             num += hits * (pc.ray_lcm / (1u + l.rays)) * imageLoad(weights, int(ln)).x;
         }
     }

@@ -119,13 +119,11 @@ fn the_default_sphere_shadows_the_table_where_the_room_lights_put_it() {
             to_q.length() > dist && to_q.angle_between(to_c) < half_angle
         })
     };
-    // The shadows stage knows only the virtual objects as occluders: a floor point under the
-    // table whose ray to a ceiling panel passes the sphere is darkened, though the real table
-    // already blocks that light. Those are the only differences allowed far from the object:
-    // below the table top by more than 0.3 m, within 1 m of the sphere across the floor.
-    let under_table =
-        |p: DVec3| p.y > table_top + 0.3 && (p.x - c.x).abs() < 1.0 && (p.z - c.z).abs() < 1.0;
-    let (mut differ, mut explained, mut on_table, mut far, mut far_under) = (0, 0, 0, 0, 0);
+    // The real surfaces occlude too (the shadows stage marches each blocked ray against the
+    // accumulated depth): the floor under the table, whose rays to the lights the table top
+    // already blocks, gets no shadow from the sphere on it. Nothing over 200 px from the object
+    // differs from the unshadowed run.
+    let (mut differ, mut explained, mut on_table, mut far) = (0, 0, 0, 0);
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
@@ -134,14 +132,13 @@ fn the_default_sphere_shadows_the_table_where_the_room_lights_put_it() {
             }
             differ += 1;
             let px = [x as f64 - centre_px[0], y as f64 - centre_px[1]];
-            let is_far = px[0].hypot(px[1]) > 200.0;
+            far += (px[0].hypot(px[1]) > 200.0) as usize;
             // (A pixel without depth in this frame cannot be placed: its shadow is from the
             // accumulated depth.)
             let d = depth[i] as f64;
             if d <= 0.0 {
                 continue;
             }
-            far += is_far as usize;
             let cam = DVec3::new(
                 (x as f64 - k.cx) / k.fx * d,
                 (y as f64 - k.cy) / k.fy * d,
@@ -154,30 +151,22 @@ fn the_default_sphere_shadows_the_table_where_the_room_lights_put_it() {
             if (p.y - table_top).abs() < 0.02 {
                 on_table += 1;
             }
-            if is_far && under_table(p) {
-                far_under += 1;
-            }
         }
     }
     eprintln!(
-        "{differ} pixels shadowed, {on_table} on the table top, {far} over 200 px from the object ({far_under} of them on the floor under the table), {explained} with the sphere between them and a light"
+        "{differ} pixels shadowed, {on_table} on the table top, {far} over 200 px from the object, {explained} with the sphere between them and a light"
     );
     assert!(differ > 200, "only {differ} pixels are shadowed");
-    assert_eq!(
-        far,
-        far_under,
-        "{} shadowed pixels over 200 px from the object are not under the table",
-        far - far_under
-    );
+    assert_eq!(far, 0, "shadowed pixels over 200 px from the object");
     let share = explained as f64 / differ as f64;
     assert!(
         share >= 0.99,
         "{explained} of {differ} shadowed pixels have the sphere between them and a light"
     );
-    let on_table = on_table as f64 / (differ - far_under) as f64;
+    let on_table = on_table as f64 / differ as f64;
     assert!(
         on_table >= 0.9,
-        "{on_table:.3} of the shadow (the floor under the table aside) is on the table top"
+        "{on_table:.3} of the shadow is on the table top"
     );
     common::assert_no_validation_messages(&ctx);
 }

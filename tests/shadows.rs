@@ -234,65 +234,219 @@ fn corner_objects() -> Vec<SceneObject> {
     ]
 }
 
+/// The plate scene: a wall (z = 2) seen from the front, a plate 4 cm thick (a real slab in
+/// the depth, [`PLATE_LO`] to [`PLATE_HI`]) in front of it, a sphere ([`PLATE_SPHERE`]) between
+/// the plate and the light ([`PLATE_LIGHT`], to the right of the camera): the sphere's shadow
+/// falls on the wall left of the plate, and the rays of its right half cross the plate.
+fn plate(w: u32, h: u32) -> Frame {
+    let mut f = planes(w, h, pose([0.0; 3], [0.0; 3]), &[(DVec3::Z, 2.0)], &[]);
+    let (lo, hi) = (DVec3::from(PLATE_LO), DVec3::from(PLATE_HI));
+    for y in 0..h {
+        for x in 0..w {
+            let (o, d) = ray(&f, x as f64, y as f64);
+            if let Some(t) = box_entry(o, d, lo, hi, f64::INFINITY) {
+                let i = (y * w + x) as usize;
+                if (t as f32) < f.depth[i] || f.depth[i] == 0.0 {
+                    // The camera sees only the plate's front face (normal -z).
+                    f.depth[i] = t as f32;
+                    f.normal[i] = pack_normal(glam::Vec3::NEG_Z);
+                }
+            }
+        }
+    }
+    f
+}
+
+const PLATE_LO: [f64; 3] = [-0.08, -0.4, 1.66];
+const PLATE_HI: [f64; 3] = [0.3, 0.4, 1.70];
+const PLATE_SPHERE: ([f64; 3], f64) = ([0.3, 0.0, 1.3], 0.1);
+const PLATE_LIGHT: [f64; 3] = [1.0, 0.0, 0.6];
+
+/// Where the ray o + t d (t < t_max) enters the box [lo, hi] (slabs), if it does and leaves it
+/// more than 1 mm from o (a ray from a point on its face, outwards, does not).
+fn box_entry(o: DVec3, d: DVec3, lo: DVec3, hi: DVec3, t_max: f64) -> Option<f64> {
+    let inv = DVec3::ONE / d;
+    let (ta, tb) = ((lo - o) * inv, (hi - o) * inv);
+    let (t0, t1) = (ta.min(tb).max_element(), ta.max(tb).min_element());
+    (t0 <= t1 && t1 > 1e-3 && t0 < t_max).then_some(t0.max(0.0))
+}
+
 #[test]
 fn gpu_matches_cpu_reference() {
     let ctx = common::context();
-    let f = with_maps_normals(&ctx, corner(80, 60));
-    let objects = corner_objects();
-    let mut ls = lights(18, 7);
+    // 1. The room corner (floor and back wall, two holes): real occluders are rare.
+    // 2. The plate scene with lights to its right: many rays that hit the sphere cross the
+    //    plate first (the march against the depth decides them).
+    let mut corner_lights = lights(18, 7);
     // One light behind the back wall and one under the floor: behind the surfaces they light.
-    ls.push(light([0.2, -0.5, 3.6], 0.9, 0.06));
-    ls.push(light([-0.4, 1.1, 1.5], 0.8, 0.06));
-    let cpu = reference(&f, &objects, &ls);
+    corner_lights.push(light([0.2, -0.5, 3.6], 0.9, 0.06));
+    corner_lights.push(light([-0.4, 1.1, 1.5], 0.8, 0.06));
+    let mut rng = Rng(13);
+    let plate_lights: Vec<SceneLight> = (0..20)
+        .map(|_| {
+            let p = [
+                rng.range(0.6, 1.4),
+                rng.range(-0.4, 0.4),
+                rng.range(0.3, 1.0),
+            ];
+            light(p, rng.range(0.46, 1.0), DVec3::from(p).length() / 32.0)
+        })
+        .collect();
+    let scenes = [
+        (
+            "corner",
+            with_maps_normals(&ctx, corner(80, 60)),
+            corner_objects(),
+            corner_lights,
+        ),
+        (
+            "plate",
+            with_maps_normals(&ctx, plate(80, 60)),
+            vec![
+                sphere(PLATE_SPHERE.0, PLATE_SPHERE.1),
+                cube([0.15, -0.25, 1.45], 0.05),
+            ],
+            plate_lights,
+        ),
+    ];
+    for (name, f, objects, ls) in &scenes {
+        let cpu = reference(f, objects, ls);
+        for cull in [true, false] {
+            let (factor, sums) = gpu(&ctx, cull, f, objects, ls);
+            let (mut compared, mut shadowed, mut partial, mut worst) = (0, 0, 0, 0.0f64);
+            let (mut march_left_out, mut occluded) = (0, 0);
+            for (i, c) in cpu.iter().enumerate() {
+                march_left_out += c.march_ambiguous as usize;
+                if c.ambiguous {
+                    continue;
+                }
+                compared += 1;
+                occluded += c.occluded as usize;
+                // Equal hit counts: the exact numerators agree (each light's hits times its
+                // weight), and so do the denominators where the factor uses one (the kernel
+                // forms it only where some ray is blocked).
+                let got = [sums[i][0] as u64, sums[i][1] as u64];
+                let want = [c.num, if c.num > 0 { c.den } else { got[1] }];
+                assert_eq!(
+                    got,
+                    want,
+                    "{name}, cull {cull}: pixel {i} ({}, {}): (num, den) GPU vs CPU",
+                    i % 80,
+                    i / 80
+                );
+                // The factor, within the weights' fixed point (1/65536) and f32.
+                let e = (factor[i] as f64 - c.factor).abs();
+                worst = worst.max(e);
+                assert!(
+                    e < 1e-4,
+                    "{name}, cull {cull}: pixel {i}: {} vs {}",
+                    factor[i],
+                    c.factor
+                );
+                shadowed += (c.num > 0) as usize;
+                partial += (c.factor > 0.36 && c.factor < 0.99) as usize;
+            }
+            println!(
+                "{name}, cull {cull}: {compared} of {} pixels compared ({march_left_out} left out for a march too close to call), {shadowed} shadowed, {partial} partly, {occluded} rays that hit an object left out for a real surface before it; max |factor - cpu| {worst:e}",
+                cpu.len()
+            );
+            // Grazing rays and marches too close to call are rare: nearly every pixel is
+            // compared, and the test sees shadows.
+            assert!(compared * 100 >= cpu.len() * 95, "{compared} compared");
+            assert!(
+                march_left_out * 100 <= cpu.len(),
+                "{march_left_out} marches"
+            );
+            assert!(
+                shadowed > 100 && partial > 20,
+                "{shadowed} shadowed, {partial} partly"
+            );
+            if *name == "plate" {
+                assert!(occluded > 500, "{occluded} rays occluded by the plate");
+            }
+        }
+        // Missing depth: factor 1 (the holes).
+        let (factor, _) = gpu(&ctx, true, f, objects, ls);
+        for (i, d) in f.depth.iter().enumerate() {
+            if *d == 0.0 {
+                assert_eq!(factor[i], 1.0);
+            }
+        }
+    }
+    common::assert_no_validation_messages(&ctx);
+}
+
+/// A real slab between a surface and the sphere takes the sphere's shadow off the surface
+/// behind it: on the plate scene's wall (plate 4 cm thick, 38 cm wide), the pixels whose ray to
+/// the point light crosses the plate (4 cm inside its edges) are not shadowed; where the ray
+/// passes 2 cm clear of it, the shadow is the analytic conic (+-1 px), on the wall and on the
+/// plate's face alike.
+#[test]
+fn a_real_slab_between_takes_the_shadow_off() {
+    let ctx = common::context();
+    // The exact normals (the maps' are off next to the plate's edges, where a light then
+    // counts as behind the surface).
+    let f = plate(160, 120);
+    let (c, r) = (DVec3::from(PLATE_SPHERE.0), PLATE_SPHERE.1);
+    let l = DVec3::from(PLATE_LIGHT);
+    let (lo, hi) = (DVec3::from(PLATE_LO), DVec3::from(PLATE_HI));
+    // Through the plate: 4 cm inside its edges, where the part of the ray more than the march's
+    // bias (2.1 cm at 1.66 m) behind the plate's face is longer than its 1 cm step (a ray
+    // that clips a corner of the plate may find no sample over the bias behind it). Clear of
+    // it: 2 cm outside.
+    let (inner, outer) = (DVec3::new(0.04, 0.04, 0.0), DVec3::new(0.02, 0.02, 0.0));
     for cull in [true, false] {
-        let (factor, sums) = gpu(&ctx, cull, &f, &objects, &ls);
-        let (mut compared, mut shadowed, mut partial, mut worst) = (0, 0, 0, 0.0f64);
-        for (i, c) in cpu.iter().enumerate() {
-            if c.ambiguous {
+        // Weight 0.5: one ray per pixel, to the light's centre.
+        let ls = [light(l.to_array(), 0.5, 0.0)];
+        let (factor, _) = gpu(&ctx, cull, &f, &[sphere(PLATE_SPHERE.0, r)], &ls);
+        let (mut conic, mut under, mut lit_under, mut clear) = (0, 0, 0, vec![false; factor.len()]);
+        let mut want = vec![false; factor.len()];
+        for y in 0..f.h {
+            for x in 0..f.w {
+                let i = (y * f.w + x) as usize;
+                let p = point(&f, x, y).unwrap();
+                let in_conic = min_over_segment(p, l, c, 0.0, 1.0) < r;
+                let (d, len) = ((l - p).normalize(), (l - p).length());
+                let crosses = box_entry(p, d, lo + inner, hi - inner, len).is_some();
+                let misses = box_entry(p, d, lo - outer, hi + outer, len).is_none();
+                conic += in_conic as usize;
+                if in_conic && crosses {
+                    under += 1;
+                    lit_under += (factor[i] == 1.0) as usize;
+                }
+                clear[i] = misses;
+                want[i] = in_conic && !crosses;
+            }
+        }
+        // Where the ray passes clear of the plate: the analytic conic, +-1 px at its edge.
+        let got: Vec<bool> = factor.iter().map(|&v| v < 1.0).collect();
+        let (mut close, mut far, mut kept) = (0, 0, 0);
+        for i in 0..got.len() {
+            if !clear[i] {
                 continue;
             }
-            compared += 1;
-            // Equal hit counts: the exact numerators agree (each light's hits times its
-            // weight), and so do the denominators where the factor uses one (the kernel forms
-            // it only where some ray is blocked).
-            let got = [sums[i][0] as u64, sums[i][1] as u64];
-            let want = [c.num, if c.num > 0 { c.den } else { got[1] }];
-            assert_eq!(
-                got,
-                want,
-                "cull {cull}: pixel {i} ({}, {}): (num, den) GPU vs CPU",
-                i % 80,
-                i / 80
-            );
-            // The factor, within the weights' fixed point (1/65536) and f32.
-            let e = (factor[i] as f64 - c.factor).abs();
-            worst = worst.max(e);
-            assert!(
-                e < 1e-4,
-                "cull {cull}: pixel {i}: {} vs {}",
-                factor[i],
-                c.factor
-            );
-            shadowed += (c.num > 0) as usize;
-            partial += (c.factor > 0.36 && c.factor < 0.99) as usize;
+            kept += want[i] as usize;
+            if got[i] != want[i] {
+                let other: Vec<bool>;
+                let mask = if want[i] {
+                    other = want.iter().map(|b| !b).collect();
+                    &other
+                } else {
+                    &want
+                };
+                if near(&f, mask, i) {
+                    close += 1;
+                } else {
+                    far += 1;
+                }
+            }
         }
         println!(
-            "cull {cull}: {compared} of {} pixels compared, {shadowed} shadowed, {partial} partly; max |factor - cpu| {worst:e}",
-            cpu.len()
+            "cull {cull}: {conic} px in the analytic conic, {under} of them with the ray through the plate ({lit_under} unshadowed); {kept} with the ray clear of it, {close} differ on the conic's edge, {far} off it"
         );
-        // Grazing rays are rare: nearly every pixel is compared, and the test sees shadows.
-        assert!(compared * 100 >= cpu.len() * 95, "{compared} compared");
-        assert!(
-            shadowed > 100 && partial > 20,
-            "{shadowed} shadowed, {partial} partly"
-        );
-    }
-    // Missing depth: factor 1 (the holes).
-    let (factor, _) = gpu(&ctx, true, &f, &objects, &ls);
-    for (i, d) in f.depth.iter().enumerate() {
-        if *d == 0.0 {
-            assert_eq!(factor[i], 1.0);
-        }
+        assert!(under > 100 && kept > 100, "{under} under, {kept} clear");
+        assert_eq!(lit_under, under, "shadowed through the plate");
+        assert_eq!(far, 0, "pixels clear of the plate off the analytic conic");
     }
     common::assert_no_validation_messages(&ctx);
 }

@@ -11,8 +11,29 @@
 //   num = sum over lights in front of hits_n (R / rays_n) q_n,   den = sum over lights in front of q_n,
 //   factor = 1 - (1 - floor) num / (R den)   (1 where num = 0).
 //
+// Real occluders (ours): the stage's occluders are the virtual objects, but a ray that meets
+// one counts as blocked by it only if no real surface lies between p and the object's hit
+// (else the real surface, already in the camera image's shading, blocks that light; without
+// this, the floor under a table is darkened by a sphere on the table). `real_occluder`
+// marches the segment from p to the hit point against the accumulated depth, in the depth's
+// camera (the pose and intrinsics of `world_point`), as a height field: a sample is solid when
+// it lies behind the stored surface of the pixel it projects to (rounded to the nearest pixel
+// centre) by more than MARCH_BIAS(d) = 1 cm + 0.004 d^2 m (d the stored depth: over 3 sigma of
+// the Kinect noise at 2 m, sigma = 0.0012 + 0.0019 (d - 0.4)^2, which the accumulated depth
+// only lowers; and over the half-pixel depth step of a surface seen at 80 degrees, 0.5 d /
+// 525 tan 80 = 0.5 cm at 1 m, 2.2 cm at 4 m); a sample that leaves the image, lies behind
+// the camera, projects within one pixel of p's own (p's surface itself, noise and grazing) or
+// onto a pixel without depth is free. Samples at fixed distances j MARCH_STEP (j >= 1) from p
+// short of the hit, at most MARCH_MAX (10.24 m). A slab of thickness t crossed by the ray is
+// at least t deep along the camera's z, so the part of the ray over MARCH_BIAS behind its
+// front is at least t - MARCH_BIAS long: MARCH_STEP = 1 cm finds a 4 cm slab wherever the bias
+// is under 3 cm (d under 2.2 m), and a table's top anywhere (the space under it, hidden from a
+// camera above, is solid too). Only rays that hit an object march (the cost is in shadowed
+// pixels); the march depends on the ray and the depth only, so culling changes nothing.
+//
 // Include it after scene.glsl, camera.glsl and packing.glsl and after the kernel's bindings
-// `object_texels` and `light_texels` (rgba32f texel buffers), which its functions read.
+// `depth` (r32f), `object_texels` and `light_texels` (rgba32f texel buffers), which its
+// functions read.
 //
 // The objects and lights come as texels, 3 vec4 per record (`abi::shadows::object_texels`,
 // `light_texels`: the record's vec4s, then its integers as float values), not as std430
@@ -43,6 +64,12 @@ const uint FLAG_CULL = 1u;
 const uint FLAG_SUMS = 2u;
 const uint TILE = 16u;
 const float TWO_PI = 6.28318530717958647692;
+// The march against the depth (see the header; twins in `abi::shadows`).
+const float MARCH_STEP = 0.01;
+const uint MARCH_MAX = 1024u;
+float march_bias(float d) {
+    return 0.01 + 0.004 * d * d;
+}
 
 SceneObject load_object(uint j) {
     vec4 c = imageLoad(object_texels, int(3u * j + 2u));
@@ -160,12 +187,43 @@ bool segment_hits_sphere(vec3 w, float ww, float r2, vec3 q) {
     return in_p != in_q || (!in_p && crosses);
 }
 
+// Whether a real surface lies between the camera-frame point pcam of pixel px and the object's
+// hit, `len` metres from it along the unit camera-frame direction u (the header's march).
+bool real_occluder(vec3 pcam, uvec2 px, vec3 u, float len) {
+    for (uint j = 1u; j < MARCH_MAX; ++j) {
+        float s = float(j) * MARCH_STEP;
+        if (s >= len) {
+            break;
+        }
+        vec3 x = pcam + s * u;
+        if (x.z <= 0.0) {
+            continue;
+        }
+        vec2 uv = floor(x.xy / x.z * pc.intrinsics.xy + pc.intrinsics.zw + 0.5);
+        if (uv.x < 0.0 || uv.y < 0.0 || uv.x >= float(pc.width) || uv.y >= float(pc.height)) {
+            continue;
+        }
+        uvec2 q = uvec2(uv);
+        if (abs(int(q.x) - int(px.x)) <= 1 && abs(int(q.y) - int(px.y)) <= 1) {
+            continue;
+        }
+        float d = imageLoad(depth, int(q.y * pc.width + q.x)).x;
+        if (d > 0.0 && x.z > d + march_bias(d)) {
+            return true;
+        }
+    }
+    return false;
+}
+
 // Light l's rays from p against one object, the first `count` of them (1 + k, or 0 for none):
 // ray 0 to the light's centre, ray i > 0 to the point at angle 2 pi (i - 1) / k of the circle
 // of radius rho across the ray (basis u, v; the angles by the rotation `rot`, whose cosine and
 // sine the host computes); a ray already blocked (its bit set in `blocked`) is not tried again.
-// Returns `blocked` with the hits added.
-uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, uint blocked) {
+// A ray that hits the object is blocked unless a real surface lies between p (camera frame:
+// pcam, pixel px) and the hit (`real_occluder`; none when p is inside the object). Returns
+// `blocked` with the hits added.
+uint object_rays(SceneObject obj, vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec2 rot,
+                 uint count, uint blocked) {
     vec3 centre = l.position.xyz;
     float rho = l.colour.w;
     vec3 u, v;
@@ -175,18 +233,30 @@ uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, ui
     vec3 w = obj.centre.xyz - p;
     float ww = dot(w, w);
     float r2 = obj.centre.w * obj.centre.w;
+    bool inside = obj.kind == KIND_SPHERE
+                      ? ww < r2
+                      : all(lessThan(abs(w), vec3(obj.centre.w)));
+    // World to camera directions.
+    mat3 r_cw = transpose(mat3(pc.t_wc));
     for (uint i = 0u; i < count; ++i) {
         uint bit = 1u << i;
         if ((blocked & bit) == 0u) {
             vec3 q = (i == 0u ? centre : centre + rho * (cs.x * u + cs.y * v)) - p;
+            float lq = length(q);
             bool hit;
+            // The hit's distance from p (the entry; 0 from inside).
+            float t = 0.0;
             if (obj.kind == KIND_SPHERE) {
                 hit = segment_hits_sphere(w, ww, r2, q);
+                float b = dot(w, q) / lq;
+                t = inside ? 0.0 : b - sqrt(max(b * b - (ww - r2), 0.0));
             } else {
-                float lq = length(q);
-                float t;
                 vec3 n;
                 hit = intersect_object(obj, p, q / lq, 0.0, lq, t, n);
+                t = inside ? 0.0 : t;
+            }
+            if (hit && t > MARCH_STEP) {
+                hit = !real_occluder(pcam, px, r_cw * (q / lq), t);
             }
             if (hit) {
                 blocked |= bit;
@@ -199,7 +269,8 @@ uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, ui
     return blocked;
 }
 
-// How many of light l's 1 + k rays from p hit an object (fig. 6): one to its centre and k to
+// How many of light l's 1 + k rays from p (camera frame pcam, pixel px) hit an object (fig.
+// 6): one to its centre and k to
 // points evenly spaced on the circle of its disc's radius around it, across the ray. Object by
 // object, each ray only until one hits it. With FLAG_CULL an object is not tried when every one
 // of the rays passes clear of its bounding sphere; the hits are the same (every ray that could
@@ -209,7 +280,7 @@ uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, ui
 // the work is in loops and the kinds in loops of their own (the host puts the spheres first):
 // `intersect_object` is called with the kind fixed, and each copy keeps only its own half
 // (constant folding).
-uint light_hits(vec3 p, SceneLight l, vec2 rot) {
+uint light_hits(vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec2 rot) {
     bool cull = (pc.flags & FLAG_CULL) != 0u;
     uint rays = 1u + l.rays;
     uint blocked = 0u;
@@ -217,13 +288,13 @@ uint light_hits(vec3 p, SceneLight l, vec2 rot) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_SPHERE;
         bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked);
+        blocked = object_rays(obj, p, pcam, px, l, rot, near ? rays : 0u, blocked);
     }
     for (uint j = pc.spheres; j < pc.objects; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_CUBE;
         bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked);
+        blocked = object_rays(obj, p, pcam, px, l, rot, near ? rays : 0u, blocked);
     }
     return uint(bitCount(blocked));
 }

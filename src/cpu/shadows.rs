@@ -1,17 +1,29 @@
 //! Reference of `glsl/shadows.comp` (and of the culling it leaves out, which changes nothing):
 //! every pixel's shadow factor in f64, brute force over every light and ray (DESIGN.md, soft
 //! shadows; paper §4.1, fig. 6), with the exact sums the kernel forms and the rays whose hit
-//! is too close to call between f32 and f64.
+//! is too close to call between f32 and f64. A ray that hits an object counts only if the march
+//! of its segment to the hit against the accumulated depth finds no real surface between
+//! (`real_occluder` in `glsl/common/shadows.glsl`, whose header gives the rule).
 
 use glam::{DMat3, DMat4, DVec3};
 
 use crate::abi::packing::unpack_normal;
-use crate::abi::scene::{intersect_object, SceneLight, SceneObject};
+use crate::abi::scene::{intersect_object, SceneLight, SceneObject, KIND_SPHERE};
+use crate::abi::shadows::{MARCH_MAX, MARCH_STEP};
 use crate::camera::Intrinsics;
 
 /// A ray is "grazing" when growing or shrinking every object by this much (m) changes whether
 /// it hits: its hit is within rounding of a miss.
 pub const GRAZING: f64 = 1e-6;
+
+/// A march's sample is too close to call between f32 and f64 when its projection lies within
+/// this many pixels of a pixel boundary (and the pixels on either side decide otherwise) ...
+pub const MARCH_PIXEL_MARGIN: f64 = 1e-3;
+/// ... or its depth within this many metres of the stored depth plus the bias ...
+pub const MARCH_DEPTH_MARGIN: f64 = 1e-4;
+/// ... or (a solid sample) within this many metres of the object's hit, the march's end (the
+/// hit's f32 rounding, large near grazing).
+pub const MARCH_END_MARGIN: f64 = 1e-3;
 
 /// What the reference finds at one pixel.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -25,9 +37,14 @@ pub struct PixelShadow {
     pub den: u64,
     /// Rays that hit an object.
     pub hits: u32,
-    /// Some ray is grazing, or some light lies within [`GRAZING`] of the surface's plane: the
-    /// pixel's sums are left out of an exact comparison.
+    /// Some ray is grazing, or some light lies within [`GRAZING`] of the surface's plane, or
+    /// some march is too close to call ([`MARCH_PIXEL_MARGIN`] and the others): the pixel's
+    /// sums are left out of an exact comparison.
     pub ambiguous: bool,
+    /// Of which: some march is too close to call.
+    pub march_ambiguous: bool,
+    /// Rays that hit an object but whose march found a real surface before the hit.
+    pub occluded: u32,
 }
 
 /// The inputs of one frame, as the GPU gets them.
@@ -91,21 +108,132 @@ fn grown(object: &SceneObject, by: f64) -> SceneObject {
     o
 }
 
-/// Whether the segment from `p` to `q` hits an object (as `blocked` in shadows.glsl), and
-/// whether that is within rounding: grown or shrunk by [`GRAZING`], some object answers
-/// otherwise.
-pub fn segment_hits(p: DVec3, q: DVec3, objects: &[SceneObject]) -> (bool, bool) {
+/// The depth's camera, as the march sees it: the f32 values the kernel gets, in f64.
+pub struct DepthCamera<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub depth: &'a [f32],
+    /// fx, fy, cx, cy.
+    pub k: [f64; 4],
+    /// World to camera directions: the transpose of the pose's rotation (as the kernel).
+    pub r_cw: DMat3,
+}
+
+/// What the march finds for one sample: solid, and whether too close to call.
+fn sample_solid(cam: &DepthCamera, px: (u32, u32), x: DVec3) -> (bool, bool) {
+    if x.z <= 0.0 {
+        return (false, false);
+    }
+    let u = x.x / x.z * cam.k[0] + cam.k[2] + 0.5;
+    let v = x.y / x.z * cam.k[1] + cam.k[3] + 0.5;
+    let solid_at = |qx: f64, qy: f64| -> (bool, bool) {
+        if qx < 0.0 || qy < 0.0 || qx >= cam.width as f64 || qy >= cam.height as f64 {
+            return (false, false);
+        }
+        let (qx, qy) = (qx as i64, qy as i64);
+        if (qx - px.0 as i64).abs() <= 1 && (qy - px.1 as i64).abs() <= 1 {
+            return (false, false);
+        }
+        let d = cam.depth[(qy * cam.width as i64 + qx) as usize] as f64;
+        if d <= 0.0 {
+            return (false, false);
+        }
+        let edge = d + 0.01 + 0.004 * d * d;
+        (x.z > edge, (x.z - edge).abs() < MARCH_DEPTH_MARGIN)
+    };
+    // The pixel the kernel rounds to, and those on the far side of a boundary within the margin.
+    let candidates = |t: f64| {
+        let r = t.floor();
+        let f = t - r;
+        let mut c = vec![r];
+        if f < MARCH_PIXEL_MARGIN {
+            c.push(r - 1.0);
+        } else if f > 1.0 - MARCH_PIXEL_MARGIN {
+            c.push(r + 1.0);
+        }
+        c
+    };
+    let (us, vs) = (candidates(u), candidates(v));
+    let (solid, mut ambiguous) = solid_at(us[0], vs[0]);
+    for &qu in &us {
+        for &qv in &vs {
+            let (s, a) = solid_at(qu, qv);
+            ambiguous |= a || s != solid;
+        }
+    }
+    (solid, ambiguous)
+}
+
+/// Whether a real surface lies between the camera-frame point `pcam` of pixel `px` and a hit
+/// `len` metres from it along the unit camera-frame direction `u` (`real_occluder`), and
+/// whether that is too close to call.
+pub fn real_occluder(
+    cam: &DepthCamera,
+    pcam: DVec3,
+    px: (u32, u32),
+    u: DVec3,
+    len: f64,
+) -> (bool, bool) {
+    let mut ambiguous = false;
+    for j in 1..MARCH_MAX {
+        let s = (j as f32 * MARCH_STEP) as f64;
+        let near_end = (s - len).abs() < MARCH_END_MARGIN;
+        if s >= len && !near_end {
+            break;
+        }
+        let (solid, a) = sample_solid(cam, px, pcam + s * u);
+        if near_end {
+            // Taken or not by the kernel: ambiguous if it would decide.
+            ambiguous |= solid || a;
+            continue;
+        }
+        if solid && !a {
+            return (true, false);
+        }
+        ambiguous |= a;
+    }
+    (false, ambiguous)
+}
+
+/// Whether the segment from `p` to `q` is blocked by an object (as `object_rays` in
+/// shadows.glsl: it hits one, with no real surface between `p` and that hit; `pcam` and `px`
+/// are p in the depth's camera and its pixel), whether that is within rounding of the hit
+/// (grown or shrunk by [`GRAZING`], some object answers otherwise), whether a march is too
+/// close to call, and whether a hit was left out for a real surface.
+pub fn segment_hits(
+    p: DVec3,
+    q: DVec3,
+    objects: &[SceneObject],
+    cam: &DepthCamera,
+    pcam: DVec3,
+    px: (u32, u32),
+) -> (bool, bool, bool, bool) {
     let to = q - p;
     let len = to.length();
     let d = to / len;
-    let mut hit = false;
-    let mut grazing = false;
+    let u = cam.r_cw * d;
+    let (mut hit, mut grazing, mut march_ambiguous, mut occluded) = (false, false, false, false);
     for o in objects {
         let test = |by: f64| intersect_object(&grown(o, by), p, d, 0.0, len).is_some();
-        hit |= test(0.0);
         grazing |= test(GRAZING) != test(-GRAZING);
+        let Some(h) = intersect_object(o, p, d, 0.0, len) else {
+            continue;
+        };
+        let c = DVec3::new(o.centre[0] as f64, o.centre[1] as f64, o.centre[2] as f64);
+        let r = o.centre[3] as f64;
+        let w = c - p;
+        let inside = if o.kind == KIND_SPHERE {
+            w.length_squared() < r * r
+        } else {
+            w.abs().max_element() < r
+        };
+        let t = if inside { 0.0 } else { h.t };
+        let (solid, a) = real_occluder(cam, pcam, px, u, t);
+        march_ambiguous |= a;
+        occluded |= solid;
+        hit |= !solid;
     }
-    (hit, grazing)
+    (hit, grazing, march_ambiguous, occluded)
 }
 
 /// Every pixel's shadow (row-major).
@@ -132,6 +260,13 @@ pub fn shadows(f: &Frame) -> Vec<PixelShadow> {
             )
         })
         .collect();
+    let cam = DepthCamera {
+        width: f.width,
+        height: f.height,
+        depth: f.depth,
+        k: [k.fx, k.fy, k.cx, k.cy],
+        r_cw: rot.transpose(),
+    };
     let mut out = Vec::with_capacity(f.depth.len());
     for y in 0..f.height {
         for x in 0..f.width {
@@ -167,9 +302,12 @@ pub fn shadows(f: &Frame) -> Vec<PixelShadow> {
                 let targets = ray_targets(p, l);
                 let mut hits = 0u32;
                 for q in &targets {
-                    let (hit, grazing) = segment_hits(p, *q, f.objects);
+                    let (hit, grazing, march, occluded) =
+                        segment_hits(p, *q, f.objects, &cam, pc, (x, y));
                     hits += hit as u32;
-                    px.ambiguous |= grazing;
+                    px.occluded += (occluded && !hit) as u32;
+                    px.ambiguous |= grazing || march;
+                    px.march_ambiguous |= march;
                 }
                 let rays = targets.len() as u64;
                 let w = l.position[3] as f64;
