@@ -26,10 +26,13 @@
 // onto a pixel without depth is free. Samples at fixed distances j MARCH_STEP (j >= 1) from p
 // short of the hit, at most MARCH_MAX (10.24 m). A slab of thickness t crossed by the ray is
 // at least t deep along the camera's z, so the part of the ray over MARCH_BIAS behind its
-// front is at least t - MARCH_BIAS long: MARCH_STEP = 1 cm finds a 4 cm slab wherever the bias
-// is under 3 cm (d under 2.2 m), and a table's top anywhere (the space under it, hidden from a
-// camera above, is solid too). Only rays that hit an object march (the cost is in shadowed
-// pixels); the march depends on the ray and the depth only, so culling changes nothing.
+// front is at least t - MARCH_BIAS long: MARCH_STEP = 2 cm finds a 4 cm slab wherever the bias
+// is at most 2 cm (d up to 1.58 m), and a table's top anywhere (the space under it, hidden
+// from a camera above, is solid too: a ray from the floor under it is behind the top by tens
+// of cm). (1 cm, which finds the 4 cm slab up to 2.2 m, doubled the stage's time: measured on
+// the synthetic room, 164 lights, machine loaded.) Only rays that hit an object march (the
+// cost is in shadowed pixels); the march depends on the ray and the depth only, so culling
+// changes nothing.
 //
 // Include it after scene.glsl, camera.glsl and packing.glsl and after the kernel's bindings
 // `depth` (r32f), `object_texels` and `light_texels` (rgba32f texel buffers), which its
@@ -65,8 +68,8 @@ const uint FLAG_SUMS = 2u;
 const uint TILE = 16u;
 const float TWO_PI = 6.28318530717958647692;
 // The march against the depth (see the header; twins in `abi::shadows`).
-const float MARCH_STEP = 0.01;
-const uint MARCH_MAX = 1024u;
+const float MARCH_STEP = 0.02;
+const uint MARCH_MAX = 512u;
 float march_bias(float d) {
     return 0.01 + 0.004 * d * d;
 }
@@ -190,16 +193,21 @@ bool segment_hits_sphere(vec3 w, float ww, float r2, vec3 q) {
 // Whether a real surface lies between the camera-frame point pcam of pixel px and the object's
 // hit, `len` metres from it along the unit camera-frame direction u (the header's march).
 bool real_occluder(vec3 pcam, uvec2 px, vec3 u, float len) {
+    // The sample's homogeneous image point (fx x + cx z, fy y + cy z, z), linear along the ray:
+    // one division per sample.
+    vec4 k = pc.intrinsics;
+    vec3 h0 = vec3(k.xy * pcam.xy + k.zw * pcam.z, pcam.z);
+    vec3 hd = vec3(k.xy * u.xy + k.zw * u.z, u.z);
     for (uint j = 1u; j < MARCH_MAX; ++j) {
         float s = float(j) * MARCH_STEP;
         if (s >= len) {
             break;
         }
-        vec3 x = pcam + s * u;
+        vec3 x = h0 + s * hd;
         if (x.z <= 0.0) {
             continue;
         }
-        vec2 uv = floor(x.xy / x.z * pc.intrinsics.xy + pc.intrinsics.zw + 0.5);
+        vec2 uv = floor(x.xy / x.z + 0.5);
         if (uv.x < 0.0 || uv.y < 0.0 || uv.x >= float(pc.width) || uv.y >= float(pc.height)) {
             continue;
         }

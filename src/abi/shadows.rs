@@ -20,9 +20,9 @@ pub const MAX_WEIGHT_SCALE: u32 = 1 << 16;
 /// The march of a ray that hits an object against the accumulated depth (`real_occluder` in
 /// `glsl/common/shadows.glsl`, whose header gives the rule): samples every `MARCH_STEP` metres
 /// from the surface point, at most `MARCH_MAX`.
-pub const MARCH_STEP: f32 = 0.01;
+pub const MARCH_STEP: f32 = 0.02;
 /// See [`MARCH_STEP`]: samples beyond 10.24 m are not taken.
-pub const MARCH_MAX: u32 = 1024;
+pub const MARCH_MAX: u32 = 512;
 
 /// How far (m) behind the stored depth `d` a sample must lie to be solid: 1 cm + 0.004 d^2
 /// (`march_bias` in shadows.glsl: over 3 sigma of the Kinect noise at 2 m and over the half-pixel
