@@ -14,6 +14,11 @@
 //! - An object's `FLAG_SKIPPED` (the camera inside it) is ignored here: it still casts its
 //!   shadows (DESIGN.md: an object out of view still casts them too).
 //! - The factor is exactly 1 wherever no ray is blocked, so composite can copy those bytes.
+//! - Real occluders (ours): a ray that hits an object is blocked only if no real surface lies
+//!   between the pixel's point and the hit: its segment is marched against the accumulated
+//!   depth as a height field (2 cm steps; solid more than 1 cm + 0.004 d^2 behind the stored
+//!   depth d; the rule and its bounds in `glsl/common/shadows.glsl`). The floor under a table
+//!   is not darkened by a sphere on it.
 
 use std::sync::Arc;
 
