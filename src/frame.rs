@@ -89,6 +89,10 @@ pub struct Engine {
     /// With `--poses`: the camera pose the accumulated model is at (none before the first
     /// frame). Tracked runs keep it in the tracking state.
     given_model: Option<DMat4>,
+    /// The model's level 0 depth and normals hold the accumulated model as it is now (the
+    /// render submit wrote them for the shadows, and no merge has run since): the next
+    /// prepare need not compute them again.
+    model_level0_current: bool,
     config: Config,
     /// The environment boxes and their lights, once the objects are placed.
     boxes: Option<(Envbox, Lights)>,
@@ -141,6 +145,7 @@ impl Engine {
             factor: Buffer::new(ctx, "shadows.factor", n, Memory::Device)?.with_texels()?,
             layer: Buffer::new(ctx, "objects.layer", n, Memory::Device)?.with_texels()?,
             given_model: None,
+            model_level0_current: false,
             config: config.clone(),
             boxes: None,
             scene: None,
@@ -326,8 +331,11 @@ impl Engine {
             model_maps,
             accumulate,
             filtered_read,
+            model_level0_current,
             ..
         } = self;
+        // Level 0 of the model as the last render wrote it: its depth and normals.
+        let current = *model_level0_current as usize;
         ctx.submit(Some(profiler), |rec| {
             source.record(rec, &k, lens.as_ref());
             let filtered = &frame_maps.levels[0].depth;
@@ -340,11 +348,13 @@ impl Engine {
                     }
                     if has_model {
                         let l0 = &model_maps.levels[0];
-                        rec.copy(accumulate.depth(), &l0.depth);
+                        if current == 0 {
+                            rec.copy(accumulate.depth(), &l0.depth);
+                        }
                         if track {
                             rec.copy(accumulate.intensity(), &l0.intensity);
-                            maps.record(rec, model_maps, &k);
-                        } else {
+                            maps.record_levels(rec, model_maps, &k, current);
+                        } else if current == 0 {
                             maps.record_normal(rec, l0, &k);
                         }
                     }
@@ -444,10 +454,14 @@ impl Engine {
             model_maps,
             source,
             boxes,
+            model_level0_current,
             ..
         } = self;
         if merge.is_none() && !(update_boxes && boxes.is_some()) {
             return Ok(());
+        }
+        if merge.is_some() {
+            *model_level0_current = false;
         }
         let l0 = &frame_maps.levels[0];
         ctx.submit(Some(profiler), |rec| {
@@ -486,7 +500,7 @@ impl Engine {
             let ambient = (0..lights.len())
                 .map(|i| cells.observed_mean(i))
                 .collect::<Result<Vec<_>>>()?;
-            let frame_mean = mean_linear_colour(&frame.colour);
+            let frame_mean = || mean_linear_colour(&frame.colour);
             scene.objects.update(lights, &ambient, frame_mean)?;
             let cell_angle = cell_angle(self.config.envbox.face_size, self.config.lights.cell);
             lights_used = scene.shadows.set_lights(lights, cell_angle)?;
@@ -506,6 +520,7 @@ impl Engine {
             maps,
             model_maps,
             layer: empty_layer,
+            model_level0_current,
             ..
         } = self;
         // The objects and their boxes, on a frame that shades them.
@@ -522,9 +537,10 @@ impl Engine {
                     scene
                         .objects
                         .record(rec, pose, &k, size, depth, envbox, out)?;
-                    // The accumulated depth's normals, into the model's level 0 (the next
-                    // frame's maps recompute it from the same depth before tracking reads it).
+                    // The accumulated depth's normals, into the model's level 0, which the
+                    // next frame's tracking then reads (model_level0_current).
                     let l0 = &model_maps.levels[0];
+                    *model_level0_current = true;
                     rec.scope("shadows", |rec| {
                         rec.copy(depth, &l0.depth);
                         maps.record_normal(rec, l0, &k);

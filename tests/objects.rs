@@ -185,7 +185,7 @@ fn gpu_render(ctx: &Arc<Context>, case: &Case) -> (Vec<[f32; 4]>, Vec<f32>) {
         })
         .collect();
     let ambient: Vec<Option<[f64; 3]>> = case.boxes.iter().map(|b| Some(b.ambient)).collect();
-    objects.update(&lights, &ambient, [0.5; 3]).unwrap();
+    objects.update(&lights, &ambient, || [0.5; 3]).unwrap();
     let layer = ObjectLayer::new(ctx, "test.layer", w, h).unwrap();
     ctx.submit(None, |rec| {
         for (b, (t, c)) in envbox.boxes.iter().zip(&uploads) {
@@ -1118,7 +1118,7 @@ fn bench_synthetic_room() {
             h,
         )
         .unwrap();
-        stage.update(&found, &ambient, [0.5; 3]).unwrap();
+        stage.update(&found, &ambient, || [0.5; 3]).unwrap();
         let layer = ObjectLayer::new(&ctx, "bench.layer", w, h).unwrap();
         let mut profiler = Profiler::new(&ctx, 8).unwrap();
         let mut times = Vec::new();

@@ -128,8 +128,20 @@ impl Maps {
     /// Records the pyramid and every level's normal map of `set`, whose
     /// level 0 depth and intensity are filled. `k` is the camera's full-size intrinsics.
     pub fn record(&self, rec: &mut Recorder, set: &MapSet, k: &Intrinsics) {
+        self.record_levels(rec, set, k, 0);
+    }
+
+    /// As `record`, the normal maps from level `first_normal` on only (the levels below it
+    /// already hold the normals of their depth).
+    pub fn record_levels(
+        &self,
+        rec: &mut Recorder,
+        set: &MapSet,
+        k: &Intrinsics,
+        first_normal: usize,
+    ) {
         self.record_pyramid(rec, set, k, set.levels.len());
-        for (l, lv) in set.levels.iter().enumerate() {
+        for (l, lv) in set.levels.iter().enumerate().skip(first_normal) {
             self.record_normal(rec, lv, &level_intrinsics(k, l as u32));
         }
     }

@@ -322,14 +322,16 @@ impl Objects {
     /// Sets this frame's shading: per object (in order), the lights of its own box
     /// (`lights[k]`, from `Lights::update` or `Lights::last`) and L_a, its box's mean observed
     /// colour (`ambient[k]`, from `Lights::observed_mean`); a box with no observed texel takes
-    /// `frame_mean`, the frame's mean linear colour, with a warning once per object. Host
+    /// `frame_mean()`, the frame's mean linear colour (computed only then, once), with a
+    /// warning once per object. Host
     /// writes: call it only when no submit that records this stage is in flight.
     pub fn update(
         &mut self,
         lights: &[ObjectLights],
         ambient: &[Option<[f64; 3]>],
-        frame_mean: [f64; 3],
+        frame_mean: impl Fn() -> [f64; 3],
     ) -> Result<()> {
+        let mut mean = None;
         let n = self.records.len();
         if lights.len() != n || ambient.len() != n {
             return Err(Error::Internal(format!(
@@ -363,7 +365,7 @@ impl Objects {
                             "object {k}: its environment box has no observed texel; its ambient light is the frame's mean colour"
                         );
                     }
-                    frame_mean
+                    *mean.get_or_insert_with(&frame_mean)
                 }
             };
             s.ambient = la.map(|v| v as f32);
