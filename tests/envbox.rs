@@ -10,11 +10,9 @@ use arlight::config::{
     EnvboxConfig, LightsConfig, Material, ObjectKind, SyntheticConfig, VirtualObject,
 };
 use arlight::cpu::envbox::BoxState;
-use arlight::io::synthetic::SyntheticSource;
 use arlight::io::FrameSource;
 use arlight::stages::envbox::Envbox;
 use arlight::stages::lights::Lights;
-use arlight::stages::source::Source;
 use common::scene::{colour_moved, ColourMoved};
 use common::{pack_rgb, upload};
 use glam::{DMat4, Vec3};
@@ -52,43 +50,24 @@ fn run_small() -> Small {
         height: 72,
         ..Default::default()
     };
-    let mut frames = SyntheticSource::new(&ctx, &syn, None).unwrap();
     let object = small_object();
     let envbox = Envbox::new(&ctx, &cfg, std::slice::from_ref(&object), 96 * 72).unwrap();
     let lights = Lights::new(&ctx, &LightsConfig::default(), &envbox).unwrap();
-    let mut source = Source::new(&ctx, 96, 72).unwrap();
     let mut cpu = BoxState::new(N);
     let centre = Vec3::from(object.centre.map(|x| x as f32));
-    while let Some(f) = frames.next_frame().unwrap() {
-        let pose = f.ground_truth.unwrap();
-        source.upload(&f).unwrap();
-        ctx.submit(None, |rec| {
-            source.record(rec, &f.intrinsics, f.colour_distortion.as_ref());
-            envbox.record(
-                rec,
-                &source.depth,
-                &source.colour,
-                None,
-                &pose,
-                &f.intrinsics,
-                (96, 72),
-            );
-            lights.record(rec, &envbox);
-            Ok(())
-        })
-        .unwrap();
+    common::observe_room(&ctx, &syn, &envbox, &lights, |f, pose| {
         arlight::cpu::envbox::update(
             &mut cpu,
             &f.depth,
             &f.colour,
             (96, 72),
             &f.intrinsics,
-            &pose,
+            pose,
             centre,
             object.radius as f32,
             &cfg,
         );
-    }
+    });
     let got = envbox.read(0).unwrap();
     let gpu_cells = lights.cells(0).unwrap().to_vec();
     common::assert_no_validation_messages(&ctx);

@@ -988,10 +988,7 @@ fn light_cells_sum_the_observed_colour() {
     // L_a from the cells, after the envbox and lights stages saw a few synthetic frames, is
     // the mean of the observed texels' colours.
     use arlight::config::{LightsConfig, SyntheticConfig};
-    use arlight::io::synthetic::SyntheticSource;
-    use arlight::io::FrameSource;
     use arlight::stages::lights::Lights;
-    use arlight::stages::source::Source;
     let ctx = common::context();
     let (w, h) = (96, 72);
     let syn = SyntheticConfig {
@@ -1000,7 +997,6 @@ fn light_cells_sum_the_observed_colour() {
         height: h,
         ..Default::default()
     };
-    let mut frames = SyntheticSource::new(&ctx, &syn, None).unwrap();
     let (centre, radius) = arlight::io::synthetic::Scene::room().default_object;
     let objects = vec![object(ObjectKind::Sphere, centre, radius, Material::Phong)];
     let cfg = EnvboxConfig {
@@ -1009,26 +1005,7 @@ fn light_cells_sum_the_observed_colour() {
     };
     let envbox = Envbox::new(&ctx, &cfg, &objects, (w * h) as usize).unwrap();
     let lights = Lights::new(&ctx, &LightsConfig::default(), &envbox).unwrap();
-    let mut source = Source::new(&ctx, w, h).unwrap();
-    while let Some(f) = frames.next_frame().unwrap() {
-        let pose = f.ground_truth.unwrap();
-        source.upload(&f).unwrap();
-        ctx.submit(None, |rec| {
-            source.record(rec, &f.intrinsics, f.colour_distortion.as_ref());
-            envbox.record(
-                rec,
-                &source.depth,
-                &source.colour,
-                None,
-                &pose,
-                &f.intrinsics,
-                (w, h),
-            );
-            lights.record(rec, &envbox);
-            Ok(())
-        })
-        .unwrap();
-    }
+    common::observe_room(&ctx, &syn, &envbox, &lights, |_, _| {});
     let got = envbox.read(0).unwrap();
     let (mut sum, mut n) = ([0.0f64; 3], 0);
     for (t, c) in got.texels.iter().zip(&got.counts) {
@@ -1049,97 +1026,6 @@ fn light_cells_sum_the_observed_colour() {
     let gpu_cells = lights.cells(0).unwrap();
     for (g, c) in gpu_cells.iter().zip(&cells) {
         assert_eq!(g.observed_colour, c.observed_colour);
-    }
-    common::assert_no_validation_messages(&ctx);
-}
-
-/// Not a test: the stage's GPU time at 640x480 on the synthetic room's default sphere, with
-/// the box and lights that 40 frames of its path give (`cargo test --release --test objects
-/// -- --ignored --nocapture bench`). Prints the median of 15 records.
-#[test]
-#[ignore]
-fn bench_synthetic_room() {
-    use arlight::config::{LightsConfig, SyntheticConfig};
-    use arlight::gpu::Profiler;
-    use arlight::io::synthetic::SyntheticSource;
-    use arlight::io::FrameSource;
-    use arlight::stages::lights::{observed_mean, Lights};
-    use arlight::stages::source::Source;
-    let ctx = common::context();
-    let (w, h) = (640, 480);
-    let syn = SyntheticConfig {
-        frames: 40,
-        width: w,
-        height: h,
-        ..Default::default()
-    };
-    let mut frames = SyntheticSource::new(&ctx, &syn, None).unwrap();
-    let (centre, radius) = arlight::io::synthetic::Scene::room().default_object;
-    let objects = vec![object(ObjectKind::Sphere, centre, radius, Material::Phong)];
-    let cfg = EnvboxConfig::default();
-    let envbox = Envbox::new(&ctx, &cfg, &objects, (w * h) as usize).unwrap();
-    let mut lights = Lights::new(&ctx, &LightsConfig::default(), &envbox).unwrap();
-    let mut source = Source::new(&ctx, w, h).unwrap();
-    let mut last = None;
-    let mut index = 0;
-    while let Some(f) = frames.next_frame().unwrap() {
-        let pose = f.ground_truth.unwrap();
-        source.upload(&f).unwrap();
-        ctx.submit(None, |rec| {
-            source.record(rec, &f.intrinsics, f.colour_distortion.as_ref());
-            envbox.record(
-                rec,
-                &source.depth,
-                &source.colour,
-                None,
-                &pose,
-                &f.intrinsics,
-                (w, h),
-            );
-            lights.record(rec, &envbox);
-            Ok(())
-        })
-        .unwrap();
-        let found = lights.update(index, &envbox).unwrap();
-        index += 1;
-        last = Some((pose, f.intrinsics, found));
-    }
-    let (pose, k, found) = last.unwrap();
-    let ambient = vec![observed_mean(lights.cells(0).unwrap())];
-    println!("{} lights", found[0].lights.len());
-    for material in [Material::Phong, Material::Mirror, Material::Glass] {
-        let objects = vec![object(ObjectKind::Sphere, centre, radius, material)];
-        let mut stage = Objects::new(
-            &ctx,
-            &ObjectsConfig::default(),
-            &objects,
-            cfg.face_size,
-            w,
-            h,
-        )
-        .unwrap();
-        stage.update(&found, &ambient, || [0.5; 3]).unwrap();
-        let layer = ObjectLayer::new(&ctx, "bench.layer", w, h).unwrap();
-        let mut profiler = Profiler::new(&ctx, 8).unwrap();
-        let mut times = Vec::new();
-        for _ in 0..15 {
-            profiler.begin_frame();
-            ctx.submit(Some(&mut profiler), |rec| {
-                stage.record(rec, &pose, &k, (w, h), &source.depth, &envbox, &layer)
-            })
-            .unwrap();
-            let t = profiler.end_frame().unwrap();
-            times.push(t.per_stage().iter().find(|s| s.0 == "objects").unwrap().1);
-        }
-        times.sort_by(f64::total_cmp);
-        let covered = common::read_back(&ctx, &layer.colour)
-            .iter()
-            .filter(|p| p[3] > 0.0)
-            .count();
-        println!(
-            "{material:?}: objects median {:.2} ms (min {:.2}, max {:.2}) over 15, {covered} pixels covered",
-            times[7], times[0], times[14]
-        );
     }
     common::assert_no_validation_messages(&ctx);
 }

@@ -157,3 +157,32 @@ pub fn expect_bad_command(args: &[&str], needle: &str) {
     );
     assert!(!err.contains("panicked"), "{args:?}: {err}");
 }
+
+/// Runs the synthetic room's frames (`syn`: size, length) on their ground-truth poses through
+/// the `source`, `envbox` and `lights` stages on the GPU, one submit per frame; `each` sees
+/// every frame after its submit, with its pose (for the CPU references that follow along).
+pub fn observe_room(
+    ctx: &Arc<Context>,
+    syn: &arlight::config::SyntheticConfig,
+    envbox: &arlight::stages::envbox::Envbox,
+    lights: &arlight::stages::lights::Lights,
+    mut each: impl FnMut(&arlight::capture::Capture, &glam::DMat4),
+) {
+    use arlight::io::FrameSource;
+    let (w, h) = (syn.width, syn.height);
+    let mut frames = arlight::io::synthetic::SyntheticSource::new(ctx, syn, None).unwrap();
+    let mut source = arlight::stages::source::Source::new(ctx, w, h).unwrap();
+    while let Some(f) = frames.next_frame().unwrap() {
+        let pose = f.ground_truth.unwrap();
+        source.upload(&f).unwrap();
+        ctx.submit(None, |rec| {
+            source.record(rec, &f.intrinsics, f.colour_distortion.as_ref());
+            let k = &f.intrinsics;
+            envbox.record(rec, &source.depth, &source.colour, None, &pose, k, (w, h));
+            lights.record(rec, envbox);
+            Ok(())
+        })
+        .unwrap();
+        each(&f, &pose);
+    }
+}
