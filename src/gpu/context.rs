@@ -832,6 +832,37 @@ impl Context {
         self.collect()
     }
 
+    /// A submit's semaphore infos: the waits (semaphore, value, stage), then the signals
+    /// (semaphore, value) with the queue's timeline at `value` last.
+    fn semaphore_infos(
+        &self,
+        wait: impl Iterator<Item = (vk::Semaphore, u64, vk::PipelineStageFlags2)>,
+        signal: impl Iterator<Item = (vk::Semaphore, u64)>,
+        value: u64,
+    ) -> (
+        Vec<vk::SemaphoreSubmitInfo<'static>>,
+        Vec<vk::SemaphoreSubmitInfo<'static>>,
+    ) {
+        let waits = wait
+            .map(|(s, v, stage)| {
+                vk::SemaphoreSubmitInfo::default()
+                    .semaphore(s)
+                    .value(v)
+                    .stage_mask(stage)
+            })
+            .collect();
+        let signals = signal
+            .chain(std::iter::once((self.timeline, value)))
+            .map(|(s, v)| {
+                vk::SemaphoreSubmitInfo::default()
+                    .semaphore(s)
+                    .value(v)
+                    .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
+            })
+            .collect();
+        (waits, signals)
+    }
+
     /// Resources waiting to be destroyed (dropped while a submit using them was in flight).
     pub fn retired_count(&self) -> usize {
         self.retired.lock().map(|r| r.len()).unwrap_or(0)
@@ -996,31 +1027,10 @@ impl Context {
                     .end_command_buffer(cmd)
                     .vk("vkEndCommandBuffer")?;
                 let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
-                let waits: Vec<vk::SemaphoreSubmitInfo> = options
-                    .wait
-                    .iter()
-                    .map(|&(s, v, stage)| {
-                        vk::SemaphoreSubmitInfo::default()
-                            .semaphore(s)
-                            .value(v)
-                            .stage_mask(stage)
-                    })
-                    .collect();
-                let mut signals: Vec<vk::SemaphoreSubmitInfo> = options
-                    .signal
-                    .iter()
-                    .map(|&(s, v)| {
-                        vk::SemaphoreSubmitInfo::default()
-                            .semaphore(s)
-                            .value(v)
-                            .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
-                    })
-                    .collect();
-                signals.push(
-                    vk::SemaphoreSubmitInfo::default()
-                        .semaphore(self.timeline)
-                        .value(value)
-                        .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS),
+                let (waits, signals) = self.semaphore_infos(
+                    options.wait.iter().copied(),
+                    options.signal.iter().copied(),
+                    value,
                 );
                 let submit = [vk::SubmitInfo2::default()
                     .command_buffer_infos(&cmds)
@@ -1135,29 +1145,11 @@ impl Context {
                 record(d, cmd)?;
                 d.end_command_buffer(cmd).vk("vkEndCommandBuffer")?;
                 let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
-                let waits: Vec<vk::SemaphoreSubmitInfo> = what
-                    .wait
-                    .iter()
-                    .map(|&(s, stage)| {
-                        vk::SemaphoreSubmitInfo::default()
-                            .semaphore(s)
-                            .stage_mask(stage)
-                    })
-                    .collect();
-                let mut signals: Vec<vk::SemaphoreSubmitInfo> = what
-                    .signal
-                    .iter()
-                    .map(|&s| {
-                        vk::SemaphoreSubmitInfo::default()
-                            .semaphore(s)
-                            .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS)
-                    })
-                    .collect();
-                signals.push(
-                    vk::SemaphoreSubmitInfo::default()
-                        .semaphore(self.timeline)
-                        .value(value)
-                        .stage_mask(vk::PipelineStageFlags2::ALL_COMMANDS),
+                // Binary semaphores: their value is ignored.
+                let (waits, signals) = self.semaphore_infos(
+                    what.wait.iter().map(|&(s, stage)| (s, 0, stage)),
+                    what.signal.iter().map(|&s| (s, 0)),
+                    value,
                 );
                 let submit = [vk::SubmitInfo2::default()
                     .command_buffer_infos(&cmds)
