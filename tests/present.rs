@@ -288,6 +288,16 @@ fn wait_for_window(
 }
 
 /// The X11 window named `arlight`, through a connection of our own.
+/// Asks window `win` to close (WM_DELETE_WINDOW, as a window manager sends it).
+fn close_window(conn: &impl Connection, win: u32) {
+    let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
+    let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
+    let event = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
+    conn.send_event(false, win, EventMask::NO_EVENT, event)
+        .unwrap();
+    conn.flush().unwrap();
+}
+
 fn find_window(conn: &impl Connection, root: u32) -> u32 {
     let start = Instant::now();
     loop {
@@ -401,12 +411,7 @@ fn a_resized_window_gets_a_new_swapchain_and_the_image_scaled_to_fit() {
     });
     assert_eq!(diff, Some(0), "pillar-boxed at 3W x 2H (window {size:?})");
     // Closing the window (WM_DELETE_WINDOW, as a window manager sends it) ends the linger.
-    let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
-    let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
-    let event = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
-    conn.send_event(false, win, EventMask::NO_EVENT, event)
-        .unwrap();
-    conn.flush().unwrap();
+    close_window(&conn, win);
     let code = wait_exit(&mut child, Duration::from_secs(30));
     let err = stderr_of(&out);
     assert_eq!(code, 0, "exit code after closing the window: {err}");
@@ -455,12 +460,7 @@ fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
     let root = conn.setup().roots[screen].root;
     let win = find_window(&conn, root);
     wait_for_any_frame(&x.display, &out);
-    let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
-    let (protocols, delete) = (atom(b"WM_PROTOCOLS"), atom(b"WM_DELETE_WINDOW"));
-    let event = ClientMessageEvent::new(32, win, protocols, [delete, 0, 0, 0, 0]);
-    conn.send_event(false, win, EventMask::NO_EVENT, event)
-        .unwrap();
-    conn.flush().unwrap();
+    close_window(&conn, win);
     let code = wait_exit(&mut child, Duration::from_secs(60));
     let err = stderr_of(&out);
     assert_eq!(code, 0, "exit code after closing the window: {err}");
