@@ -15,7 +15,7 @@
 // one counts as blocked by it only if no real surface lies between p and the object's hit
 // (else the real surface, already in the camera image's shading, blocks that light; without
 // this, the floor under a table is darkened by a sphere on the table). `real_occluder`
-// marches the segment from p to the hit point against the accumulated depth, in the depth's
+// marches from p towards the hit against the accumulated depth, in the depth's
 // camera (the pose and intrinsics of `world_point`), as a height field: a sample is solid when
 // it lies behind the stored surface of the pixel it projects to (rounded to the nearest pixel
 // centre) by more than MARCH_BIAS(d) = 1 cm + 0.004 d^2 m (d the stored depth: over 3 sigma of
@@ -30,9 +30,15 @@
 // is at most 2 cm (d up to 1.58 m), and a table's top anywhere (the space under it, hidden
 // from a camera above, is solid too: a ray from the floor under it is behind the top by tens
 // of cm). (1 cm, which finds the 4 cm slab up to 2.2 m, doubled the stage's time: measured on
-// the synthetic room, 164 lights, machine loaded.) Only rays that hit an object march (the
-// cost is in shadowed pixels); the march depends on the ray and the depth only, so culling
-// changes nothing.
+// the synthetic room, 164 lights, machine loaded.) One march per light, not per ray: along
+// the ray to the light's centre, up to the nearest hit of any of its rays; a real surface there
+// takes all of the light's hits away. A ray to its disc's edge lies within s rho of that ray at
+// the share s of the way to the light, so at the object within rho t / |L - p|: under 2 cm, the
+// march's own step, on the synthetic room (rho = the cell's 1.4 degrees times ~3 m = 7 cm, and
+// t / |L - p| = 0.2 to 0.3). Marching every ray took the stage 3.5 to 4 times as long at 164
+// lights (measured, machine loaded). Only a light with a hit marches (the cost is in shadowed
+// pixels); the march depends on the light, its hits and the depth, and culling changes no hit,
+// so it changes nothing.
 //
 // Include it after scene.glsl, camera.glsl and packing.glsl and after the kernel's bindings
 // `depth` (r32f), `object_texels` and `light_texels` (rgba32f texel buffers), which its
@@ -226,12 +232,10 @@ bool real_occluder(vec3 pcam, uvec2 px, vec3 u, float len) {
 // Light l's rays from p against one object, the first `count` of them (1 + k, or 0 for none):
 // ray 0 to the light's centre, ray i > 0 to the point at angle 2 pi (i - 1) / k of the circle
 // of radius rho across the ray (basis u, v; the angles by the rotation `rot`, whose cosine and
-// sine the host computes); a ray already blocked (its bit set in `blocked`) is not tried again.
-// A ray that hits the object is blocked unless a real surface lies between p (camera frame:
-// pcam, pixel px) and the hit (`real_occluder`; none when p is inside the object). Returns
-// `blocked` with the hits added.
-uint object_rays(SceneObject obj, vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec2 rot,
-                 uint count, uint blocked) {
+// sine the host computes). Returns `blocked` with the rays that hit it added, and lowers
+// `t_first` to the nearest of their hits' distances from p (the entry; 0 when p is inside).
+uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, uint blocked,
+                 inout float t_first) {
     vec3 centre = l.position.xyz;
     float rho = l.colour.w;
     vec3 u, v;
@@ -244,31 +248,22 @@ uint object_rays(SceneObject obj, vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec
     bool inside = obj.kind == KIND_SPHERE
                       ? ww < r2
                       : all(lessThan(abs(w), vec3(obj.centre.w)));
-    // World to camera directions.
-    mat3 r_cw = transpose(mat3(pc.t_wc));
     for (uint i = 0u; i < count; ++i) {
-        uint bit = 1u << i;
-        if ((blocked & bit) == 0u) {
-            vec3 q = (i == 0u ? centre : centre + rho * (cs.x * u + cs.y * v)) - p;
-            float lq = length(q);
-            bool hit;
-            // The hit's distance from p (the entry; 0 from inside).
-            float t = 0.0;
-            if (obj.kind == KIND_SPHERE) {
-                hit = segment_hits_sphere(w, ww, r2, q);
-                float b = dot(w, q) / lq;
-                t = inside ? 0.0 : b - sqrt(max(b * b - (ww - r2), 0.0));
-            } else {
-                vec3 n;
-                hit = intersect_object(obj, p, q / lq, 0.0, lq, t, n);
-                t = inside ? 0.0 : t;
-            }
-            if (hit && t > MARCH_STEP) {
-                hit = !real_occluder(pcam, px, r_cw * (q / lq), t);
-            }
-            if (hit) {
-                blocked |= bit;
-            }
+        vec3 q = (i == 0u ? centre : centre + rho * (cs.x * u + cs.y * v)) - p;
+        float lq = length(q);
+        bool hit;
+        float t = 0.0;
+        if (obj.kind == KIND_SPHERE) {
+            hit = segment_hits_sphere(w, ww, r2, q);
+            float b = dot(w, q) / lq;
+            t = b - sqrt(max(b * b - (ww - r2), 0.0));
+        } else {
+            vec3 n;
+            hit = intersect_object(obj, p, q / lq, 0.0, lq, t, n);
+        }
+        if (hit) {
+            blocked |= 1u << i;
+            t_first = min(t_first, inside ? 0.0 : t);
         }
         if (i > 0u) {
             cs = vec2(cs.x * rot.x - cs.y * rot.y, cs.x * rot.y + cs.y * rot.x);
@@ -277,12 +272,13 @@ uint object_rays(SceneObject obj, vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec
     return blocked;
 }
 
-// How many of light l's 1 + k rays from p (camera frame pcam, pixel px) hit an object (fig.
-// 6): one to its centre and k to
-// points evenly spaced on the circle of its disc's radius around it, across the ray. Object by
-// object, each ray only until one hits it. With FLAG_CULL an object is not tried when every one
-// of the rays passes clear of its bounding sphere; the hits are the same (every ray that could
-// hit it is tried). `rot`: the cosine and sine of 2 pi / k.
+// How many of light l's 1 + k rays from p (camera frame pcam, pixel px) are blocked by an
+// object (fig. 6): one to its centre and k to points evenly spaced on the circle of its disc's
+// radius around it, across the ray; every ray against every object. With FLAG_CULL an object
+// is not tried when every one of the rays passes clear of its bounding sphere; the hits are the
+// same (every ray that could hit it is tried). Then the real occluders (the header): if some
+// ray hits, one march along the ray to the light's centre up to the nearest hit; a real
+// surface there takes every hit of the light away. `rot`: the cosine and sine of 2 pi / k.
 //
 // lavapipe runs both sides of a branch (masked) and a loop as often as its longest lane, so
 // the work is in loops and the kinds in loops of their own (the host puts the spheres first):
@@ -292,17 +288,25 @@ uint light_hits(vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec2 rot) {
     bool cull = (pc.flags & FLAG_CULL) != 0u;
     uint rays = 1u + l.rays;
     uint blocked = 0u;
+    float t_first = 3.0e38;
     for (uint j = 0u; j < pc.spheres; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_SPHERE;
         bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        blocked = object_rays(obj, p, pcam, px, l, rot, near ? rays : 0u, blocked);
+        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked, t_first);
     }
     for (uint j = pc.spheres; j < pc.objects; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_CUBE;
         bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        blocked = object_rays(obj, p, pcam, px, l, rot, near ? rays : 0u, blocked);
+        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked, t_first);
+    }
+    if (blocked != 0u && t_first > MARCH_STEP) {
+        // World to camera directions.
+        mat3 r_cw = transpose(mat3(pc.t_wc));
+        if (real_occluder(pcam, px, r_cw * normalize(l.position.xyz - p), t_first)) {
+            blocked = 0u;
+        }
     }
     return uint(bitCount(blocked));
 }

@@ -1,8 +1,8 @@
 //! Reference of `glsl/shadows.comp` (and of the culling it leaves out, which changes nothing):
 //! every pixel's shadow factor in f64, brute force over every light and ray (DESIGN.md, soft
 //! shadows; paper §4.1, fig. 6), with the exact sums the kernel forms and the rays whose hit
-//! is too close to call between f32 and f64. A ray that hits an object counts only if the march
-//! of its segment to the hit against the accumulated depth finds no real surface between
+//! is too close to call between f32 and f64. A light's hits count only if the march along its
+//! centre ray to the nearest hit against the accumulated depth finds no real surface between
 //! (`real_occluder` in `glsl/common/shadows.glsl`, whose header gives the rule).
 
 use glam::{DMat3, DMat4, DVec3};
@@ -43,7 +43,7 @@ pub struct PixelShadow {
     pub ambiguous: bool,
     /// Of which: some march is too close to call.
     pub march_ambiguous: bool,
-    /// Rays that hit an object but whose march found a real surface before the hit.
+    /// Rays that hit an object but whose light's march found a real surface before the hit.
     pub occluded: u32,
 }
 
@@ -195,24 +195,14 @@ pub fn real_occluder(
     (false, ambiguous)
 }
 
-/// Whether the segment from `p` to `q` is blocked by an object (as `object_rays` in
-/// shadows.glsl: it hits one, with no real surface between `p` and that hit; `pcam` and `px`
-/// are p in the depth's camera and its pixel), whether that is within rounding of the hit
-/// (grown or shrunk by [`GRAZING`], some object answers otherwise), whether a march is too
-/// close to call, and whether a hit was left out for a real surface.
-pub fn segment_hits(
-    p: DVec3,
-    q: DVec3,
-    objects: &[SceneObject],
-    cam: &DepthCamera,
-    pcam: DVec3,
-    px: (u32, u32),
-) -> (bool, bool, bool, bool) {
+/// Whether the segment from `p` to `q` hits an object (as `object_rays` in shadows.glsl), the
+/// nearest hit's distance from `p` (the entry; 0 when `p` is inside the object), and whether
+/// that is within rounding: grown or shrunk by [`GRAZING`], some object answers otherwise.
+pub fn segment_hits(p: DVec3, q: DVec3, objects: &[SceneObject]) -> (Option<f64>, bool) {
     let to = q - p;
     let len = to.length();
     let d = to / len;
-    let u = cam.r_cw * d;
-    let (mut hit, mut grazing, mut march_ambiguous, mut occluded) = (false, false, false, false);
+    let (mut first, mut grazing) = (None::<f64>, false);
     for o in objects {
         let test = |by: f64| intersect_object(&grown(o, by), p, d, 0.0, len).is_some();
         grazing |= test(GRAZING) != test(-GRAZING);
@@ -228,12 +218,9 @@ pub fn segment_hits(
             w.abs().max_element() < r
         };
         let t = if inside { 0.0 } else { h.t };
-        let (solid, a) = real_occluder(cam, pcam, px, u, t);
-        march_ambiguous |= a;
-        occluded |= solid;
-        hit |= !solid;
+        first = Some(first.map_or(t, |f| f.min(t)));
     }
-    (hit, grazing, march_ambiguous, occluded)
+    (first, grazing)
 }
 
 /// Every pixel's shadow (row-major).
@@ -300,13 +287,24 @@ pub fn shadows(f: &Frame) -> Vec<PixelShadow> {
                     }
                 }
                 let targets = ray_targets(p, l);
-                let mut hits = 0u32;
+                let (mut hits, mut t_first) = (0u32, f64::INFINITY);
                 for q in &targets {
-                    let (hit, grazing, march, occluded) =
-                        segment_hits(p, *q, f.objects, &cam, pc, (x, y));
-                    hits += hit as u32;
-                    px.occluded += (occluded && !hit) as u32;
-                    px.ambiguous |= grazing || march;
+                    let (first, grazing) = segment_hits(p, *q, f.objects);
+                    if let Some(t) = first {
+                        hits += 1;
+                        t_first = t_first.min(t);
+                    }
+                    px.ambiguous |= grazing;
+                }
+                // One march per light, along the ray to its centre, to the nearest hit.
+                if hits > 0 {
+                    let u = cam.r_cw * (*centre - p).normalize();
+                    let (solid, march) = real_occluder(&cam, pc, (x, y), u, t_first);
+                    if solid {
+                        px.occluded += hits;
+                        hits = 0;
+                    }
+                    px.ambiguous |= march;
                     px.march_ambiguous |= march;
                 }
                 let rays = targets.len() as u64;
