@@ -31,12 +31,13 @@
 // from a camera above, is solid too: a ray from the floor under it is behind the top by tens
 // of cm). (1 cm, which finds the 4 cm slab up to 2.2 m, doubled the stage's time: measured on
 // the synthetic room, 164 lights, machine loaded.) One march per light, not per ray: along
-// the ray to the light's centre, up to the nearest hit of any of its rays; a real surface there
-// takes all of the light's hits away. A ray to its disc's edge lies within s rho of that ray at
-// the share s of the way to the light, so at the object within rho t / |L - p|: under 2 cm, the
-// march's own step, on the synthetic room (rho = the cell's 1.4 degrees times ~3 m = 7 cm, and
-// t / |L - p| = 0.2 to 0.3). Marching every ray took the stage 3.5 to 4 times as long at 164
-// lights (measured, machine loaded). Only a light with a hit marches (the cost is in shadowed
+// the ray to the light's centre, up to the near side of the bounding sphere of the nearest
+// object one of its rays hits (before every hit); a real surface there takes all of the
+// light's hits away. A ray to its disc's edge lies within s rho of that ray at the share s of
+// the way to the light, so at the object within rho t / |L - p|: under 2 cm, the march's own
+// step, on the synthetic room (rho = the cell's 1.4 degrees times ~3 m = 7 cm, and t / |L - p|
+// = 0.2 to 0.3). Marching every ray to its own hit took the stage 3.5 to 4 times as long at
+// 164 lights, one march per light to the nearest hit 1.4 times (measured, machine loaded). Only a light with a hit marches (the cost is in shadowed
 // pixels); the march depends on the light, its hits and the depth, and culling changes no hit,
 // so it changes nothing.
 //
@@ -232,10 +233,8 @@ bool real_occluder(vec3 pcam, uvec2 px, vec3 u, float len) {
 // Light l's rays from p against one object, the first `count` of them (1 + k, or 0 for none):
 // ray 0 to the light's centre, ray i > 0 to the point at angle 2 pi (i - 1) / k of the circle
 // of radius rho across the ray (basis u, v; the angles by the rotation `rot`, whose cosine and
-// sine the host computes). Returns `blocked` with the rays that hit it added, and lowers
-// `t_first` to the nearest of their hits' distances from p (the entry; 0 when p is inside).
-uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, uint blocked,
-                 inout float t_first) {
+// sine the host computes). Returns the rays that hit it, one bit each.
+uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count) {
     vec3 centre = l.position.xyz;
     float rho = l.colour.w;
     vec3 u, v;
@@ -245,31 +244,34 @@ uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, ui
     vec3 w = obj.centre.xyz - p;
     float ww = dot(w, w);
     float r2 = obj.centre.w * obj.centre.w;
-    bool inside = obj.kind == KIND_SPHERE
-                      ? ww < r2
-                      : all(lessThan(abs(w), vec3(obj.centre.w)));
+    uint hits = 0u;
     for (uint i = 0u; i < count; ++i) {
         vec3 q = (i == 0u ? centre : centre + rho * (cs.x * u + cs.y * v)) - p;
-        float lq = length(q);
         bool hit;
-        float t = 0.0;
         if (obj.kind == KIND_SPHERE) {
             hit = segment_hits_sphere(w, ww, r2, q);
-            float b = dot(w, q) / lq;
-            t = b - sqrt(max(b * b - (ww - r2), 0.0));
         } else {
+            float lq = length(q);
+            float t;
             vec3 n;
             hit = intersect_object(obj, p, q / lq, 0.0, lq, t, n);
         }
         if (hit) {
-            blocked |= 1u << i;
-            t_first = min(t_first, inside ? 0.0 : t);
+            hits |= 1u << i;
         }
         if (i > 0u) {
             cs = vec2(cs.x * rot.x - cs.y * rot.y, cs.x * rot.y + cs.y * rot.x);
         }
     }
-    return blocked;
+    return hits;
+}
+
+// How far along the unit direction d from p the march goes for an object one of the light's
+// rays hits: to the near side of the object's own bounding sphere (radius r, sqrt(3) r for a
+// cube) along d, before every hit of a ray near d (the header). Twin of `cpu::shadows`.
+float march_length(SceneObject obj, vec3 p, vec3 d) {
+    float br = obj.kind == KIND_CUBE ? 1.7320508 * obj.centre.w : obj.centre.w;
+    return dot(obj.centre.xyz - p, d) - br;
 }
 
 // How many of light l's 1 + k rays from p (camera frame pcam, pixel px) are blocked by an
@@ -277,8 +279,8 @@ uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count, ui
 // radius around it, across the ray; every ray against every object. With FLAG_CULL an object
 // is not tried when every one of the rays passes clear of its bounding sphere; the hits are the
 // same (every ray that could hit it is tried). Then the real occluders (the header): if some
-// ray hits, one march along the ray to the light's centre up to the nearest hit; a real
-// surface there takes every hit of the light away. `rot`: the cosine and sine of 2 pi / k.
+// ray hits, one march along the ray to the light's centre, up to the nearest object hit; a
+// real surface there takes every hit of the light away. `rot`: the cosine and sine of 2 pi / k.
 //
 // lavapipe runs both sides of a branch (masked) and a loop as often as its longest lane, so
 // the work is in loops and the kinds in loops of their own (the host puts the spheres first):
@@ -288,25 +290,28 @@ uint light_hits(vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec2 rot) {
     bool cull = (pc.flags & FLAG_CULL) != 0u;
     uint rays = 1u + l.rays;
     uint blocked = 0u;
-    float t_first = 3.0e38;
+    vec3 d = normalize(l.position.xyz - p);
+    float len = 3.0e38;
     for (uint j = 0u; j < pc.spheres; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_SPHERE;
         bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked, t_first);
+        uint hits = object_rays(obj, p, l, rot, near ? rays : 0u);
+        blocked |= hits;
+        len = hits != 0u ? min(len, march_length(obj, p, d)) : len;
     }
     for (uint j = pc.spheres; j < pc.objects; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_CUBE;
         bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        blocked = object_rays(obj, p, l, rot, near ? rays : 0u, blocked, t_first);
+        uint hits = object_rays(obj, p, l, rot, near ? rays : 0u);
+        blocked |= hits;
+        len = hits != 0u ? min(len, march_length(obj, p, d)) : len;
     }
-    if (blocked != 0u && t_first > MARCH_STEP) {
-        // World to camera directions.
-        mat3 r_cw = transpose(mat3(pc.t_wc));
-        if (real_occluder(pcam, px, r_cw * normalize(l.position.xyz - p), t_first)) {
-            blocked = 0u;
-        }
+    // World to camera directions.
+    if (blocked != 0u && len > MARCH_STEP &&
+        real_occluder(pcam, px, transpose(mat3(pc.t_wc)) * d, len)) {
+        blocked = 0u;
     }
     return uint(bitCount(blocked));
 }

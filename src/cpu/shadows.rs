@@ -21,8 +21,7 @@ pub const GRAZING: f64 = 1e-6;
 pub const MARCH_PIXEL_MARGIN: f64 = 1e-3;
 /// ... or its depth within this many metres of the stored depth plus the bias ...
 pub const MARCH_DEPTH_MARGIN: f64 = 1e-4;
-/// ... or (a solid sample) within this many metres of the object's hit, the march's end (the
-/// hit's f32 rounding, large near grazing).
+/// ... or (a solid sample) within this many metres of the march's end (its f32 rounding).
 pub const MARCH_END_MARGIN: f64 = 1e-3;
 
 /// What the reference finds at one pixel.
@@ -195,32 +194,37 @@ pub fn real_occluder(
     (false, ambiguous)
 }
 
-/// Whether the segment from `p` to `q` hits an object (as `object_rays` in shadows.glsl), the
-/// nearest hit's distance from `p` (the entry; 0 when `p` is inside the object), and whether
-/// that is within rounding: grown or shrunk by [`GRAZING`], some object answers otherwise.
-pub fn segment_hits(p: DVec3, q: DVec3, objects: &[SceneObject]) -> (Option<f64>, bool) {
+/// Whether the segment from `p` to `q` hits an object (as `object_rays` in shadows.glsl; each
+/// object it hits is marked in `hit_objects`), and whether that is within rounding: grown or
+/// shrunk by [`GRAZING`], some object answers otherwise.
+pub fn segment_hits(
+    p: DVec3,
+    q: DVec3,
+    objects: &[SceneObject],
+    hit_objects: &mut [bool],
+) -> (bool, bool) {
     let to = q - p;
     let len = to.length();
     let d = to / len;
-    let (mut first, mut grazing) = (None::<f64>, false);
-    for o in objects {
+    let (mut hit, mut grazing) = (false, false);
+    for (o, marked) in objects.iter().zip(hit_objects.iter_mut()) {
         let test = |by: f64| intersect_object(&grown(o, by), p, d, 0.0, len).is_some();
         grazing |= test(GRAZING) != test(-GRAZING);
-        let Some(h) = intersect_object(o, p, d, 0.0, len) else {
-            continue;
-        };
-        let c = DVec3::new(o.centre[0] as f64, o.centre[1] as f64, o.centre[2] as f64);
-        let r = o.centre[3] as f64;
-        let w = c - p;
-        let inside = if o.kind == KIND_SPHERE {
-            w.length_squared() < r * r
-        } else {
-            w.abs().max_element() < r
-        };
-        let t = if inside { 0.0 } else { h.t };
-        first = Some(first.map_or(t, |f| f.min(t)));
+        if test(0.0) {
+            hit = true;
+            *marked = true;
+        }
     }
-    (first, grazing)
+    (hit, grazing)
+}
+
+/// How far along the unit direction `d` from `p` the march goes for an object a light's ray
+/// hits (`march_length` in shadows.glsl): to the near side of its own bounding sphere.
+pub fn march_length(o: &SceneObject, p: DVec3, d: DVec3) -> f64 {
+    let c = DVec3::new(o.centre[0] as f64, o.centre[1] as f64, o.centre[2] as f64);
+    let r = o.centre[3] as f64;
+    let br = if o.kind == KIND_SPHERE { r } else { 3f64.sqrt() * r };
+    (c - p).dot(d) - br
 }
 
 /// Every pixel's shadow (row-major).
@@ -287,19 +291,25 @@ pub fn shadows(f: &Frame) -> Vec<PixelShadow> {
                     }
                 }
                 let targets = ray_targets(p, l);
-                let (mut hits, mut t_first) = (0u32, f64::INFINITY);
+                let mut hits = 0u32;
+                let mut hit_objects = vec![false; f.objects.len()];
                 for q in &targets {
-                    let (first, grazing) = segment_hits(p, *q, f.objects);
-                    if let Some(t) = first {
-                        hits += 1;
-                        t_first = t_first.min(t);
-                    }
+                    let (hit, grazing) = segment_hits(p, *q, f.objects, &mut hit_objects);
+                    hits += hit as u32;
                     px.ambiguous |= grazing;
                 }
-                // One march per light, along the ray to its centre, to the nearest hit.
+                // One march per light, along the ray to its centre, to the nearest object hit.
+                let d = (*centre - p).normalize();
+                let len = f
+                    .objects
+                    .iter()
+                    .zip(&hit_objects)
+                    .filter(|(_, &hit)| hit)
+                    .map(|(o, _)| march_length(o, p, d))
+                    .fold(f64::INFINITY, f64::min);
                 if hits > 0 {
-                    let u = cam.r_cw * (*centre - p).normalize();
-                    let (solid, march) = real_occluder(&cam, pc, (x, y), u, t_first);
+                    let u = cam.r_cw * d;
+                    let (solid, march) = real_occluder(&cam, pc, (x, y), u, len);
                     if solid {
                         px.occluded += hits;
                         hits = 0;
