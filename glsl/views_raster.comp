@@ -1,6 +1,7 @@
 #version 460
 // Stage 11, `views`: the mesh of the accumulated depth rasterised into view i, then its holes
-// filled. One invocation per pixel row of the view.
+// filled, and the row written into the layout image where it has its own place there
+// (side-by-side, per-view, top-bottom). One invocation per pixel row of the view.
 //
 // Mesh: a vertex per valid pixel (x, y) at its depth, two triangles per 2x2 quad,
 // T1 = (x, y), (x+1, y), (x, y+1) and T2 = (x+1, y), (x+1, y+1), (x, y+1); a triangle is
@@ -42,6 +43,10 @@ layout(set = 0, binding = 1, rgba32f) uniform imageBuffer drawn;
 layout(std430, set = 0, binding = 2) writeonly buffer ViewDepth { float view_depth[]; };
 layout(std430, set = 0, binding = 3) writeonly buffer ViewColour { uint view_colour[]; };
 layout(std430, set = 0, binding = 4) writeonly buffer Holes { uint holes[]; };
+// The layout image, for side-by-side (and per-view) and top-bottom: the row goes straight to
+// its place there (measured on lavapipe, 640x480, 2 views under load: a layout pass of its
+// own took 7 to 10 ms a view); views_over.comp puts the objects over it.
+layout(std430, set = 0, binding = 5) writeonly buffer Layout { uint layout_colour[]; };
 
 int W;
 int row;
@@ -65,8 +70,8 @@ void draw_segment(float u0, float u1, float z0, float z1, float iz0, float iz1, 
     }
     int p0 = max(int(ceil(lo)), 0);
     int p1 = min(int(floor(hi)), W - 1);
-    vec3 a = unpack_srgb8(c0);
-    vec3 b = unpack_srgb8(c1);
+    vec3 a = unpack_srgb8_bytes(c0);
+    vec3 b = unpack_srgb8_bytes(c1);
     precise float du = u1 - u0;
     for (int px = p0; px <= p1; px++) {
         precise float l = du == 0.0 ? (z0 <= z1 ? 0.0 : 1.0) : (float(px) - u0) / du;
@@ -85,7 +90,7 @@ void draw_segment(float u0, float u1, float z0, float z1, float iz0, float iz1, 
             precise float t = (l * iz1) * zi;
             precise vec3 m = a * (1.0 - t) + b * t;
             z = zi;
-            c = pack_srgb8(m);
+            c = pack_srgb8_bytes(m);
         }
         plot(px, z, c);
     }
@@ -139,11 +144,16 @@ void main() {
             imageStore(drawn, row + x, vec4(rd, rc, 0.0, 0.0));
         }
     }
+    int li = layout_index(0, y);
     if (isinf(rd)) {
         // Nothing drawn on the row: the camera's own colour, no surface.
         for (int x = 0; x < W; x++) {
+            uint c = uint(imageLoad(mesh, row + x).z) | 0xff000000u;
             view_depth[row + x] = 0.0;
-            view_colour[row + x] = uint(imageLoad(mesh, row + x).z) | 0xff000000u;
+            view_colour[row + x] = c;
+            if (li >= 0) {
+                layout_colour[li + x] = c;
+            }
         }
         holes[y] = uint(W);
         return;
@@ -162,8 +172,12 @@ void main() {
             float r = -v.x;
             o = (ld > 0.0 && (isinf(r) || ld >= r)) ? vec2(ld, lc) : vec2(r, v.y);
         }
+        uint c = uint(o.y) | 0xff000000u;
         view_depth[row + x] = o.x;
-        view_colour[row + x] = uint(o.y) | 0xff000000u;
+        view_colour[row + x] = c;
+        if (li >= 0) {
+            layout_colour[li + x] = c;
+        }
     }
     holes[y] = filled;
 }

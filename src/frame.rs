@@ -26,7 +26,7 @@ use crate::stages::objects::{out_of_memory, scene_object, ObjectLayer, Objects};
 use crate::stages::shadows::Shadows;
 use crate::stages::source::Source;
 use crate::stages::tracking::{Begin, Tracking, TrackingResult, TrackingState};
-use crate::stages::views::Views;
+use crate::stages::views::{objects_bounds, ViewObjects, Views};
 
 /// Profiler scopes in one frame besides tracking's one per Gauss-Newton iteration (7 stages
 /// now, with room to spare).
@@ -470,7 +470,8 @@ impl Engine {
     /// The last submit, after the host's light update (so that a frame is shaded with its own
     /// lights): `objects`, `shadows`, `composite`, then `views` (each view's mesh of the
     /// shadowed background, the objects rendered anew from its camera over it). A lost frame's
-    /// composite is the plain camera image. Returns the lights used.
+    /// composite is the plain camera image, and its views that image meshed on its own
+    /// filtered depth. Returns the lights used.
     fn render(
         &mut self,
         frame: &Capture,
@@ -505,6 +506,7 @@ impl Engine {
             accumulate,
             maps,
             model_maps,
+            frame_maps,
             layer: empty_layer,
             ..
         } = self;
@@ -546,15 +548,26 @@ impl Engine {
             }
             let mut failed = Ok(());
             let background = &composite.background;
-            views.record_with(rec, accumulate.depth(), background, &k, |rec, v| {
-                if let (Some((scene, envbox)), Ok(())) = (shading, &failed) {
-                    let pose = result.pose * v.pose;
-                    let out = &scene.layer;
-                    failed = scene
-                        .objects
-                        .record(rec, &pose, &k, size, v.depth, envbox, out);
-                    composite.record_over(rec, &out.colour, v.colour);
-                }
+            // A lost frame's pose is not the model's: its views mesh its own filtered depth
+            // (with the plain camera image, no objects).
+            let depth = match shade {
+                true => accumulate.depth(),
+                false => &frame_maps.levels[0].depth,
+            };
+            views.record_with(rec, depth, background, &k, |rec, v| {
+                let (Some((scene, envbox)), Ok(())) = (shading, &failed) else {
+                    return None;
+                };
+                let pose = result.pose * v.pose;
+                let bounds = objects_bounds(scene.objects.records(), &pose, &k, size.0, size.1)?;
+                let out = &scene.layer;
+                failed = scene
+                    .objects
+                    .record(rec, &pose, &k, size, v.depth, envbox, out);
+                Some(ViewObjects {
+                    layer: &out.colour,
+                    bounds,
+                })
             });
             failed?;
             if read_views {

@@ -12,6 +12,7 @@ use arlight::camera::Intrinsics;
 use arlight::config::{Layout, ViewsConfig};
 use arlight::cpu;
 use arlight::gpu::{Buffer, Context};
+use arlight::stages::tracking::TrackingState;
 use arlight::stages::views::Views;
 use common::scene::{intrinsics, render, rough_frame, Scene};
 use common::{pack_rgb, read_back, upload};
@@ -620,4 +621,66 @@ fn a_layout_is_written_as_an_rgb_png() {
         assert_eq!(p.0, [10 * i, 20 * i, 30 * i]);
     }
     assert!(arlight::io::png::write_packed_rgb(&path, &pixels, 4, 2).is_err());
+}
+
+#[test]
+fn a_lost_frame_shows_its_camera_image_meshed_on_its_own_depth() {
+    // A lost frame's pose is not the model's, so its views are its plain camera image meshed
+    // on its own filtered depth (no objects, no shadows): the CPU reference of the views on
+    // that depth and image, within 1 LSB. The model's depth is 1 m farther here, so views
+    // meshed on it (the reference on the last tracked frame's depth) would differ widely.
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let (wu, hu) = (w as usize, h as usize);
+    let k = intrinsics(w);
+    let mut config = arlight::config::Config::default();
+    config.keyframes.enabled = false;
+    config.views.baseline = 0.1;
+    let mut engine = arlight::frame::Engine::new(&ctx, &config, w, h).unwrap();
+    // 4 frames of slow motion, then 1 m forward: far outside the tracker's gate, so lost.
+    let path = |i: usize| {
+        let jump = if i >= 4 { 1.0 } else { 0.0 };
+        common::scene::pose(
+            [0.0, 0.2 * i as f64, 0.0],
+            [0.004 * i as f64, 0.0, jump + 0.003 * i as f64],
+        )
+    };
+    let n = config.views.count;
+    let mut tracked_depth = Vec::new();
+    for i in 0..5 {
+        let frame = render(Scene::Corner, &path(i), w, h, &k, i);
+        let o = engine.process(&frame, None, true).unwrap();
+        let depth = o.readback.filtered_depth.clone().unwrap();
+        if i < 4 {
+            assert_ne!(o.tracking.state, TrackingState::Lost, "frame {i}");
+            tracked_depth = depth;
+            continue;
+        }
+        assert_eq!(o.tracking.state, TrackingState::Lost, "frame {i}");
+        // The composite of a lost frame is the plain camera image.
+        let camera = o.readback.composite.clone().unwrap();
+        let layout = engine.views().read_layout().unwrap();
+        assert_eq!(layout.len(), n as usize * wu * hu);
+        for v in 0..n as usize {
+            let shift = view_shift(k.fx, view_offset(v as u32, n, config.views.baseline as f64));
+            let shown = |p: usize| layout[(p / wu) * n as usize * wu + v * wu + p % wu];
+            let own = cpu::views::view(&depth, &camera, wu, hu, shift, config.views.jump);
+            let model = cpu::views::view(&tracked_depth, &camera, wu, hu, shift, config.views.jump);
+            let over = (0..wu * hu)
+                .filter(|&p| lsb(own.colour[p], shown(p)) > 1)
+                .count();
+            let unlike_model = (0..wu * hu)
+                .filter(|&p| lsb(model.colour[p], shown(p)) > 1)
+                .count();
+            println!(
+                "lost frame, view {v}: {over} pixels over 1 LSB from its own depth's reference, {unlike_model} from the last tracked depth's"
+            );
+            assert_eq!(over, 0, "view {v}: {over} pixels differ by more than 1 LSB");
+            assert!(
+                unlike_model > wu * hu / 20,
+                "view {v}: the reference on the last tracked depth differs on only {unlike_model} pixels: the test cannot tell them apart"
+            );
+        }
+    }
+    common::assert_no_validation_messages(&ctx);
 }

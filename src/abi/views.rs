@@ -27,6 +27,10 @@ pub struct ViewsPush {
     pub subpixel: u32,
     /// Interleaved: view offset per row.
     pub slant: f32,
+    /// `views_over.comp`: the first pixel of its box, x | y << 16.
+    pub origin: u32,
+    /// `views_over.comp`: one past the box's last pixel, x | y << 16.
+    pub end: u32,
 }
 
 pub const LAYOUT_SIDE_BY_SIDE: u32 = 0;
@@ -39,6 +43,12 @@ pub const MIN_DEPTH: f32 = 1e-6;
 pub const MAX_DEPTH: f32 = 1e6;
 /// The largest |shift| pushed, so that shift / z stays finite.
 pub const MAX_SHIFT: f32 = 1e30;
+
+/// Whether the raster writes the layout image itself (side-by-side, per-view, top-bottom), so
+/// that no layout pass runs (`layout_index` in views.glsl).
+pub fn raster_lays_out(layout: Layout) -> bool {
+    matches!(layout_code(layout), LAYOUT_SIDE_BY_SIDE | LAYOUT_TOP_BOTTOM)
+}
 
 /// The kernel's code for `layout` (`per-view` lays out as side-by-side: the presenter shows it).
 pub fn layout_code(layout: Layout) -> u32 {
@@ -70,7 +80,7 @@ pub fn view_shift(fx: f64, offset: f64) -> f32 {
     ((fx * offset) as f32).clamp(-MAX_SHIFT, MAX_SHIFT)
 }
 
-/// Twin of `unpack_srgb8`: a packed sRGB8 colour (RGBA8, r in the low byte) as 0..255 floats.
+/// Twin of `unpack_srgb8_bytes`: a packed sRGB8 colour (RGBA8, r in the low byte) as 0..255 floats.
 pub fn unpack_srgb8(c: u32) -> [f32; 3] {
     [
         (c & 0xff) as f32,
@@ -79,7 +89,7 @@ pub fn unpack_srgb8(c: u32) -> [f32; 3] {
     ]
 }
 
-/// Twin of `pack_srgb8`: 0..255 floats, rounded half up, packed with alpha 255.
+/// Twin of `pack_srgb8_bytes`: 0..255 floats, rounded half up, packed with alpha 255.
 pub fn pack_srgb8(c: [f32; 3]) -> u32 {
     let q = |v: f32| (v + 0.5).floor().clamp(0.0, 255.0) as u32;
     q(c[0]) | q(c[1]) << 8 | q(c[2]) << 16 | 0xff00_0000

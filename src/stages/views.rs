@@ -10,8 +10,14 @@
 //! **Objects per eye.** [`Views::record_with`] calls its `per_view` argument once per view,
 //! after that view's mesh is rasterised and filled and before the layout, inside the `views`
 //! scope: there the objects are rendered from [`ViewTarget::pose`] against
-//! [`ViewTarget::depth`] and composited over [`ViewTarget::colour`]. [`Views::record`] passes
-//! nothing there (no objects).
+//! [`ViewTarget::depth`] into a layer, returned with the box it may cover
+//! ([`objects_bounds`]); the stage puts it over the view and its layout pixels within that box
+//! (`glsl/views_over.comp`, the composite's `over`). [`Views::record`] renders nothing there.
+//!
+//! **Cost** (lavapipe, 640x480): the mesh is built once for all views; side-by-side, per-view
+//! and top-bottom layouts are written by the raster itself (no layout pass); the objects'
+//! layer goes over only inside their bounds, and a view without an object in sight renders
+//! none.
 //!
 //! With one view (`views.count = 1`) the stage does nothing: [`Views::active`] is false and the
 //! layouts show the composite.
@@ -20,12 +26,16 @@ use std::sync::Arc;
 
 use glam::{DMat4, DVec3};
 
-use crate::abi::views::{layout_code, layout_size, view_offset, view_shift, ViewsPush};
+use crate::abi::scene::SceneObject;
+use crate::abi::views::{
+    layout_code, layout_size, raster_lays_out, view_offset, view_shift, ViewsPush,
+};
 use crate::camera::Intrinsics;
 use crate::config::{Layout, ViewsConfig};
 use crate::error::Result;
 use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push, Recorder};
 use crate::spirv;
+use crate::stages::objects::screen_bounds;
 
 crate::push_constants!(ViewsPush {
     width,
@@ -36,7 +46,9 @@ crate::push_constants!(ViewsPush {
     count,
     arrangement,
     subpixel,
-    slant
+    slant,
+    origin,
+    end
 });
 
 /// One view as the per-view seam of [`Views::record_with`] sees it.
@@ -54,10 +66,46 @@ pub struct ViewTarget<'a> {
     pub colour: &'a Buffer<u32>,
 }
 
+/// What the per-view seam of [`Views::record_with`] returns where it rendered objects: their
+/// layer (premultiplied linear colour and coverage per pixel, the view's size, with texels)
+/// and the pixel box [x0, y0, x1, y1) outside which it is empty ([`objects_bounds`]).
+pub struct ViewObjects<'a> {
+    pub layer: &'a Buffer<[f32; 4]>,
+    pub bounds: [u32; 4],
+}
+
+/// The pixel box [x0, y0, x1, y1) of a `width` x `height` view from camera `t_wc` (camera ->
+/// world) with intrinsics `k` that holds every pixel `objects` may draw (the union of their
+/// screen bounds, the boxes its kernel is dispatched over); None when none is in sight.
+pub fn objects_bounds(
+    objects: &[SceneObject],
+    t_wc: &DMat4,
+    k: &Intrinsics,
+    width: u32,
+    height: u32,
+) -> Option<[u32; 4]> {
+    objects
+        .iter()
+        .filter_map(|o| {
+            let c = DVec3::new(o.centre[0] as f64, o.centre[1] as f64, o.centre[2] as f64);
+            screen_bounds(c, o.colour[3] as f64, t_wc, k, width, height)
+        })
+        .reduce(|a, b| {
+            [
+                a[0].min(b[0]),
+                a[1].min(b[1]),
+                a[2].max(b[2]),
+                a[3].max(b[3]),
+            ]
+        })
+}
+
 /// The views stage: its kernels, each view's images and the layout image.
 pub struct Views {
     mesh_kernel: Kernel,
     raster: Kernel,
+    /// The objects' layer over a view and its layout pixels (`views_over.comp`).
+    over: Kernel,
     /// Per source pixel, what the row walk needs: (z, 1 / z, colour, flags) (`views_mesh.comp`).
     mesh: Buffer<[f32; 4]>,
     layout_kernel: Kernel,
@@ -120,7 +168,15 @@ impl Views {
                 ctx,
                 "views_raster",
                 spirv!("views_raster"),
-                &[t, t, b, b, b],
+                &[t, t, b, b, b, b],
+                Push::of::<ViewsPush>(),
+                &[],
+            )?,
+            over: Kernel::new(
+                ctx,
+                "views_over",
+                spirv!("views_over"),
+                &[t, b, b],
                 Push::of::<ViewsPush>(),
                 &[],
             )?,
@@ -195,6 +251,8 @@ impl Views {
             arrangement: layout_code(self.cfg.layout),
             subpixel: self.cfg.subpixel as u32,
             slant: self.cfg.slant,
+            origin: 0,
+            end: 0,
         }
     }
 
@@ -206,21 +264,23 @@ impl Views {
         background: &Buffer<u32>,
         k: &Intrinsics,
     ) {
-        self.record_with(rec, depth, background, k, |_, _| {});
+        self.record_with(rec, depth, background, k, |_, _| None);
     }
 
     /// Records the stage under the `views` scope: each view from `depth` (the accumulated
     /// depth in the current camera, m, 0 = missing, with texels) and `background` (the
     /// shadowed camera image without objects, packed sRGB8, with texels), `k` the camera's
     /// intrinsics; then `per_view` for each view in order (the objects' seam, see the module
-    /// doc); then the layout. Nothing with one view.
-    pub fn record_with(
+    /// doc), whose layer, where it returns one, goes over the view within its bounds; then the
+    /// layout (side-by-side, per-view and top-bottom are written by the raster and the
+    /// objects' pass themselves). Nothing with one view.
+    pub fn record_with<'l>(
         &self,
         rec: &mut Recorder,
         depth: &Buffer<f32>,
         background: &Buffer<u32>,
         k: &Intrinsics,
-        mut per_view: impl FnMut(&mut Recorder, &ViewTarget),
+        mut per_view: impl FnMut(&mut Recorder, &ViewTarget) -> Option<ViewObjects<'l>>,
     ) {
         if !self.active() {
             return;
@@ -240,24 +300,24 @@ impl Views {
                     grid,
                 );
             });
-            rec.parallel(|rec| {
-                for i in 0..self.depth.len() {
-                    rec.dispatch(
-                        &self.raster,
-                        &[
-                            &self.mesh.texels(),
-                            &self.drawn[i].texels(),
-                            &self.depth[i],
-                            &self.colour[i],
-                            &self.holes[i],
-                        ],
-                        &self.push(i, k),
-                        rows,
-                    );
-                }
-            });
+            // Each raster writes its view's place in the layout: one after the other.
             for i in 0..self.depth.len() {
-                per_view(
+                rec.dispatch(
+                    &self.raster,
+                    &[
+                        &self.mesh.texels(),
+                        &self.drawn[i].texels(),
+                        &self.depth[i],
+                        &self.colour[i],
+                        &self.holes[i],
+                        &self.layout,
+                    ],
+                    &self.push(i, k),
+                    rows,
+                );
+            }
+            for i in 0..self.depth.len() {
+                let objects = per_view(
                     rec,
                     &ViewTarget {
                         index: i,
@@ -267,14 +327,33 @@ impl Views {
                         colour: &self.colour[i],
                     },
                 );
-            }
-            for i in 0..self.colour.len() {
+                let Some(o) = objects else { continue };
+                let (x0, y0) = (o.bounds[0].min(self.width), o.bounds[1].min(self.height));
+                let (x1, y1) = (o.bounds[2].min(self.width), o.bounds[3].min(self.height));
+                if x0 >= x1 || y0 >= y1 {
+                    continue;
+                }
+                let push = ViewsPush {
+                    origin: x0 | y0 << 16,
+                    end: x1 | y1 << 16,
+                    ..self.push(i, k)
+                };
                 rec.dispatch(
-                    &self.layout_kernel,
-                    &[&self.colour[i].texels(), &self.layout],
-                    &self.push(i, k),
-                    grid,
+                    &self.over,
+                    &[&o.layer.texels(), &self.colour[i], &self.layout],
+                    &push,
+                    self.over.groups_for(x1 - x0, y1 - y0),
                 );
+            }
+            if !raster_lays_out(self.cfg.layout) {
+                for i in 0..self.colour.len() {
+                    rec.dispatch(
+                        &self.layout_kernel,
+                        &[&self.colour[i].texels(), &self.layout],
+                        &self.push(i, k),
+                        grid,
+                    );
+                }
             }
         });
     }
