@@ -57,6 +57,20 @@ pub struct SyntheticConfig {
     pub noise: bool,
     /// Seed of the noise.
     pub seed: u32,
+    /// The camera path (`io::synthetic`): "tour" (the table, the ceiling panels, the window,
+    /// the red box and back, spread over `frames`), "two-laps" (two laps around the table at
+    /// walking pace, 30 Hz: 655 frames; more frames go on lapping, fewer end early) or
+    /// "ceiling" (the table, 40 frames of the ceiling alone, the table again: 200 frames).
+    pub path: SyntheticPath,
+}
+
+/// The synthetic room's camera paths (`synthetic.path`).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum SyntheticPath {
+    Tour,
+    TwoLaps,
+    Ceiling,
 }
 
 impl Default for SyntheticConfig {
@@ -67,6 +81,7 @@ impl Default for SyntheticConfig {
             height: 480,
             noise: true,
             seed: 1,
+            path: SyntheticPath::Tour,
         }
     }
 }

@@ -433,6 +433,23 @@ impl RunOutputs {
     }
 }
 
+/// The process's resident set in MB (10^6 bytes), from `/proc/self/status`: its peak
+/// (`VmHWM`) and its current size (`VmRSS`); `None` where the file or the line is missing
+/// (not Linux).
+pub fn rss_mb() -> Option<(f64, f64)> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb = |key: &str| -> Option<f64> {
+        let line = status.lines().find(|l| l.starts_with(key))?;
+        line[key.len()..]
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .ok()
+    };
+    Some((kb("VmHWM:")? * 1e-3, kb("VmRSS:")? * 1e-3))
+}
+
 /// The temporary file [`write_json`] writes before renaming it to `path`.
 fn temp_path(path: &Path) -> PathBuf {
     let mut name = std::ffi::OsString::from(".");

@@ -300,3 +300,215 @@ fn keyframes_ate_tum_fr3_teddy_48() {
     let a = ate("tum_fr3_teddy_48");
     assert!(a <= 0.0030, "ATE {a} m");
 }
+
+// ---------------------------------------------------------------------------------------------
+// The synthetic room's paths, against their ground truth (groundtruth.txt, written by the run).
+// The synthetic world is the first camera's, as the tracker's is, so poses compare without an
+// alignment: an error is a slide of the world (and of the objects in it).
+
+/// The runs below are at 320x240 (the Kinect intrinsics scaled by 1/2): tracking holds there
+/// and 655 frames stay within a couple of minutes on 2 lavapipe cores.
+fn run_synthetic(path: &str, frames: usize, out: &std::path::Path) {
+    let frames = format!("synthetic.frames={frames}");
+    let path = format!("synthetic.path={path}");
+    let args = [
+        "run",
+        "--headless",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        &path,
+        "--set",
+        &frames,
+        "--set",
+        "synthetic.width=320",
+        "--set",
+        "synthetic.height=240",
+        "--set",
+        "output.depth_png=false",
+    ];
+    let (code, stdout, stderr) = common::arlight(&args);
+    assert_eq!(code, 0, "arlight run failed:\n{stdout}\n{stderr}");
+}
+
+/// frames.csv's rows: (state, anchor keyframe).
+fn frame_rows(out: &std::path::Path) -> Vec<(String, Option<usize>)> {
+    let csv = std::fs::read_to_string(out.join("frames.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (state, anchor) = (col("state"), col("keyframe"));
+    lines
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[state].to_string(), c[anchor].parse().ok())
+        })
+        .collect()
+}
+
+/// Position error (m) of each frame against the ground truth, in the world as it is (no
+/// alignment).
+fn position_errors(out: &std::path::Path) -> Vec<f64> {
+    use arlight::io::trajectory::Trajectory;
+    let est = Trajectory::read(out.join("trajectory.txt")).unwrap();
+    let gt = Trajectory::read(out.join("groundtruth.txt")).unwrap();
+    assert_eq!(est.stamps.len(), gt.stamps.len(), "one pose per frame");
+    est.poses
+        .iter()
+        .zip(&gt.poses)
+        .map(|(e, g)| translation_error(e, g))
+        .collect()
+}
+
+fn rmse(v: &[f64]) -> f64 {
+    (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+/// `arlight eval`'s ATE RMSE of a run against the ground truth the synthetic input wrote.
+fn eval_ate(out: &std::path::Path) -> f64 {
+    arlight::eval::evaluate_files(
+        &out.join("trajectory.txt"),
+        &out.join("groundtruth.txt"),
+        0.0,
+        None,
+    )
+    .unwrap()
+    .ate
+    .rmse
+}
+
+/// Two laps around the table (655 frames): on the second lap the camera re-anchors to a
+/// keyframe of the first (a revisit edge), and the second lap is no worse than the first.
+#[test]
+fn two_laps_revisit_and_ate() {
+    use arlight::io::synthetic::{lap_of, TWO_LAPS_FRAMES};
+    let out = common::temp_dir("kf-laps");
+    run_synthetic("two-laps", TWO_LAPS_FRAMES, out.path());
+    let rows = frame_rows(out.path());
+    let report = common::read_json(&out.path().join("report.json"));
+    let kf = &report["keyframes"];
+    println!("two-laps keyframes: {kf}");
+    let lost = rows.iter().filter(|r| r.0 == "lost").count();
+    assert_eq!(lost, 0, "frames lost on the laps");
+    // The keyframe each anchor was made from (keyframes.txt: id order, timestamps at 30 Hz).
+    let kf_text = std::fs::read_to_string(out.path().join("keyframes.txt")).unwrap();
+    let made: Vec<usize> = kf_text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| {
+            (l.split_whitespace().next().unwrap().parse::<f64>().unwrap() * 30.0).round() as usize
+        })
+        .collect();
+    assert!(kf["evicted"].as_u64() == Some(0), "{kf}");
+    // A revisit: on the second lap, a frame anchored to a keyframe made on the first lap more
+    // than half a lap before (the running anchor is always a recent keyframe otherwise).
+    let revisits: Vec<usize> = (0..rows.len())
+        .filter(|&i| lap_of(i) == 1)
+        .filter(|&i| {
+            rows[i]
+                .1
+                .is_some_and(|k| made[k] + 160 < i && lap_of(made[k]) == 0)
+        })
+        .collect();
+    println!(
+        "{} second-lap frames anchored to first-lap keyframes (first at {:?})",
+        revisits.len(),
+        revisits.first()
+    );
+    assert!(!revisits.is_empty(), "no revisit on the second lap");
+    assert!(kf["revisit_edges"].as_u64().unwrap() >= 1, "{kf}");
+    assert!(kf["optimisations"].as_u64().unwrap() >= 1, "{kf}");
+    let errors = position_errors(out.path());
+    let lap = |k: usize| -> Vec<f64> {
+        (0..errors.len())
+            .filter(|&i| lap_of(i) == k)
+            .map(|i| errors[i])
+            .collect()
+    };
+    let (first, second) = (rmse(&lap(0)), rmse(&lap(1)));
+    let ate = eval_ate(out.path());
+    println!(
+        "two-laps: ATE RMSE {ate:.5} m (arlight eval); unaligned position RMSE lap 1 {first:.5} m, \
+         lap 2 {second:.5} m, largest {:.5} m",
+        errors.iter().cloned().fold(0.0, f64::max)
+    );
+    assert!(second <= first, "lap 2 {second} m > lap 1 {first} m");
+    assert!(ate <= 0.005, "ATE {ate} m");
+}
+
+/// The "ceiling" path: the frames that see the ceiling alone are lost with held poses; back at
+/// the table the camera re-anchors to a keyframe (`relocated`) in the same world: the poses
+/// after it match the ground truth, and the object's box goes on filling where it was.
+#[test]
+fn lost_on_the_ceiling_and_found_at_the_table() {
+    use arlight::io::synthetic::CEILING_FRAMES;
+    let out = common::temp_dir("kf-ceiling");
+    run_synthetic("ceiling", CEILING_FRAMES, out.path());
+    let rows = frame_rows(out.path());
+    let csv = std::fs::read_to_string(out.path().join("frames.csv")).unwrap();
+    let coverage: Vec<f64> = {
+        let mut lines = csv.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let c = head.iter().position(|h| *h == "coverage").unwrap();
+        lines
+            .map(|l| l.split(',').nth(c).unwrap().parse().unwrap())
+            .collect()
+    };
+    let states: String = rows.iter().map(|r| r.0.chars().next().unwrap()).collect();
+    println!("states: {states}");
+    let first_lost = rows
+        .iter()
+        .position(|r| r.0 == "lost")
+        .expect("no lost frame");
+    let found = rows
+        .iter()
+        .position(|r| r.0 == "relocated")
+        .expect("never relocated");
+    assert!(found > first_lost);
+    assert!(
+        rows[found].1.is_some(),
+        "the relocated frame names its keyframe"
+    );
+    let lost = rows[first_lost..found]
+        .iter()
+        .filter(|r| r.0 == "lost")
+        .count();
+    assert!(lost >= 20, "{lost} lost frames");
+    assert!(
+        rows.iter()
+            .all(|r| ["ok", "lost", "relocated"].contains(&r.0.as_str())),
+        "{states}"
+    );
+    // Held poses while lost.
+    let traj =
+        arlight::io::trajectory::Trajectory::read(out.path().join("trajectory.txt")).unwrap();
+    for i in first_lost..found {
+        if rows[i].0 == "lost" && rows[i - 1].0 == "lost" {
+            assert_eq!(
+                traj.poses[i],
+                traj.poses[i - 1],
+                "frame {i}: a lost pose moved"
+            );
+        }
+    }
+    let errors = position_errors(out.path());
+    let before = rmse(&errors[..first_lost]);
+    let after = rmse(&errors[found..]);
+    let held = errors[first_lost..found]
+        .iter()
+        .cloned()
+        .fold(0.0, f64::max);
+    println!(
+        "ceiling: lost at {first_lost}, relocated at {found} to keyframe {:?}; position RMSE \
+         before {before:.5} m, after {after:.5} m (held poses up to {held:.4} m off)",
+        rows[found].1
+    );
+    assert!(
+        after <= 0.01,
+        "after relocation: {after} m from the ground truth"
+    );
+    // The object's box keeps filling: its coverage after the return is no less than before.
+    let (c_lost, c_end) = (coverage[first_lost - 1], *coverage.last().unwrap());
+    println!("coverage before the ceiling {c_lost:.4}, at the end {c_end:.4}");
+    assert!(c_end >= c_lost, "coverage fell from {c_lost} to {c_end}");
+}

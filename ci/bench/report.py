@@ -96,6 +96,19 @@ def table(outdir, method, seqs):
                          fmt_ms(p_ms, o3.get("p10_ms"), o3.get("p90_ms")) if o3 else "-",
                          f"{a_ms / p_ms:.2f}" if a_ms is not None and p_ms else "-",
                          f"{count(stages.get('tracking'), 'samples')}/{count(o3, 'pairs')}"))
+            # The whole odometry: maps + tracking + keyframes summed per frame (a frame
+            # without a keyframe alignment adds 0), its median over the frames.
+            if ar is not None and "odometry_median_ms" in ar:
+                k_ms = ar["odometry_median_ms"]
+                rows.append((seq, "maps+tracking+keyframes", fmt_ms(k_ms),
+                             (o3["peer"] + ate) if o3 else "-",
+                             fmt_ms(p_ms, o3.get("p10_ms"), o3.get("p90_ms")) if o3 else "-",
+                             f"{k_ms / p_ms:.2f}" if p_ms else "-",
+                             f"{count(stages.get('tracking'), 'samples')}/{count(o3, 'pairs')}"))
+                seq_sum["odometry_median_ms"] = k_ms
+                notes.append(f"{seq}: keyframes aligned on {ar.get('keyframes_samples', 0)} of "
+                             f"{count(stages.get('tracking'), 'samples')} timed frames, "
+                             f"{ar.get('keyframes_mean_ms', 0.0):.2f} ms per frame on average")
             if have:
                 seq_sum["maps_tracking_median_ms"] = a_ms
                 if "tracking_iterations_mean" in ar:

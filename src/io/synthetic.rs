@@ -1,8 +1,10 @@
 //! The built-in synthetic room (the default input): boxes ray cast by `glsl/synthetic.comp`
 //! from a known camera path, with Kinect-like depth noise. World = the first camera's frame
 //! (x right, y down, z forward); the ground truth starts at the identity. The camera stands
-//! 1.2 m above the floor, looks at the table, up at each ceiling panel, at the ceiling alone,
-//! across to the window and at the red box, and back to the table.
+//! 1.2 m above the floor. On the tour (the default path) it looks at the table, up at each
+//! ceiling panel, at the ceiling alone, across to the window and at the red box, and back to
+//! the table; "two-laps" walks twice around the table; "ceiling" looks straight up at the
+//! ceiling alone and comes back (`synthetic.path`).
 
 use std::sync::Arc;
 
@@ -12,7 +14,7 @@ use super::{FrameSource, PairingStats};
 use crate::abi::synthetic::{SceneBox, SyntheticPush};
 use crate::camera::Intrinsics;
 use crate::capture::Capture;
-use crate::config::SyntheticConfig;
+use crate::config::{SyntheticConfig, SyntheticPath};
 use crate::error::Result;
 use crate::gpu::{Binding, Buffer, Context, Kernel, Memory, Push};
 use crate::spirv;
@@ -238,28 +240,40 @@ const KEYS: [(f64, [f64; 3], f64, f64); 8] = [
     (1.00, [0.0, 0.0, 0.3], 0.0, -17.0),   // back to the table
 ];
 
-/// The ground-truth pose `T_wc` of frame `i` of `n`.
-pub fn pose(i: usize, n: usize) -> DMat4 {
-    let s = if n <= 1 {
-        0.0
-    } else {
-        i as f64 / (n - 1) as f64
-    };
-    let k = KEYS
-        .iter()
-        .rposition(|k| k.0 <= s)
-        .unwrap_or(0)
-        .min(KEYS.len() - 2);
-    let (a, b) = (KEYS[k], KEYS[k + 1]);
-    let u = ((s - a.0) / (b.0 - a.0)).clamp(0.0, 1.0);
-    let u = u * u * (3.0 - 2.0 * u); // smoothstep: no jumps in velocity at keyframes
-    let lerp = |x: f64, y: f64| x + (y - x) * u;
-    let pos = DVec3::new(
-        lerp(a.1[0], b.1[0]),
-        lerp(a.1[1], b.1[1]),
-        lerp(a.1[2], b.1[2]),
-    );
-    let (yaw, pitch) = (lerp(a.2, b.2).to_radians(), lerp(a.3, b.3).to_radians());
+/// The "ceiling" path's keyframes: (frame at 30 Hz, position, yaw and pitch in degrees). The
+/// camera starts at the table as the tour does, tilts up in 1.5 s until it looks straight up
+/// (pitch 90), drifts 6 cm and turns 6 degrees there for 40 frames, and tilts back down to
+/// the table. From about pitch 62 up, it sees only the ceiling between the two panels (at
+/// pitch 90 a patch x in +-0.86 m, z in 0.1 +- 0.64 m, 1.4 m above the camera; the panels
+/// start at z = 1.2): no less than 20 frames of a plane alone, before and after the hold.
+const CEILING_KEYS: [(f64, [f64; 3], f64, f64); 6] = [
+    (0.0, [0.0, 0.0, 0.0], 0.0, 0.0),      // the table and the window
+    (30.0, [0.05, 0.0, 0.05], 2.0, -4.0),  // a slow start
+    (75.0, [0.05, 0.0, 0.1], 0.0, 90.0),   // straight up: the ceiling alone
+    (115.0, [0.1, 0.0, 0.12], 6.0, 90.0),  // held there, drifting
+    (160.0, [0.06, 0.0, 0.06], 2.0, -6.0), // back down to the table
+    (200.0, [0.0, 0.0, 0.0], 0.0, -10.0),  // and on it
+];
+
+/// Frames of the "ceiling" path.
+pub const CEILING_FRAMES: usize = 200;
+
+/// The "two-laps" path: frames of its smooth start (the walk speeds up from rest and the
+/// camera tilts down to the table), and of each lap after it.
+pub const RAMP_FRAMES: usize = 30;
+pub const LAP_FRAMES: usize = 320;
+/// Frames of the "two-laps" path: the start plus two laps (21.8 s at 30 Hz).
+pub const TWO_LAPS_FRAMES: usize = RAMP_FRAMES / 2 + 2 * LAP_FRAMES;
+/// The ellipse the "two-laps" camera walks, 1.2 m above the floor: semi-axes in x and z, about
+/// the point (0, 0, LAP_AXES[1]) so that it starts at the origin; 6.9 m around (0.65 m/s, 22 mm
+/// and 1.1 degrees per frame on average; the tour turns up to 3.7 degrees per frame).
+const LAP_AXES: [f64; 2] = [1.0, 1.2];
+/// What the "two-laps" camera looks at: the middle of the table top (the table spans z in
+/// 1.3..2.1).
+const LAP_TARGET: [f64; 3] = [0.0, TABLE_TOP_Y, 1.6];
+
+/// The camera-to-world pose at `pos` with `yaw` and `pitch` (radians).
+fn camera(pos: DVec3, yaw: f64, pitch: f64) -> DMat4 {
     // Camera axes: x right, y down, z forward. Yaw about world -y (up), then pitch about the
     // camera's x axis (a positive rotation about x lifts z towards -y).
     let r = DMat3::from_rotation_y(yaw) * DMat3::from_rotation_x(pitch);
@@ -269,6 +283,102 @@ pub fn pose(i: usize, n: usize) -> DMat4 {
         r.z_axis.extend(0.0),
         pos.extend(1.0),
     )
+}
+
+/// The pose at time `s` on a path of smoothstep-eased keys (time, position, yaw, pitch in
+/// degrees): zero velocity at each key, no jump in velocity anywhere.
+fn eased(keys: &[(f64, [f64; 3], f64, f64)], s: f64) -> DMat4 {
+    let k = keys
+        .iter()
+        .rposition(|k| k.0 <= s)
+        .unwrap_or(0)
+        .min(keys.len() - 2);
+    let (a, b) = (keys[k], keys[k + 1]);
+    let u = ((s - a.0) / (b.0 - a.0)).clamp(0.0, 1.0);
+    let u = u * u * (3.0 - 2.0 * u); // smoothstep: no jumps in velocity at keyframes
+    let lerp = |x: f64, y: f64| x + (y - x) * u;
+    let pos = DVec3::new(
+        lerp(a.1[0], b.1[0]),
+        lerp(a.1[1], b.1[1]),
+        lerp(a.1[2], b.1[2]),
+    );
+    camera(
+        pos,
+        lerp(a.2, b.2).to_radians(),
+        lerp(a.3, b.3).to_radians(),
+    )
+}
+
+/// The ground-truth pose `T_wc` of frame `i` of `n` on the tour (the default path).
+pub fn pose(i: usize, n: usize) -> DMat4 {
+    let s = if n <= 1 {
+        0.0
+    } else {
+        i as f64 / (n - 1) as f64
+    };
+    eased(&KEYS, s)
+}
+
+/// The "two-laps" phase at frame `t` (radians; 2 pi a lap): its rate rises from 0 by a
+/// smoothstep over RAMP_FRAMES (the integral of u^2 (3 - 2u) is u^3 - u^4 / 2), then stays.
+fn lap_phase(t: f64) -> f64 {
+    let (r, w) = (
+        RAMP_FRAMES as f64,
+        std::f64::consts::TAU / LAP_FRAMES as f64,
+    );
+    if t < r {
+        let u = t / r;
+        w * r * (u * u * u - u * u * u * u / 2.0)
+    } else {
+        w * (t - r / 2.0)
+    }
+}
+
+/// The lap (0, 1, ...) that frame `i` of the "two-laps" path is on.
+pub fn lap_of(i: usize) -> usize {
+    (lap_phase(i as f64) / std::f64::consts::TAU) as usize
+}
+
+/// The "two-laps" pose of frame `i`: the camera walks an ellipse around the table (right
+/// first), looking at the table top. The odd laps are not the even ones: by w = (1 - cos
+/// (phase / 2)) / 2, which goes 0 -> 1 -> 0 over two laps, the ellipse shrinks by up to 12 %
+/// (12-14 cm) and the camera rises by up to 8 cm, smoothly.
+fn two_laps(i: usize) -> DMat4 {
+    let t = i as f64;
+    let phase = lap_phase(t);
+    let w = (1.0 - (phase / 2.0).cos()) / 2.0;
+    let shrink = 1.0 - 0.12 * w;
+    let pos = DVec3::new(
+        LAP_AXES[0] * shrink * phase.sin(),
+        -0.08 * w,
+        LAP_AXES[1] * (1.0 - shrink * phase.cos()),
+    );
+    let to = DVec3::from(LAP_TARGET) - pos;
+    let yaw = to.x.atan2(to.z);
+    // Pitch up is positive: the table is below (y down). The tilt eases in with the walk.
+    let u = (t / RAMP_FRAMES as f64).min(1.0);
+    let ease = u * u * (3.0 - 2.0 * u);
+    let pitch = -(to.y.atan2((to.x * to.x + to.z * to.z).sqrt())) * ease;
+    camera(pos, yaw, pitch)
+}
+
+impl SyntheticPath {
+    /// The ground-truth pose `T_wc` of frame `i` of a run of `n` frames on this path.
+    pub fn pose(self, i: usize, n: usize) -> DMat4 {
+        match self {
+            SyntheticPath::Tour => pose(i, n),
+            SyntheticPath::TwoLaps => two_laps(i),
+            SyntheticPath::Ceiling => eased(&CEILING_KEYS, i as f64),
+        }
+    }
+
+    /// The ground-truth pose of every frame of a run of `frames` frames, with its timestamp
+    /// (30 Hz from 0).
+    pub fn ground_truth(self, frames: usize) -> Vec<(f64, DMat4)> {
+        (0..frames)
+            .map(|i| (timestamp(i), self.pose(i, frames)))
+            .collect()
+    }
 }
 
 /// The synthetic source: renders each frame on the GPU and reads it back.
@@ -341,12 +451,10 @@ impl SyntheticSource {
     }
 }
 
-/// The ground-truth pose of every frame of a path of `frames` frames, with its timestamp
+/// The ground-truth pose of every frame of a tour of `frames` frames, with its timestamp
 /// (30 Hz from 0).
 pub fn ground_truth(frames: usize) -> Vec<(f64, DMat4)> {
-    (0..frames)
-        .map(|i| (timestamp(i), pose(i, frames)))
-        .collect()
+    SyntheticPath::Tour.ground_truth(frames)
 }
 
 fn timestamp(i: usize) -> f64 {
@@ -387,7 +495,7 @@ impl FrameSource for SyntheticSource {
         }
         let i = self.next;
         self.next += 1;
-        let t_wc = pose(i, self.cfg.frames);
+        let t_wc = self.cfg.path.pose(i, self.cfg.frames);
         let k = self.intrinsics;
         let push = SyntheticPush {
             t_wc: t_wc.as_mat4().to_cols_array(),

@@ -48,7 +48,16 @@ pub struct BenchReport {
     /// is one associate + reduce; the early stop makes them vary).
     pub tracking_iterations_mean: f64,
     pub tracking_full_iterations_mean: f64,
+    /// The odometry's cost per frame: the median over the timed frames of `maps` + `tracking`
+    /// + `keyframes` (0 where a frame ran no keyframe alignment), GPU ms; the keyframes'
+    /// alignments, and their samples (frames that ran one).
+    pub odometry_median_ms: f64,
+    pub keyframes_mean_ms: f64,
+    pub keyframes_samples: usize,
 }
+
+/// The stages whose sum per frame is the odometry's cost (`odometry_median_ms`).
+pub const ODOMETRY_STAGES: [&str; 3] = ["maps", "tracking", "keyframes"];
 
 /// Runs the engine over `frames` frames without writing outputs, and returns the median GPU
 /// time per stage over the frames after the first `warmup`.
@@ -59,6 +68,7 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
     let mut engine = Engine::new(&ctx, &options.config, width, height)?;
     let mut per_stage: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let mut frame_ms = Vec::new();
+    let mut odometry_ms = Vec::new();
     let mut iterations = (0u64, 0u64, 0u64);
     let mut objects = options.config.object_list.clone();
     let mut processed = 0;
@@ -77,6 +87,13 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
         if processed >= options.warmup {
             let stages = output.timings.per_stage();
             frame_ms.push(stages.iter().map(|(_, ms)| ms).sum());
+            odometry_ms.push(
+                stages
+                    .iter()
+                    .filter(|(name, _)| ODOMETRY_STAGES.contains(name))
+                    .map(|(_, ms)| ms)
+                    .sum(),
+            );
             if let Some(h) = output.tracking.health {
                 iterations.0 += 1;
                 iterations.1 += u64::from(h.iterations);
@@ -113,5 +130,10 @@ pub fn bench(options: &BenchOptions) -> Result<BenchReport> {
         frame_median_ms: percentile(&frame_ms, 0.5),
         tracking_iterations_mean: iterations.1 as f64 / iterations.0.max(1) as f64,
         tracking_full_iterations_mean: iterations.2 as f64 / iterations.0.max(1) as f64,
+        odometry_median_ms: percentile(&odometry_ms, 0.5),
+        keyframes_mean_ms: per_stage
+            .get("keyframes")
+            .map_or(0.0, |v| v.iter().sum::<f64>() / frame_ms.len() as f64),
+        keyframes_samples: per_stage.get("keyframes").map_or(0, Vec::len),
     })
 }

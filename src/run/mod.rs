@@ -322,6 +322,12 @@ fn run_frames(options: &RunOptions, reported: &mut bool) -> Result<RunSummary> {
             "hole_share": crate::report::mean(&hole_shares),
         }),
     );
+    if let Some((max, now)) = crate::report::rss_mb() {
+        reports.section(
+            "memory",
+            serde_json::json!({ "max_rss_mb": max, "final_rss_mb": now }),
+        );
+    }
     let finished = reports.finish(
         &status,
         &source.describe(),

@@ -16,7 +16,10 @@ use crate::stages::lights::{Light, ObjectLights};
 
 /// Writes the synthetic room's ground truth (TUM) and `scene.json` into `out`.
 pub(super) fn write_synthetic_truth(config: &Config, out: &Path) -> Result<()> {
-    let text: String = crate::io::synthetic::ground_truth(config.synthetic.frames)
+    let text: String = config
+        .synthetic
+        .path
+        .ground_truth(config.synthetic.frames)
         .iter()
         .map(|(t, pose)| crate::io::trajectory::format_line(*t, pose) + "\n")
         .collect();
