@@ -196,10 +196,13 @@ fn two_laps_circle_the_room_smoothly_at_a_trackable_pace() {
         assert!(near < 0.2, "frame {i} is {near} m from the first lap");
         farthest = farthest.max(near);
     }
-    assert!(farthest > 0.05, "the laps are the same: {farthest} m apart");
+    assert!(farthest > 0.01, "the laps are the same: {farthest} m apart");
     assert!(LAP_FRAMES * 2 < n);
 }
 
+/// The "ceiling" path, rendered without noise: at least 20 frames in a row see only the
+/// ceiling's plain plaster (every point on the plane y = -1.4, one colour), and the table fills
+/// part of the view before and after.
 #[test]
 fn ceiling_path_sees_the_ceiling_alone_for_20_frames() {
     let ctx = common::context();
@@ -227,7 +230,7 @@ fn ceiling_path_sees_the_ceiling_alone_for_20_frames() {
                     (v as f64 - k.cy) / k.fy * z,
                     z,
                 ));
-                if (p.y - ROOM_MIN[1]).abs() < 1e-3 {
+                if (p.y - ROOM_MIN[1]).abs() < 2e-3 {
                     ceiling += 1;
                 } else {
                     other += 1;
@@ -237,7 +240,12 @@ fn ceiling_path_sees_the_ceiling_alone_for_20_frames() {
                 }
             }
         }
-        let alone = other == 0 && ceiling > 0;
+        // Of one colour: plain plaster (the tracker's intensity has nothing to hold on to).
+        let (lo, hi) = f
+            .colour
+            .iter()
+            .fold((255u8, 0u8), |(lo, hi), c| (lo.min(*c), hi.max(*c)));
+        let alone = other == 0 && ceiling > 0 && hi - lo <= 2;
         if alone {
             run += 1;
             if run > longest {

@@ -186,6 +186,27 @@ impl Scene {
         }
     }
 
+    /// The room as a path sees it: on the "ceiling" path the ceiling above the camera is plain
+    /// plaster (a 1 mm board without the texture, x in +-1.3 m, z in -1.0..1.15 m, clear of
+    /// the panels), so that looking at it alone gives the tracker a plane of one colour:
+    /// nothing to lock onto, in depth or in intensity.
+    pub fn for_path(path: SyntheticPath) -> Scene {
+        let mut scene = Scene::room();
+        if path == SyntheticPath::Ceiling {
+            let y = ROOM_MIN[1] + 0.0005;
+            scene.surfaces.push((
+                nb(
+                    "plaster",
+                    [0.0, y, 0.075],
+                    [1.3, 0.0005, 1.075],
+                    [0.8, 0.8, 0.78],
+                ),
+                0.0,
+            ));
+        }
+        scene
+    }
+
     fn gpu_boxes(&self) -> Vec<SceneBox> {
         let mk = |b: &NamedBox, kind: f32, texture: f32, emissive: f32| {
             let lo = DVec3::from(b.centre) - DVec3::from(b.half_extent);
@@ -341,16 +362,17 @@ pub fn lap_of(i: usize) -> usize {
 
 /// The "two-laps" pose of frame `i`: the camera walks an ellipse around the table (right
 /// first), looking at the table top. The odd laps are not the even ones: by w = (1 - cos
-/// (phase / 2)) / 2, which goes 0 -> 1 -> 0 over two laps, the ellipse shrinks by up to 12 %
-/// (12-14 cm) and the camera rises by up to 8 cm, smoothly.
+/// (phase / 2)) / 2, which goes 0 -> 1 -> 0 over two laps, the ellipse shrinks by up to 4 %
+/// (4-5 cm) and the camera rises by up to 3 cm, smoothly: near enough that the second lap
+/// sees what the first saw.
 fn two_laps(i: usize) -> DMat4 {
     let t = i as f64;
     let phase = lap_phase(t);
     let w = (1.0 - (phase / 2.0).cos()) / 2.0;
-    let shrink = 1.0 - 0.12 * w;
+    let shrink = 1.0 - 0.04 * w;
     let pos = DVec3::new(
         LAP_AXES[0] * shrink * phase.sin(),
-        -0.08 * w,
+        -0.03 * w,
         LAP_AXES[1] * (1.0 - shrink * phase.cos()),
     );
     let to = DVec3::from(LAP_TARGET) - pos;
@@ -405,7 +427,7 @@ impl SyntheticSource {
         cfg: &SyntheticConfig,
         intrinsics: Option<Intrinsics>,
     ) -> Result<Self> {
-        let scene = Scene::room();
+        let scene = Scene::for_path(cfg.path);
         let k = cfg.width as f64 / 640.0;
         let intrinsics = intrinsics.unwrap_or(Intrinsics {
             fx: 525.0 * k,

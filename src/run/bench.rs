@@ -48,9 +48,10 @@ pub struct BenchReport {
     /// is one associate + reduce; the early stop makes them vary).
     pub tracking_iterations_mean: f64,
     pub tracking_full_iterations_mean: f64,
-    /// The odometry's cost per frame: the median over the timed frames of `maps` + `tracking`
-    /// + `keyframes` (0 where a frame ran no keyframe alignment), GPU ms; the keyframes'
-    /// alignments, and their samples (frames that ran one).
+    /// The odometry's cost per frame: the median over the timed frames of the sum of `maps`,
+    /// `tracking` and `keyframes` (0 where a frame ran no keyframe alignment), GPU ms; the
+    /// keyframes' alignments per timed frame on average, and their samples (frames that ran
+    /// one).
     pub odometry_median_ms: f64,
     pub keyframes_mean_ms: f64,
     pub keyframes_samples: usize,
