@@ -447,7 +447,9 @@ pub fn rss_mb() -> Option<(f64, f64)> {
             .parse()
             .ok()
     };
-    Some((kb("VmHWM:")? * 1e-3, kb("VmRSS:")? * 1e-3))
+    // kB -> MB, to 0.1 MB.
+    let mb = |kb: f64| (kb / 100.0).round() / 10.0;
+    Some((mb(kb("VmHWM:")?), mb(kb("VmRSS:")?)))
 }
 
 /// The temporary file [`write_json`] writes before renaming it to `path`.

@@ -538,4 +538,12 @@ fn lost_on_the_ceiling_and_found_at_the_table() {
     let (c_lost, c_end) = (coverage[first_lost - 1], *coverage.last().unwrap());
     println!("coverage before the ceiling {c_lost:.4}, at the end {c_end:.4}");
     assert!(c_end >= c_lost, "coverage fell from {c_lost} to {c_end}");
+    // report.json names the relocation and the peak resident memory (VmHWM).
+    let report = common::read_json(&out.path().join("report.json"));
+    assert!(
+        report["keyframes"]["relocations"].as_u64().unwrap() >= 1,
+        "{report}"
+    );
+    let rss = report["memory"]["max_rss_mb"].as_f64().unwrap();
+    assert!(rss > 10.0 && rss.is_finite(), "max_rss_mb {rss}");
 }
