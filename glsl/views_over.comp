@@ -4,11 +4,11 @@
 // image, which views_raster.comp has already written (interleaved and anaglyph layouts are
 // laid out after this, by views_layout.comp, from the views). Dispatched over the box
 // [origin, end) of pixels that holds every pixel the objects may cover in the view (their
-// screen bounds): the rest of the layer is empty. As composite_over.comp:
+// screen bounds): the rest of the layer is empty. As composite.comp's objects over the background:
 //   image = image (1 - coverage) + the layer's premultiplied colour, in linear RGB;
 // where the coverage is 0 the image's byte is kept.
 //
-// Measured on lavapipe (640x480, 2 views, under load): composite_over.comp over the whole view
+// Measured on lavapipe (640x480, 2 views, under load): a composite pass over the whole view
 // and a layout pass per view took 17 ms of the stage's 73 with no object in sight.
 #extension GL_GOOGLE_include_directive : require
 #include "colour.glsl"

@@ -223,7 +223,11 @@ pub fn segment_hits(
 pub fn march_length(o: &SceneObject, p: DVec3, d: DVec3) -> f64 {
     let c = DVec3::new(o.centre[0] as f64, o.centre[1] as f64, o.centre[2] as f64);
     let r = o.centre[3] as f64;
-    let br = if o.kind == KIND_SPHERE { r } else { 3f64.sqrt() * r };
+    let br = if o.kind == KIND_SPHERE {
+        r
+    } else {
+        3f64.sqrt() * r
+    };
     (c - p).dot(d) - br
 }
 

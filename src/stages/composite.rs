@@ -14,7 +14,6 @@ crate::push_constants!(CompositePush { width, height });
 /// The composite stage: its kernel and its two images (packed sRGB8, as the camera's).
 pub struct Composite {
     kernel: Kernel,
-    over: Kernel,
     width: u32,
     height: u32,
     /// The camera image times the shadow factor, without objects.
@@ -34,14 +33,6 @@ impl Composite {
                 "composite",
                 spirv!("composite"),
                 &[t, t, t, b, b],
-                Push::of::<CompositePush>(),
-                &[],
-            )?,
-            over: Kernel::new(
-                ctx,
-                "composite_over",
-                spirv!("composite_over"),
-                &[t, b],
                 Push::of::<CompositePush>(),
                 &[],
             )?,
@@ -82,17 +73,5 @@ impl Composite {
                 groups,
             );
         });
-    }
-
-    /// Records the objects' `layer` over `image` (packed sRGB8, already shadowed: a view), in
-    /// place, under the caller's scope.
-    pub fn record_over(&self, rec: &mut Recorder, layer: &Buffer<[f32; 4]>, image: &Buffer<u32>) {
-        let (w, h) = (self.width, self.height);
-        let push = CompositePush {
-            width: w,
-            height: h,
-        };
-        let groups = self.over.groups_for(w * h, 1);
-        rec.dispatch(&self.over, &[&layer.texels(), image], &push, groups);
     }
 }

@@ -18,7 +18,7 @@
 //! and top-bottom layouts are written by the raster itself (no layout pass); the objects'
 //! layer goes over only inside their bounds, and a view without an object in sight renders
 //! none. Measured with sub-scopes (2 views, the synthetic room's 40 frames, load ~9 on 2
-//! cores; bilateral ~11 ms there): before, mesh 10, raster 27, objects and composite_over per
+//! cores; bilateral ~11 ms there): before, mesh 10, raster 27, objects and the composite per
 //! view 17 (also with no object in sight), layout passes 19 ms; after, the layout and the
 //! empty objects' passes are gone. Alternating with the earlier stage (same load): 0.51 to
 //! 0.69 of its median `views` ms (2 and 5 views). The rasters run one after the other (each
