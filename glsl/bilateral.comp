@@ -53,7 +53,7 @@ float fetch(int x, int y) {
 
 // The weight of a neighbour dz away in depth and at squared distance r2 pixels:
 // exp(r2 ks + dz^2 kr) as one exp2 (the coefficients are in log2 units), 0 beyond the cutoff.
-vec4 weight(vec4 dz, vec4 r2) {
+vec4 weight(vec4 dz, float r2) {
     vec4 w = exp2(dz * dz * pc.range_coeff + r2 * pc.space_coeff);
     return mix(vec4(0.0), w, lessThanEqual(abs(dz), vec4(pc.range_cutoff)));
 }
@@ -129,13 +129,13 @@ vec4 shift_in(vec4 a, vec4 p, int dx) {
 
 // The pairs (column k of row a, column k + dx of row b), at squared distance r2: each weight
 // goes to a's sums and, with -dz, to b's. b's pixels whose partner in row a is left (dx > 0) or
-// right (dx < 0) of the strip get theirs from `p` and `pdz` (weight and weight * dz, computed
-// by `extras`; only those lanes are used).
-void pair(Row a, Row b, int dx, float r2, vec4 p, vec4 pdz, inout Sums sa, inout Sums sb) {
+// right (dx < 0) of the strip get theirs from `p` (only those lanes are used; the rest is dead
+// code).
+void pair(Row a, Row b, int dx, float r2, inout Sums sa, inout Sums sb) {
     vec4 dz0 = window(b, dx) - a.m0;
     vec4 dz1 = window(b, 4 + dx) - a.m1;
-    vec4 w0 = weight(dz0, vec4(r2));
-    vec4 w1 = weight(dz1, vec4(r2));
+    vec4 w0 = weight(dz0, r2);
+    vec4 w1 = weight(dz1, r2);
     vec4 wdz0 = w0 * dz0;
     vec4 wdz1 = w1 * dz1;
     sa.s0 += w0;
@@ -143,15 +143,19 @@ void pair(Row a, Row b, int dx, float r2, vec4 p, vec4 pdz, inout Sums sa, inout
     sa.z0 += wdz0;
     sa.z1 += wdz1;
     if (dx > 0) {
+        vec4 dn = window(a, -dx) - b.m0;
+        vec4 p = weight(dn, r2);
         sb.s0 += shift_in(w0, p, dx);
-        sb.z0 += shift_in(-wdz0, pdz, dx);
+        sb.z0 += shift_in(-wdz0, p * dn, dx);
         sb.s1 += lanes(w0, w1, 4 - dx);
         sb.z1 -= lanes(wdz0, wdz1, 4 - dx);
     } else if (dx < 0) {
         sb.s0 += lanes(w0, w1, -dx);
         sb.z0 -= lanes(wdz0, wdz1, -dx);
+        vec4 dn = window(a, 4 - dx) - b.m1;
+        vec4 p = weight(dn, r2);
         sb.s1 += shift_in(w1, p, dx);
-        sb.z1 += shift_in(-wdz1, pdz, dx);
+        sb.z1 += shift_in(-wdz1, p * dn, dx);
     } else {
         sb.s0 += w0;
         sb.s1 += w1;
@@ -160,63 +164,11 @@ void pair(Row a, Row b, int dx, float r2, vec4 p, vec4 pdz, inout Sums sa, inout
     }
 }
 
-// The dz of the pixels of row b whose partner in row a (column k - dx) lies outside the strip:
-// lanes 0..dx-1 of b's columns 0..3 for dx > 0, lanes 4+dx..3 of its columns 4..7 for dx < 0.
-vec4 outside_dz(Row a, Row b, int dx) {
-    return dx > 0 ? window(a, -dx) - b.m0 : window(a, 4 - dx) - b.m1;
-}
-
-// The weights of the pixels with a partner outside the strip, for the 11 pairs with dx != 0 of
-// a strip row (3 in the row, 4 with each of the next two rows): 18 lanes in all, packed into
-// 4.5 vec4s for the exponentials instead of one vec4 per pair (26 exponentials fewer per row
-// of 8 pixels, of 156), then put back in the lanes `pair` reads. The same weight per lane as
-// unpacked, so the bits do not change.
-struct Extras {
-    vec4 p[11];
-    vec4 pdz[11];
-};
-
-Extras extras(Row w0, Row w1, Row w2) {
-    vec4 d[11];
-    d[0] = outside_dz(w0, w0, 1);
-    d[1] = outside_dz(w0, w0, 2);
-    d[2] = outside_dz(w0, w0, 3);
-    d[3] = outside_dz(w0, w1, -2);
-    d[4] = outside_dz(w0, w1, -1);
-    d[5] = outside_dz(w0, w1, 1);
-    d[6] = outside_dz(w0, w1, 2);
-    d[7] = outside_dz(w0, w2, -2);
-    d[8] = outside_dz(w0, w2, -1);
-    d[9] = outside_dz(w0, w2, 1);
-    d[10] = outside_dz(w0, w2, 2);
-    vec4 q0 = weight(vec4(d[0].x, d[1].xy, d[4].w), vec4(1.0, 4.0, 4.0, 2.0));
-    vec4 q1 = weight(vec4(d[2].xyz, d[5].x), vec4(9.0, 9.0, 9.0, 2.0));
-    vec4 q2 = weight(vec4(d[3].zw, d[6].xy), vec4(5.0));
-    vec4 q3 = weight(vec4(d[7].zw, d[10].xy), vec4(8.0));
-    vec2 q4 = weight(vec4(d[8].w, d[9].x, 0.0, 0.0), vec4(5.0)).xy;
-    Extras e;
-    e.p[0] = vec4(q0.x, 0.0, 0.0, 0.0);
-    e.p[1] = vec4(q0.yz, 0.0, 0.0);
-    e.p[2] = vec4(q1.xyz, 0.0);
-    e.p[3] = vec4(0.0, 0.0, q2.xy);
-    e.p[4] = vec4(0.0, 0.0, 0.0, q0.w);
-    e.p[5] = vec4(q1.w, 0.0, 0.0, 0.0);
-    e.p[6] = vec4(q2.zw, 0.0, 0.0);
-    e.p[7] = vec4(0.0, 0.0, q3.xy);
-    e.p[8] = vec4(0.0, 0.0, 0.0, q4.x);
-    e.p[9] = vec4(q4.y, 0.0, 0.0, 0.0);
-    e.p[10] = vec4(q3.zw, 0.0, 0.0);
-    for (int i = 0; i < 11; ++i) {
-        e.pdz[i] = e.p[i] * d[i];
-    }
-    return e;
-}
-
 // pair() within one row (GLSL copies inout arguments back one after the other, so one Sums
 // cannot be passed as both).
-void pair_in_row(Row a, int dx, float r2, vec4 p, vec4 pdz, inout Sums s) {
+void pair_in_row(Row a, int dx, float r2, inout Sums s) {
     Sums sb = Sums(vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
-    pair(a, a, dx, r2, p, pdz, s, sb);
+    pair(a, a, dx, r2, s, sb);
     s.s0 += sb.s0;
     s.s1 += sb.s1;
     s.z0 += sb.z0;
@@ -251,7 +203,7 @@ void any_radius(int x0, int y0, int y_end) {
                         vec4 z = vec4(fetch(x + dx, y + dy), fetch(x + dx + 1, y + dy),
                                       fetch(x + dx + 2, y + dy), fetch(x + dx + 3, y + dy));
                         vec4 dz = z - centre;
-                        vec4 w = weight(dz, vec4(float(r2)));
+                        vec4 w = weight(dz, float(r2));
                         s += w;
                         s_dz += w * dz;
                     }
@@ -290,22 +242,20 @@ void main() {
         // (-2..2, 2), (0, 3); the centre's own weight is exp(0) = 1.
         s0.s0 += 1.0;
         s0.s1 += 1.0;
-        Extras e = extras(w0, w1, w2);
-        vec4 z = vec4(0.0);
-        pair_in_row(w0, 1, 1.0, e.p[0], e.pdz[0], s0);
-        pair_in_row(w0, 2, 4.0, e.p[1], e.pdz[1], s0);
-        pair_in_row(w0, 3, 9.0, e.p[2], e.pdz[2], s0);
-        pair(w0, w1, -2, 5.0, e.p[3], e.pdz[3], s0, s1);
-        pair(w0, w1, -1, 2.0, e.p[4], e.pdz[4], s0, s1);
-        pair(w0, w1, 0, 1.0, z, z, s0, s1);
-        pair(w0, w1, 1, 2.0, e.p[5], e.pdz[5], s0, s1);
-        pair(w0, w1, 2, 5.0, e.p[6], e.pdz[6], s0, s1);
-        pair(w0, w2, -2, 8.0, e.p[7], e.pdz[7], s0, s2);
-        pair(w0, w2, -1, 5.0, e.p[8], e.pdz[8], s0, s2);
-        pair(w0, w2, 0, 4.0, z, z, s0, s2);
-        pair(w0, w2, 1, 5.0, e.p[9], e.pdz[9], s0, s2);
-        pair(w0, w2, 2, 8.0, e.p[10], e.pdz[10], s0, s2);
-        pair(w0, w3, 0, 9.0, z, z, s0, s3);
+        pair_in_row(w0, 1, 1.0, s0);
+        pair_in_row(w0, 2, 4.0, s0);
+        pair_in_row(w0, 3, 9.0, s0);
+        pair(w0, w1, -2, 5.0, s0, s1);
+        pair(w0, w1, -1, 2.0, s0, s1);
+        pair(w0, w1, 0, 1.0, s0, s1);
+        pair(w0, w1, 1, 2.0, s0, s1);
+        pair(w0, w1, 2, 5.0, s0, s1);
+        pair(w0, w2, -2, 8.0, s0, s2);
+        pair(w0, w2, -1, 5.0, s0, s2);
+        pair(w0, w2, 0, 4.0, s0, s2);
+        pair(w0, w2, 1, 5.0, s0, s2);
+        pair(w0, w2, 2, 8.0, s0, s2);
+        pair(w0, w3, 0, 9.0, s0, s3);
         // Row y has all its pairs now: those with the rows above came in s1..s3 earlier.
         if (y >= y0) {
             store4(x0, y, w0.m0, s0.s0, s0.z0);
