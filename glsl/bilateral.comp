@@ -21,7 +21,10 @@
 // halo (one barrier per workgroup) made the previous kernel 2.6 to 3.2x slower (on lavapipe a
 // shared-memory load is a loop over the lanes); depth read through a 2D storage image: 0.87 for
 // the previous kernel, no change for the strips (loads are no longer what costs). Hand-written
-// exp2 without the clamp, and the cutoff tested on dz^2, were no faster.
+// exp2 without the clamp, and the cutoff tested on dz^2, were no faster; nor was packing the
+// weights of the pixels whose partner lies outside the strip (18 of the 44 lanes those pairs
+// compute) into 4.5 vec4s (tum_fr1, 6 runs each, quiet machine: median 3.03 ms before, 3.16
+// after): llvmpipe computes a vec4 component by component, so the unused lanes cost nothing.
 #extension GL_GOOGLE_include_directive : require
 #include "bilateral.glsl"
 
