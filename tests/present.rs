@@ -11,6 +11,7 @@ mod common;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use x11rb::connection::Connection;
@@ -327,8 +328,19 @@ fn assert_no_validation(err: &str) {
     );
 }
 
+/// One presenting run at a time: each test starts its own Xvfb and a run, and six of them side
+/// by side on 2 cores starved one (seen in a CI run, and once in 8 runs of this file under 4
+/// busy loops: its window never showed a frame within 60 s; one at a time, 4 runs under 6
+/// busy loops all passed). The cause in the presenter is not found.
+static ONE_DISPLAY: Mutex<()> = Mutex::new(());
+
+fn one_display() -> std::sync::MutexGuard<'static, ()> {
+    ONE_DISPLAY.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 #[test]
 fn the_window_shows_the_last_frame_until_sigint_ends_the_linger_with_exit_0() {
+    let _one = one_display();
     let x = Xvfb::start();
     let tmp = common::temp_dir("present-show");
     let input = tmp.path().join("tum");
@@ -367,6 +379,7 @@ fn the_window_shows_the_last_frame_until_sigint_ends_the_linger_with_exit_0() {
 
 #[test]
 fn a_resized_window_gets_a_new_swapchain_and_the_image_scaled_to_fit() {
+    let _one = one_display();
     let x = Xvfb::start();
     let tmp = common::temp_dir("present-resize");
     let input = tmp.path().join("tum");
@@ -445,11 +458,18 @@ fn wait_for_any_frame(display: &str, out: &Path) {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    panic!("the window never showed a frame");
+    // What the window and the outputs held at the end, for the failure's message.
+    let pngs: Vec<bool> = (0..SLOW_FRAMES).map(|i| shown(out, i).is_some()).collect();
+    let window = xwd(display).map(|c| (c.width, c.height));
+    panic!(
+        "the window never showed a frame within 60 s (window now {window:?}, stereo PNGs written {pngs:?}); the run's stderr: {}",
+        stderr_of(out)
+    );
 }
 
 #[test]
 fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
+    let _one = one_display();
     let x = Xvfb::start();
     let tmp = common::temp_dir("present-close");
     let input = tmp.path().join("tum");
@@ -483,6 +503,7 @@ fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
 
 #[test]
 fn sigint_while_presenting_frames_is_an_interrupted_run() {
+    let _one = one_display();
     let x = Xvfb::start();
     let tmp = common::temp_dir("present-sigint");
     let input = tmp.path().join("tum");
@@ -503,6 +524,7 @@ fn sigint_while_presenting_frames_is_an_interrupted_run() {
 
 #[test]
 fn present_needs_a_display_and_an_unreachable_one_means_headless() {
+    let _one = one_display();
     let tmp = common::temp_dir("present-nodisplay");
     let out = tmp.path().join("out");
     let o = out.to_str().unwrap();
@@ -573,6 +595,7 @@ fn present_needs_a_display_and_an_unreachable_one_means_headless() {
 /// its own environment: winit reads DISPLAY, and one process makes one event loop).
 #[test]
 fn a_device_buffer_is_shown_pixel_for_pixel() {
+    let _one = one_display();
     let x = Xvfb::start();
     let out = Command::new(std::env::current_exe().unwrap())
         .args([
