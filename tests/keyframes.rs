@@ -8,18 +8,6 @@ use arlight::pose::update_matrix;
 use arlight::stages::keyframes::graph::{log, Edge, PoseGraph};
 use glam::{DMat4, DVec3};
 
-/// A deterministic pseudo-random number in [-1, 1) (a 64-bit LCG).
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    }
-}
-
 /// A loop of `n` camera poses on a circle of radius 1 m, each looking at the centre.
 fn circle(n: usize) -> Vec<DMat4> {
     (0..n)
@@ -50,19 +38,19 @@ fn info(rot: f64, trans: f64) -> [[f64; 6]; 6] {
 /// The graph of a loop: consecutive edges measured with noise (sigma 2 mrad, 5 mm per edge),
 /// one exact loop closure from the last pose to the first, and the nodes initialised by
 /// chaining the noisy edges (the odometry's drift).
-fn noisy_loop(truth: &[DMat4], rng: &mut Lcg) -> PoseGraph {
+fn noisy_loop(truth: &[DMat4], rng: &mut common::Lcg) -> PoseGraph {
     let n = truth.len();
     let (sr, st) = (0.002, 0.005);
     let mut g = PoseGraph::default();
     for i in 0..n - 1 {
         let z = truth[i].inverse() * truth[i + 1];
         let noise = [
-            sr * rng.next(),
-            sr * rng.next(),
-            sr * rng.next(),
-            st * rng.next(),
-            st * rng.next(),
-            st * rng.next(),
+            sr * rng.signed(),
+            sr * rng.signed(),
+            sr * rng.signed(),
+            st * rng.signed(),
+            st * rng.signed(),
+            st * rng.signed(),
         ];
         g.edges.push(Edge {
             i,
@@ -96,7 +84,7 @@ fn max_error(g: &PoseGraph, truth: &[DMat4]) -> f64 {
 #[test]
 fn pose_graph_closes_a_noisy_loop() {
     let truth = circle(24);
-    let mut rng = Lcg(7);
+    let mut rng = common::Lcg(7);
     let mut g = noisy_loop(&truth, &mut rng);
     let before = max_error(&g, &truth);
     let run = g.optimise(20, 3.0);
@@ -136,9 +124,9 @@ fn pose_graph_recovers_exact_edges_from_a_perturbed_start() {
             info: info(0.002, 0.005),
         });
     }
-    let mut rng = Lcg(3);
+    let mut rng = common::Lcg(3);
     for p in g.poses.iter_mut().skip(1) {
-        let d: [f64; 6] = std::array::from_fn(|k| if k < 3 { 0.05 } else { 0.1 } * rng.next());
+        let d: [f64; 6] = std::array::from_fn(|k| if k < 3 { 0.05 } else { 0.1 } * rng.signed());
         *p = update_matrix(&d) * *p;
     }
     let _ = g.optimise(50, 3.0);
@@ -149,7 +137,7 @@ fn pose_graph_recovers_exact_edges_from_a_perturbed_start() {
 #[test]
 fn pose_graph_outlier_edge_does_not_pull() {
     let truth = circle(24);
-    let mut rng = Lcg(11);
+    let mut rng = common::Lcg(11);
     let mut g = noisy_loop(&truth, &mut rng);
     let _ = g.optimise(20, 3.0);
     let clean = g.poses.clone();

@@ -254,19 +254,6 @@ fn with_cpu<R>(case: &Case, f: impl FnOnce(&cpu::Scene, &cpu::View) -> R) -> R {
     f(&scene, &view)
 }
 
-/// A small deterministic generator (no dependency): uniform in [0, 1).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 const ROOM_LO: DVec3 = DVec3::new(-2.5, -1.8, -1.0);
 const ROOM_HI: DVec3 = DVec3::new(2.5, 1.2, 5.0);
 
@@ -296,7 +283,7 @@ fn small_case(kinds: [ObjectKind; 3]) -> Case {
         .iter()
         .map(|o| build_box(DVec3::from(o.centre), n, &room))
         .collect();
-    let mut rng = Lcg(7);
+    let mut rng = common::Lcg(7);
     let lights = objects
         .iter()
         .map(|o| {
@@ -304,20 +291,20 @@ fn small_case(kinds: [ObjectKind; 3]) -> Case {
             (0..20)
                 .map(|i| {
                     let d = DVec3::new(
-                        rng.next() * 2.0 - 1.0,
-                        -rng.next() * 0.8,
-                        rng.next() * 2.0 - 1.0,
+                        rng.unit() * 2.0 - 1.0,
+                        -rng.unit() * 0.8,
+                        rng.unit() * 2.0 - 1.0,
                     )
                     .normalize();
                     let t = room_exit(ROOM_LO, ROOM_HI, c, d);
                     // Every fourth light lies 0.5 m beyond the wall: V_n = 0.
                     let t = if i % 4 == 3 { t + 0.5 } else { t };
                     let colour = [
-                        0.5 + 0.5 * rng.next(),
-                        0.5 + 0.5 * rng.next(),
-                        0.5 + 0.5 * rng.next(),
+                        0.5 + 0.5 * rng.unit(),
+                        0.5 + 0.5 * rng.unit(),
+                        0.5 + 0.5 * rng.unit(),
                     ];
-                    light(c, c + t * d, colour, 0.3 + 0.7 * rng.next())
+                    light(c, c + t * d, colour, 0.3 + 0.7 * rng.unit())
                 })
                 .collect()
         })
