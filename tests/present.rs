@@ -1,7 +1,8 @@
 //! The presenter under an Xvfb that each test starts (`Xvfb -displayfd`, no xauth): the window
 //! shows the image it was given (captured with `xwd -name arlight`, parsed here), lingers
 //! until SIGINT (exit 0, report.json complete), recreates its swapchain when resized from
-//! outside, ends the run when closed; and `--present` without a display is bad input.
+//! outside, is not presented to while minimised (processing goes on), ends the run when
+//! closed; and `--present` without a display is bad input.
 //!
 //! The run's frames are a small TUM folder written here, so that the image shown (the
 //! capture's colour, until the views stage lands) is known without the code under test.
@@ -16,8 +17,10 @@ use std::time::{Duration, Instant};
 
 use x11rb::connection::Connection;
 use x11rb::protocol::xproto::{
-    AtomEnum, ClientMessageEvent, ConfigureWindowAux, ConnectionExt, EventMask,
+    AtomEnum, ClientMessageEvent, ConfigureWindowAux, ConnectionExt, CreateWindowAux, EventMask,
+    PropMode, WindowClass,
 };
+use x11rb::wrapper::ConnectionExt as _;
 
 const W: u32 = 160;
 const H: u32 = 120;
@@ -443,18 +446,20 @@ fn shown(out: &Path, frame: usize) -> Option<image::RgbImage> {
     image::open(path).ok().map(|i| i.to_rgb8())
 }
 
-/// Waits until the window shows one of the slow run's frames (at most 60 s); the runs show one
-/// view (`--views 1`), W x H.
-fn wait_for_any_frame(display: &str, out: &Path) {
+/// The frame of a slow run (one view, `--views 1`: W x H) the window shows, if any.
+fn showing(display: &str, out: &Path) -> Option<usize> {
+    let c = xwd(display)?;
+    (0..SLOW_FRAMES).find(|&i| {
+        shown(out, i).is_some_and(|f| max_diff(&c, W, H, |x, y| f.get_pixel(x, y).0) == Some(0))
+    })
+}
+
+/// Waits until the window shows one of the slow run's frames (at most 60 s); returns it.
+fn wait_for_any_frame(display: &str, out: &Path) -> usize {
     let start = Instant::now();
     while start.elapsed() < Duration::from_secs(60) {
-        if let Some(c) = xwd(display) {
-            if (0..SLOW_FRAMES)
-                .filter_map(|i| shown(out, i))
-                .any(|f| max_diff(&c, W, H, |x, y| f.get_pixel(x, y).0) == Some(0))
-            {
-                return;
-            }
+        if let Some(i) = showing(display, out) {
+            return i;
         }
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -499,6 +504,162 @@ fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
         "every processed frame presented or dropped: {p}"
     );
     assert!(out.join("trajectory.txt").is_file() && out.join("lights.json").is_file());
+}
+
+#[test]
+fn a_window_uncovered_between_frames_shows_the_last_frame_again() {
+    let _one = one_display();
+    let x = Xvfb::start();
+    let tmp = common::temp_dir("present-expose");
+    let input = tmp.path().join("tum");
+    // Frames 1.9 s apart (pacing waits for gaps up to 2 s): the window is covered and
+    // uncovered within 0.5 s of a frame's showing, well inside its gap.
+    write_tum(&input, SLOW_FRAMES, 1.9);
+    let out = tmp.path().join("out");
+    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
+    let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
+    let root = conn.setup().roots[screen].root;
+    let win = find_window(&conn, root);
+    // Just after a frame is first seen, so that the next one is over a second away.
+    let first = wait_for_any_frame(&x.display, &out);
+    let frame = loop {
+        match showing(&x.display, &out) {
+            Some(i) if i > first => break i,
+            _ if child.try_wait().unwrap().is_some() => {
+                panic!("the run ended: {}", stderr_of(&out))
+            }
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+    };
+    let at = Instant::now();
+    // Another window over it (Xvfb keeps no backing store: what it covers is lost), then gone.
+    let cover = conn.generate_id().unwrap();
+    let aux = CreateWindowAux::new().background_pixel(conn.setup().roots[screen].white_pixel);
+    conn.create_window(
+        x11rb::COPY_DEPTH_FROM_PARENT,
+        cover,
+        root,
+        0,
+        0,
+        2 * W as u16,
+        2 * H as u16,
+        0,
+        WindowClass::INPUT_OUTPUT,
+        x11rb::COPY_FROM_PARENT,
+        &aux,
+    )
+    .unwrap();
+    conn.map_window(cover).unwrap();
+    conn.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(150));
+    let covered = showing(&x.display, &out);
+    conn.destroy_window(cover).unwrap();
+    conn.flush().unwrap();
+    let mut now = None;
+    while now.is_none() && at.elapsed() < Duration::from_millis(1500) {
+        std::thread::sleep(Duration::from_millis(20));
+        now = showing(&x.display, &out);
+    }
+    assert_eq!(covered, None, "the cover did not hide the window {win}");
+    assert_eq!(
+        now,
+        Some(frame),
+        "uncovered between frames, the window did not show frame {frame} again"
+    );
+    signal(&child, "INT");
+    let code = wait_exit(&mut child, Duration::from_secs(60));
+    let err = stderr_of(&out);
+    assert_eq!(code, 130, "exit code after SIGINT mid-run: {err}");
+    assert_no_validation(&err);
+}
+
+/// The stereo PNGs the run has written so far.
+fn written(out: &Path) -> usize {
+    (0..SLOW_FRAMES)
+        .filter(|&i| shown(out, i).is_some())
+        .count()
+}
+
+/// Sets (or clears) `_NET_WM_STATE_HIDDEN` on window `win`, as a window manager does when it
+/// minimises (iconifies) a window and when it restores it.
+fn set_minimised(conn: &impl Connection, win: u32, minimised: bool) {
+    let atom = |name: &[u8]| conn.intern_atom(false, name).unwrap().reply().unwrap().atom;
+    let (state, hidden) = (atom(b"_NET_WM_STATE"), atom(b"_NET_WM_STATE_HIDDEN"));
+    let value: &[u32] = if minimised { &[hidden] } else { &[] };
+    conn.change_property32(PropMode::REPLACE, win, state, AtomEnum::ATOM, value)
+        .unwrap();
+    conn.flush().unwrap();
+}
+
+#[test]
+fn a_minimised_window_is_not_presented_to_and_processing_goes_on() {
+    let _one = one_display();
+    let x = Xvfb::start();
+    let tmp = common::temp_dir("present-minimise");
+    let input = tmp.path().join("tum");
+    write_tum(&input, SLOW_FRAMES, 1.9);
+    let out = tmp.path().join("out");
+    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
+    let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
+    let root = conn.setup().roots[screen].root;
+    let win = find_window(&conn, root);
+    wait_for_any_frame(&x.display, &out);
+    set_minimised(&conn, win, true);
+    // Frame k's PNG is written after the minimise; once frame k + 1's is, frame k was offered
+    // to the presenter (a frame is shown before the next is processed) while minimised.
+    let k = written(&out);
+    assert!(
+        k + 2 < SLOW_FRAMES,
+        "the first frame was shown only after {k} of {SLOW_FRAMES} frames"
+    );
+    let start = Instant::now();
+    while written(&out) < k + 2 && start.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(written(&out) >= k + 2, "processing stopped while minimised");
+    set_minimised(&conn, win, false);
+    // Restored: the run's last frame is presented again.
+    let last = loop {
+        if let Some(f) = shown(&out, SLOW_FRAMES - 1) {
+            break f;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the run never reached its last frame: {}",
+            stderr_of(&out)
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let (diff, size) = wait_for_window(&x.display, W, H, |x, y| last.get_pixel(x, y).0);
+    assert!(
+        diff.is_some_and(|d| d <= 1),
+        "restored, the window (size {size:?}) differs from the last frame by {diff:?}"
+    );
+    wait_for_status(&mut child, &out, "complete", Duration::from_secs(60));
+    signal(&child, "INT");
+    let code = wait_exit(&mut child, Duration::from_secs(60));
+    let err = stderr_of(&out);
+    assert_eq!(code, 0, "exit code after SIGINT during the linger: {err}");
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(
+        report["frames"]["processed"].as_u64(),
+        Some(SLOW_FRAMES as u64)
+    );
+    let p = &report["present"];
+    let (frames, dropped) = (
+        p["frames"].as_u64().unwrap(),
+        p["dropped"].as_u64().unwrap(),
+    );
+    assert_eq!(frames + dropped, SLOW_FRAMES as u64, "{p}");
+    assert!(
+        dropped >= 1,
+        "frame {k} was offered while minimised, yet none was dropped: {p}"
+    );
+    assert!(
+        frames >= 2,
+        "frames presented before the minimise and after it: {p}"
+    );
 }
 
 #[test]

@@ -386,6 +386,11 @@ impl Presenter {
                 break;
             }
             self.pump(left.min(Duration::from_millis(20)));
+            // Exposed or resized while it waits (a frame's gap may be seconds): the last frame
+            // again, not a blank window until the next.
+            if std::mem::take(&mut self.app.redraw) && !self.present_again(Duration::ZERO)? {
+                self.app.redraw = true;
+            }
         }
         let start = Instant::now();
         self.pump(Duration::ZERO);
@@ -459,20 +464,22 @@ impl Presenter {
             self.pump(Duration::from_millis(20));
             again |= std::mem::take(&mut self.app.redraw);
             if again {
-                let drawable = self.drawable()?;
-                let fit = self.options.fit;
-                if let Some(s) = self.swapchain.as_mut() {
-                    let shown = s.present(
-                        Pixels::Again,
-                        0,
-                        0,
-                        fit,
-                        drawable,
-                        Duration::from_millis(100),
-                    )?;
-                    again = shown != Shown::Presented;
-                }
+                again = !self.present_again(Duration::from_millis(100))?;
             }
+        }
+    }
+
+    /// Presents the last image shown again (waiting up to `timeout` for a swapchain image),
+    /// scaled to the window as it is now; whether it was presented (false: none shown yet, no
+    /// image free, or the window is minimised).
+    fn present_again(&mut self, timeout: Duration) -> Result<bool> {
+        let drawable = self.drawable()?;
+        let fit = self.options.fit;
+        match self.swapchain.as_mut() {
+            Some(s) => {
+                Ok(s.present(Pixels::Again, 0, 0, fit, drawable, timeout)? == Shown::Presented)
+            }
+            None => Ok(false),
         }
     }
 }
