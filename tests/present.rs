@@ -2,7 +2,9 @@
 //! shows the image it was given (captured with `xwd -name arlight`, parsed here), lingers
 //! until SIGINT (exit 0, report.json complete), recreates its swapchain when resized from
 //! outside, is not presented to while minimised (processing goes on), ends the run when
-//! closed; and `--present` without a display is bad input.
+//! closed; and `--present` without a display is bad input. On Wayland (a headless weston),
+//! frames are presented as the compositor takes them, and a surface it never shows does not
+//! stop the run.
 //!
 //! The run's frames are a small TUM folder written here, so that the image shown (the
 //! capture's colour, until the views stage lands) is known without the code under test.
@@ -65,6 +67,52 @@ impl Xvfb {
 }
 
 impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A headless weston (Wayland) with `shell`, on a socket in a runtime folder of its own,
+/// stopped when dropped.
+struct Weston {
+    child: Child,
+    runtime: tempfile::TempDir,
+}
+
+impl Weston {
+    fn start(shell: &str) -> Weston {
+        let runtime = common::temp_dir("weston");
+        let dir = runtime.path();
+        std::fs::set_permissions(dir, std::os::unix::fs::PermissionsExt::from_mode(0o700)).unwrap();
+        let child = Command::new("weston")
+            .args([
+                "--backend=headless-backend.so",
+                "--socket=arlight-test",
+                "--width=1024",
+                "--height=768",
+                &format!("--shell={shell}"),
+            ])
+            .env("XDG_RUNTIME_DIR", dir)
+            .env_remove("DISPLAY")
+            .env_remove("WAYLAND_DISPLAY")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("weston (apt-get install weston; ci/install-deps installs it)");
+        let start = Instant::now();
+        while !dir.join("arlight-test.lock").exists() || !dir.join("arlight-test").exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "weston made no socket"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Weston { child, runtime }
+    }
+}
+
+impl Drop for Weston {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
@@ -571,6 +619,71 @@ fn a_window_uncovered_between_frames_shows_the_last_frame_again() {
     let err = stderr_of(&out);
     assert_eq!(code, 130, "exit code after SIGINT mid-run: {err}");
     assert_no_validation(&err);
+}
+
+/// `arlight run --present` of 6 frames on weston with `shell` (Wayland only: no DISPLAY);
+/// report.json's `present`, once the run has ended (exit 0, no validation message).
+fn present_on_wayland(shell: &str) -> serde_json::Value {
+    let weston = Weston::start(shell);
+    let tmp = common::temp_dir("present-wayland");
+    let input = tmp.path().join("tum");
+    write_tum(&input, SLOW_FRAMES, 0.1);
+    let out = tmp.path().join("out");
+    let err = std::fs::File::create(out.with_extension("stderr")).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_arlight"))
+        .args([
+            "run",
+            "--present",
+            "--views",
+            "1",
+            "--intrinsics",
+            "200,200,79.5,59.5",
+        ])
+        .arg("--input")
+        .arg(format!("tum:{}", input.display()))
+        .arg("--out")
+        .arg(&out)
+        .env_remove("DISPLAY")
+        .env("WAYLAND_DISPLAY", "arlight-test")
+        .env("XDG_RUNTIME_DIR", weston.runtime.path())
+        .env("ARLIGHT_VALIDATION", "1")
+        .stdout(Stdio::null())
+        .stderr(err)
+        .spawn()
+        .expect("run arlight");
+    let code = wait_exit(&mut child, Duration::from_secs(120));
+    let err = stderr_of(&out);
+    assert_eq!(code, 0, "exit code on weston's {shell}: {err}");
+    assert_no_validation(&err);
+    let report = common::read_json(&out.join("report.json"));
+    assert_eq!(report["status"], "complete", "{err}");
+    assert_eq!(report["frames"]["processed"], SLOW_FRAMES as u64);
+    let p = report["present"].clone();
+    let shown = p["frames"].as_u64().unwrap() + p["dropped"].as_u64().unwrap();
+    assert_eq!(
+        shown, SLOW_FRAMES as u64,
+        "every frame presented or dropped: {p}"
+    );
+    p
+}
+
+#[test]
+fn on_wayland_frames_are_presented_as_the_compositor_takes_them() {
+    let _one = one_display();
+    let p = present_on_wayland("desktop-shell.so");
+    // The first frame, and later ones once weston has shown the one before (its frame
+    // callback): more than one shows that the callbacks come.
+    assert!(p["frames"].as_u64().unwrap() >= 2, "{p}");
+}
+
+#[test]
+fn on_wayland_a_surface_the_compositor_never_shows_does_not_stop_the_run() {
+    let _one = one_display();
+    // weston's kiosk-shell never showed arlight's window (measured: no frame callback came,
+    // and FIFO's vkQueuePresentKHR then waited for one for ever, at the second frame). The
+    // run goes on, the frames after the first dropped.
+    let p = present_on_wayland("kiosk-shell.so");
+    assert!(p["frames"].as_u64().unwrap() >= 1, "{p}");
 }
 
 /// The stereo PNGs the run has written so far.

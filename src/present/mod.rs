@@ -148,7 +148,18 @@ struct App {
     error: Option<String>,
     closed: bool,
     resized: bool,
+    /// The window's content was lost (X11: exposed) and wants the last frame again.
     redraw: bool,
+    /// A Wayland window, which is never told it was exposed or minimised: the compositor
+    /// paces it by frame callbacks instead (`ready`).
+    wayland: bool,
+    /// Wayland: the compositor has shown the last frame presented (its frame callback came:
+    /// winit's RedrawRequested after `pre_present_notify` and `request_redraw`), so the next
+    /// present does not block. FIFO's vkQueuePresentKHR waits for the previous frame's
+    /// callback, which a compositor never sends for a surface it does not show (minimised,
+    /// on another workspace, or as weston's kiosk-shell did: measured, the run hung in
+    /// wl_display_dispatch_queue at its second frame): such frames are dropped instead.
+    ready: bool,
 }
 
 impl ApplicationHandler for App {
@@ -165,6 +176,7 @@ impl ApplicationHandler for App {
         match event {
             WindowEvent::CloseRequested | WindowEvent::Destroyed => self.closed = true,
             WindowEvent::Resized(_) => self.resized = true,
+            WindowEvent::RedrawRequested if self.wayland => self.ready = true,
             WindowEvent::RedrawRequested => self.redraw = true,
             _ => {}
         }
@@ -241,6 +253,8 @@ impl Presenter {
                 closed: false,
                 resized: false,
                 redraw: false,
+                wayland: false,
+                ready: true,
             },
             event_loop,
             pacer: Pacer::new(options.pace, options.live),
@@ -260,9 +274,13 @@ impl Presenter {
             }
             presenter.pump(Duration::from_millis(10));
         }
-        if presenter.app.window.is_none() {
+        let Some(window) = presenter.app.window.as_ref() else {
             return Err(unreachable(&"the window was not created within 5 s"));
-        }
+        };
+        presenter.app.wayland = matches!(
+            window.display_handle().map(|h| h.as_raw()),
+            Ok(winit::raw_window_handle::RawDisplayHandle::Wayland(_))
+        );
         Ok(presenter)
     }
 
@@ -414,13 +432,20 @@ impl Presenter {
                     Pixels::Host(&self.rgba)
                 }
             };
-        let drawable = self.drawable()?;
-        let fit = self.options.fit;
-        let swapchain = self
-            .swapchain
-            .as_mut()
-            .ok_or_else(|| Error::Internal("present: no swapchain".into()))?;
-        let shown = swapchain.present(pixels, width, height, fit, drawable, Duration::ZERO)?;
+        let shown = if self.app.ready || !self.app.wayland {
+            let drawable = self.drawable()?;
+            let fit = self.options.fit;
+            let window = self.window()?.clone();
+            let swapchain = self
+                .swapchain
+                .as_mut()
+                .ok_or_else(|| Error::Internal("present: no swapchain".into()))?;
+            presented(&window, &mut self.app, || {
+                swapchain.present(pixels, width, height, fit, drawable, Duration::ZERO)
+            })?
+        } else {
+            Shown::NoImage
+        };
         self.last_shown = shown == Shown::Presented;
         if self.last_shown {
             self.frames += 1;
@@ -473,15 +498,37 @@ impl Presenter {
     /// scaled to the window as it is now; whether it was presented (false: none shown yet, no
     /// image free, or the window is minimised).
     fn present_again(&mut self, timeout: Duration) -> Result<bool> {
+        if self.app.wayland && !self.app.ready {
+            return Ok(false);
+        }
         let drawable = self.drawable()?;
         let fit = self.options.fit;
-        match self.swapchain.as_mut() {
-            Some(s) => {
-                Ok(s.present(Pixels::Again, 0, 0, fit, drawable, timeout)? == Shown::Presented)
-            }
-            None => Ok(false),
-        }
+        let window = self.window()?.clone();
+        let Some(s) = self.swapchain.as_mut() else {
+            return Ok(false);
+        };
+        let shown = presented(&window, &mut self.app, || {
+            s.present(Pixels::Again, 0, 0, fit, drawable, timeout)
+        })?;
+        Ok(shown == Shown::Presented)
     }
+}
+
+/// Runs `present` (one swapchain present to `window`) with what Wayland's pacing needs around
+/// it: a frame callback asked for on the commit (`pre_present_notify`), and once presented, a
+/// RedrawRequested asked for when it comes (`App::ready`).
+fn presented(
+    window: &Window,
+    app: &mut App,
+    present: impl FnOnce() -> Result<Shown>,
+) -> Result<Shown> {
+    window.pre_present_notify();
+    let shown = present()?;
+    if shown == Shown::Presented && app.wayland {
+        app.ready = false;
+        window.request_redraw();
+    }
+    Ok(shown)
 }
 
 /// The context of `arlight run`, with the presenter `mode` asks for: in `Auto`, a display
