@@ -520,25 +520,48 @@ fn wait_for_any_frame(display: &str, out: &Path) -> usize {
     );
 }
 
-#[test]
-fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
-    let _one = one_display();
+/// A slow run (SLOW_FRAMES frames 1.9 s apart, one view) presenting on an Xvfb of its own,
+/// with the test's own connection to that display and the run's window.
+struct SlowRun {
+    child: Child,
+    out: std::path::PathBuf,
+    conn: x11rb::rust_connection::RustConnection,
+    win: u32,
+    x: Xvfb,
+    _tmp: tempfile::TempDir,
+}
+
+fn slow_run(name: &str) -> SlowRun {
     let x = Xvfb::start();
-    let tmp = common::temp_dir("present-close");
+    let tmp = common::temp_dir(name);
     let input = tmp.path().join("tum");
     write_tum(&input, SLOW_FRAMES, 1.9);
     let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
+    let child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
     let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
     let root = conn.setup().roots[screen].root;
     let win = find_window(&conn, root);
-    wait_for_any_frame(&x.display, &out);
-    close_window(&conn, win);
-    let code = wait_exit(&mut child, Duration::from_secs(60));
-    let err = stderr_of(&out);
+    SlowRun {
+        child,
+        out,
+        conn,
+        win,
+        x,
+        _tmp: tmp,
+    }
+}
+
+#[test]
+fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
+    let _one = one_display();
+    let mut r = slow_run("present-close");
+    wait_for_any_frame(&r.x.display, &r.out);
+    close_window(&r.conn, r.win);
+    let code = wait_exit(&mut r.child, Duration::from_secs(60));
+    let err = stderr_of(&r.out);
     assert_eq!(code, 0, "exit code after closing the window: {err}");
     assert_no_validation(&err);
-    let report = common::read_json(&out.join("report.json"));
+    let report = common::read_json(&r.out.join("report.json"));
     assert_eq!(report["status"], "complete");
     let processed = report["frames"]["processed"].as_u64().unwrap();
     assert!(
@@ -551,72 +574,70 @@ fn closing_the_window_ends_the_run_as_if_the_input_had_ended() {
         shown, processed,
         "every processed frame presented or dropped: {p}"
     );
-    assert!(out.join("trajectory.txt").is_file() && out.join("lights.json").is_file());
+    assert!(r.out.join("trajectory.txt").is_file() && r.out.join("lights.json").is_file());
 }
 
 #[test]
 fn a_window_uncovered_between_frames_shows_the_last_frame_again() {
     let _one = one_display();
-    let x = Xvfb::start();
-    let tmp = common::temp_dir("present-expose");
-    let input = tmp.path().join("tum");
     // Frames 1.9 s apart (pacing waits for gaps up to 2 s): the window is covered and
     // uncovered within 0.5 s of a frame's showing, well inside its gap.
-    write_tum(&input, SLOW_FRAMES, 1.9);
-    let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
-    let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
-    let root = conn.setup().roots[screen].root;
-    let win = find_window(&conn, root);
+    let mut r = slow_run("present-expose");
     // Just after a frame is first seen, so that the next one is over a second away.
-    let first = wait_for_any_frame(&x.display, &out);
+    let first = wait_for_any_frame(&r.x.display, &r.out);
     let frame = loop {
-        match showing(&x.display, &out) {
+        match showing(&r.x.display, &r.out) {
             Some(i) if i > first => break i,
-            _ if child.try_wait().unwrap().is_some() => {
-                panic!("the run ended: {}", stderr_of(&out))
+            _ if r.child.try_wait().unwrap().is_some() => {
+                panic!("the run ended: {}", stderr_of(&r.out))
             }
             _ => std::thread::sleep(Duration::from_millis(20)),
         }
     };
     let at = Instant::now();
     // Another window over it (Xvfb keeps no backing store: what it covers is lost), then gone.
-    let cover = conn.generate_id().unwrap();
-    let aux = CreateWindowAux::new().background_pixel(conn.setup().roots[screen].white_pixel);
-    conn.create_window(
-        x11rb::COPY_DEPTH_FROM_PARENT,
-        cover,
-        root,
-        0,
-        0,
-        2 * W as u16,
-        2 * H as u16,
-        0,
-        WindowClass::INPUT_OUTPUT,
-        x11rb::COPY_FROM_PARENT,
-        &aux,
-    )
-    .unwrap();
-    conn.map_window(cover).unwrap();
-    conn.flush().unwrap();
+    let cover = r.conn.generate_id().unwrap();
+    // Xvfb's one screen.
+    let (root, white) = (
+        r.conn.setup().roots[0].root,
+        r.conn.setup().roots[0].white_pixel,
+    );
+    let aux = CreateWindowAux::new().background_pixel(white);
+    r.conn
+        .create_window(
+            x11rb::COPY_DEPTH_FROM_PARENT,
+            cover,
+            root,
+            0,
+            0,
+            2 * W as u16,
+            2 * H as u16,
+            0,
+            WindowClass::INPUT_OUTPUT,
+            x11rb::COPY_FROM_PARENT,
+            &aux,
+        )
+        .unwrap();
+    r.conn.map_window(cover).unwrap();
+    r.conn.flush().unwrap();
     std::thread::sleep(Duration::from_millis(150));
-    let covered = showing(&x.display, &out);
-    conn.destroy_window(cover).unwrap();
-    conn.flush().unwrap();
+    let covered = showing(&r.x.display, &r.out);
+    r.conn.destroy_window(cover).unwrap();
+    r.conn.flush().unwrap();
     let mut now = None;
     while now.is_none() && at.elapsed() < Duration::from_millis(1500) {
         std::thread::sleep(Duration::from_millis(20));
-        now = showing(&x.display, &out);
+        now = showing(&r.x.display, &r.out);
     }
-    assert_eq!(covered, None, "the cover did not hide the window {win}");
+    assert_eq!(covered, None, "the cover did not hide the window {}", r.win);
     assert_eq!(
         now,
         Some(frame),
         "uncovered between frames, the window did not show frame {frame} again"
     );
-    signal(&child, "INT");
-    let code = wait_exit(&mut child, Duration::from_secs(60));
-    let err = stderr_of(&out);
+    signal(&r.child, "INT");
+    let code = wait_exit(&mut r.child, Duration::from_secs(60));
+    let err = stderr_of(&r.out);
     assert_eq!(code, 130, "exit code after SIGINT mid-run: {err}");
     assert_no_validation(&err);
 }
@@ -707,54 +728,49 @@ fn set_minimised(conn: &impl Connection, win: u32, minimised: bool) {
 #[test]
 fn a_minimised_window_is_not_presented_to_and_processing_goes_on() {
     let _one = one_display();
-    let x = Xvfb::start();
-    let tmp = common::temp_dir("present-minimise");
-    let input = tmp.path().join("tum");
-    write_tum(&input, SLOW_FRAMES, 1.9);
-    let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
-    let (conn, screen) = x11rb::connect(Some(&x.display)).expect("connect to Xvfb");
-    let root = conn.setup().roots[screen].root;
-    let win = find_window(&conn, root);
-    wait_for_any_frame(&x.display, &out);
-    set_minimised(&conn, win, true);
+    let mut r = slow_run("present-minimise");
+    wait_for_any_frame(&r.x.display, &r.out);
+    set_minimised(&r.conn, r.win, true);
     // Frame k's PNG is written after the minimise; once frame k + 1's is, frame k was offered
     // to the presenter (a frame is shown before the next is processed) while minimised.
-    let k = written(&out);
+    let k = written(&r.out);
     assert!(
         k + 2 < SLOW_FRAMES,
         "the first frame was shown only after {k} of {SLOW_FRAMES} frames"
     );
     let start = Instant::now();
-    while written(&out) < k + 2 && start.elapsed() < Duration::from_secs(60) {
+    while written(&r.out) < k + 2 && start.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(written(&out) >= k + 2, "processing stopped while minimised");
-    set_minimised(&conn, win, false);
+    assert!(
+        written(&r.out) >= k + 2,
+        "processing stopped while minimised"
+    );
+    set_minimised(&r.conn, r.win, false);
     // Restored: the run's last frame is presented again.
     let last = loop {
-        if let Some(f) = shown(&out, SLOW_FRAMES - 1) {
+        if let Some(f) = shown(&r.out, SLOW_FRAMES - 1) {
             break f;
         }
         assert!(
             start.elapsed() < Duration::from_secs(60),
             "the run never reached its last frame: {}",
-            stderr_of(&out)
+            stderr_of(&r.out)
         );
         std::thread::sleep(Duration::from_millis(100));
     };
-    let (diff, size) = wait_for_window(&x.display, W, H, |x, y| last.get_pixel(x, y).0);
+    let (diff, size) = wait_for_window(&r.x.display, W, H, |x, y| last.get_pixel(x, y).0);
     assert!(
         diff.is_some_and(|d| d <= 1),
         "restored, the window (size {size:?}) differs from the last frame by {diff:?}"
     );
-    wait_for_status(&mut child, &out, "complete", Duration::from_secs(60));
-    signal(&child, "INT");
-    let code = wait_exit(&mut child, Duration::from_secs(60));
-    let err = stderr_of(&out);
+    wait_for_status(&mut r.child, &r.out, "complete", Duration::from_secs(60));
+    signal(&r.child, "INT");
+    let code = wait_exit(&mut r.child, Duration::from_secs(60));
+    let err = stderr_of(&r.out);
     assert_eq!(code, 0, "exit code after SIGINT during the linger: {err}");
     assert_no_validation(&err);
-    let report = common::read_json(&out.join("report.json"));
+    let report = common::read_json(&r.out.join("report.json"));
     assert_eq!(
         report["frames"]["processed"].as_u64(),
         Some(SLOW_FRAMES as u64)
@@ -778,19 +794,14 @@ fn a_minimised_window_is_not_presented_to_and_processing_goes_on() {
 #[test]
 fn sigint_while_presenting_frames_is_an_interrupted_run() {
     let _one = one_display();
-    let x = Xvfb::start();
-    let tmp = common::temp_dir("present-sigint");
-    let input = tmp.path().join("tum");
-    write_tum(&input, SLOW_FRAMES, 1.9);
-    let out = tmp.path().join("out");
-    let mut child = spawn_run(&x.display, &input, &out, &["--views", "1"]);
-    wait_for_any_frame(&x.display, &out);
-    signal(&child, "INT");
-    let code = wait_exit(&mut child, Duration::from_secs(60));
-    let err = stderr_of(&out);
+    let mut r = slow_run("present-sigint");
+    wait_for_any_frame(&r.x.display, &r.out);
+    signal(&r.child, "INT");
+    let code = wait_exit(&mut r.child, Duration::from_secs(60));
+    let err = stderr_of(&r.out);
     assert_eq!(code, 130, "exit code after SIGINT mid-run: {err}");
     assert_no_validation(&err);
-    let report = common::read_json(&out.join("report.json"));
+    let report = common::read_json(&r.out.join("report.json"));
     assert_eq!(report["status"], "interrupted");
     assert!(report["frames"]["processed"].as_u64().unwrap() < SLOW_FRAMES as u64);
     assert!(report["present"]["frames"].as_u64().unwrap() >= 1);
