@@ -63,6 +63,10 @@ mat3 rt = mat3(0.0);
 mat3 tt = mat3(0.0);
 vec3 br = vec3(0.0);
 vec3 bt = vec3(0.0);
+// The cross information X (T_CROSS), symmetric: [[xrr, xrt], [xrt^T, xtt]].
+mat3 xrr = mat3(0.0);
+mat3 xrt = mat3(0.0);
+mat3 xtt = mat3(0.0);
 // Residual sums and counts: T_RES_DEPTH .. T_PHOTO_PAIRS in order.
 float res_depth = 0.0, res_photo = 0.0, inliers = 0.0, rej_dist = 0.0, rej_angle = 0.0;
 float rej_invalid = 0.0, source = 0.0, depth_sum = 0.0, photo_pairs = 0.0;
@@ -88,6 +92,17 @@ bool inside(vec2 uv, int w, int h) {
 vec3 projected_gradient(vec2 gi, vec4 k, vec3 p, float iz) {
     vec2 s = gi * k.xy * iz;
     return vec3(s, -(s.x * p.x + s.y * p.y) * iz);
+}
+
+// Adds w (J_m J_c^T + J_c J_m^T) / 2 to X for the row J_m = [jr, jt] and its twin J_c = [cr, ct].
+void add_cross(vec3 jr, vec3 jt, vec3 cr, vec3 ct, float w) {
+    vec3 wr = 0.5 * w * jr;
+    vec3 wt = 0.5 * w * jt;
+    vec3 vr = 0.5 * w * cr;
+    vec3 vt = 0.5 * w * ct;
+    xrr += outerProduct(wr, cr) + outerProduct(vr, jr);
+    xrt += outerProduct(wr, ct) + outerProduct(vr, jt);
+    xtt += outerProduct(wt, ct) + outerProduct(vt, jt);
 }
 
 float huber(float r, float k) {
@@ -141,7 +156,9 @@ void pixel(uint i) {
     float r = dot(nm, d);
     float wd = huber(r, HUBER_K);
     vec3 pn = cross(p, nm);
-    add_row(pn, nm, r, DEPTH_NOISE ? wd * depth_noise_weight(p.z) : wd);
+    float wn = DEPTH_NOISE ? wd * depth_noise_weight(p.z) : wd;
+    add_row(pn, nm, r, wn);
+    add_cross(pn, nm, cross(p, n), n, wn);
     res_depth += wd * r * r;
     if (PHOTO_WEIGHT > 0.0 && inside(uv, w, h)) {
         // The frame's intensity: its own pixel, or where the point was at the colour's time
@@ -149,6 +166,9 @@ void pixel(uint i) {
         float ic;
         vec3 jr_c = vec3(0.0);
         vec3 jt_c = vec3(0.0);
+        // The frame's own intensity gradient at the point, as a gradient in space in the model
+        // camera (for X; zero where the frame's patch leaves the image).
+        vec3 gf = vec3(0.0);
         if (pc.warp_colour != 0u) {
             vec3 qc = rotate(pc.colour_rot, pcur) + pc.colour_t;
             vec2 m = k.xy * qc.xy / qc.z + k.zw;
@@ -165,10 +185,19 @@ void pixel(uint i) {
             ic = mix(mix(b00, b01, fb.x), mix(b10, b11, fb.x), fb.y);
             vec2 gb = vec2(mix(b01 - b00, b11 - b10, fb.y), mix(b10 - b00, b11 - b01, fb.x));
             float izc = 1.0 / qc.z;
-            jt_c = pc.colour_scale * projected_gradient(gb, k, qc, izc);
+            vec3 gq = projected_gradient(gb, k, qc, izc);
+            jt_c = pc.colour_scale * gq;
             jr_c = cross(qc, jt_c);
+            vec4 inv = vec4(-pc.colour_rot.xyz, pc.colour_rot.w);
+            gf = mat3(pc.t_mc) * rotate(inv, gq);
         } else {
             ic = imageLoad(frame_intensity, int(i)).x;
+            int col = int(i) - int(row) * w;
+            if (col + 1 < w && int(row) + 1 < h) {
+                float ix = imageLoad(frame_intensity, int(i) + 1).x;
+                float iy = imageLoad(frame_intensity, int(i) + w).x;
+                gf = mat3(pc.t_mc) * projected_gradient(vec2(ix - ic, iy - ic), k, pcur, 1.0 / zc);
+            }
         }
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
@@ -184,6 +213,7 @@ void pixel(uint i) {
         vec3 g = projected_gradient(gi, k, p, 1.0 / p.z);
         float wp = PHOTO_WEIGHT * huber(rp, PHOTO_HUBER);
         add_row(cross(p, g) + jr_c, g + jt_c, rp, wp);
+        add_cross(cross(p, g), g, cross(p, gf), gf, wp);
         res_photo += wp * rp * rp;
         photo_pairs += 1.0;
     }
@@ -194,6 +224,9 @@ void pixel(uint i) {
 // ms with these 9 vec4 sums, 9.5 ms with 36 scalar ones. Now (tum_fr3_teddy_48): 4.9 ms, of
 // which 0.5 ms with no pixel work at all (the list, the sums and the reduction).
 #define SUBGROUP_SUM4(T, V) { vec4 s_ = subgroupAdd(V); if (subgroupElect()) { uint o_ = gl_SubgroupID * TERMS + (T); sub_sums[o_] = s_.x; sub_sums[o_ + 1u] = s_.y; sub_sums[o_ + 2u] = s_.z; sub_sums[o_ + 3u] = s_.w; } }
+
+// The subgroup sum of one term, into slot T of this subgroup's row of sub_sums.
+#define SUBGROUP_SUM1(T, V) { float s_ = subgroupAdd(V); if (subgroupElect()) { sub_sums[gl_SubgroupID * TERMS + (T)] = s_; } }
 
 // The terms in the host's layout: the upper triangle of H row by row, b, then the sums.
 void subgroup_sums() {
@@ -206,6 +239,12 @@ void subgroup_sums() {
     SUBGROUP_SUM4(24u, vec4(bt.x, bt.y, bt.z, res_depth))
     SUBGROUP_SUM4(28u, vec4(res_photo, inliers, rej_dist, rej_angle))
     SUBGROUP_SUM4(32u, vec4(rej_invalid, source, depth_sum, photo_pairs))
+    SUBGROUP_SUM4(36u, vec4(xrr[0][0], xrr[1][0], xrr[2][0], xrt[0][0]))
+    SUBGROUP_SUM4(40u, vec4(xrt[1][0], xrt[2][0], xrr[1][1], xrr[2][1]))
+    SUBGROUP_SUM4(44u, vec4(xrt[0][1], xrt[1][1], xrt[2][1], xrr[2][2]))
+    SUBGROUP_SUM4(48u, vec4(xrt[0][2], xrt[1][2], xrt[2][2], xtt[0][0]))
+    SUBGROUP_SUM4(52u, vec4(xtt[1][0], xtt[2][0], xtt[1][1], xtt[2][1]))
+    SUBGROUP_SUM1(56u, xtt[2][2])
 }
 
 void main() {

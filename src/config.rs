@@ -374,6 +374,21 @@ pub struct TrackingConfig {
     /// A frame is lost when the condition number of the 6x6 system (translation scaled by the
     /// mean depth) is above this.
     pub max_condition: f64,
+    /// A frame is lost when its signal condition is above this: the largest eigenvalue of the
+    /// 6x6 system over the smallest of its cross information (the structure that the frame and
+    /// the model both see; `stages::tracking::System::signal_condition`), rotation in metres
+    /// at the mean depth. A plane alone constrains only 3 of the 6 directions; the noise of the
+    /// normals makes the system itself look constrained in the other 3, but adds to the cross
+    /// information only a fluctuation about zero, of relative size sigma_m sigma_c / sqrt(N)
+    /// against the largest eigenvalue (~ the inliers' summed weight), for model and frame
+    /// normal noise sigma_m, sigma_c (radians) and N inliers. With the Kinect noise on the
+    /// synthetic room's plain ceiling at 1.4 m, 320x240 (sigma_c ~0.035 from the normals' RMS
+    /// disagreement of 0.05, sigma_m ~0.01 from the system's weak eigenvalues, N ~7e4) that
+    /// is 1.3e-6: 1e5 asks the weakest direction for 1e-5 of the strongest, 7.6 of those
+    /// fluctuations (15 at 640x480). Measured: on the plain ceiling the cross information's
+    /// smallest eigenvalue is <= 0 or the signal condition >= 3.2e5; on views with structure
+    /// (synthetic room and the TUM recordings) it is at most 2.4e3.
+    pub max_signal_condition: f64,
     /// Re-initialise the model after this many lost frames in a row.
     pub reinit_after: u32,
 }
@@ -394,6 +409,7 @@ impl Default for TrackingConfig {
             anderson: true,
             min_inlier_share: 0.3,
             max_condition: 1e5,
+            max_signal_condition: 1e5,
             reinit_after: 10,
         }
     }
@@ -832,6 +848,9 @@ impl Config {
                 "tracking.min_update / min_inlier_share / max_condition",
                 "an update >= 0, a share in 0..1, a condition > 1",
             );
+        }
+        if !positive(t.max_signal_condition - 1.0) {
+            return bad("tracking.max_signal_condition", "a condition > 1");
         }
         self.keyframes.validate()?;
         if !positive(self.accumulate.delta as f64) || !(0.0..=1.0).contains(&self.accumulate.blend)

@@ -274,7 +274,7 @@ impl RunOutputs {
         let mut frames_csv = BufWriter::new(file);
         writeln!(
             frames_csv,
-            "frame,timestamp,state,inlier_share,residual,condition,coverage,lights,keyframe"
+            "frame,timestamp,state,inlier_share,residual,condition,signal_condition,coverage,lights,keyframe"
         )
         .map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(RunOutputs {
@@ -356,13 +356,14 @@ impl RunOutputs {
                 self.rejected.angle += h.rejected_angle;
                 self.rejected.invalid += h.rejected_invalid;
                 format!(
-                    "{:.6},{},{}",
+                    "{:.6},{},{},{}",
                     h.inlier_share,
                     finite(h.residual),
-                    finite(h.condition)
+                    finite(h.condition),
+                    finite(h.signal_condition)
                 )
             }
-            None => ",,".to_string(),
+            None => ",,,".to_string(),
         };
         let path = self.out.join("frames.csv");
         let keyframe = t.keyframe.map_or(String::new(), |k| k.to_string());

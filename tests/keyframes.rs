@@ -438,27 +438,19 @@ fn two_laps_revisit_and_ate() {
 /// the table the camera re-anchors to a keyframe (`relocated`) in the same world: the poses
 /// after it match the ground truth, and the object's box goes on filling where it was.
 ///
-/// Exact depth and tracking.max_condition = 1e4: the default 1e5 does not flag the plain
-/// ceiling as lost. Measured (320x240): the 6x6 system's condition on the plane alone is
-/// 1.2e4-1.3e4 with the Kinect noise (whose noisy normals make it look constrained; the
-/// tracker then slides 1.15 m along the ceiling as `ok`) and ~1e5 with exact depth, against
-/// 2e2-6e3 on the views with structure. Measured here: lost from frame 64 (62 frames),
-/// relocated at 127 to keyframe 10, position RMSE after it 5 mm.
+/// The default configuration, with the Kinect depth noise: on the plane alone the 6x6
+/// system's condition is 1.2e4-3e4, within tracking.max_condition (the noisy normals make it
+/// look constrained; by that rule alone the tracker slid 1.15 m along the ceiling as `ok`),
+/// but the cross information finds nothing there that the frame and the model both see: the
+/// signal condition is infinite or >= 3.2e5, against at most 2.4e3 on the views with
+/// structure (tracking.max_signal_condition 1e5). Measured here (320x240): lost from frame 65
+/// (60 frames), relocated at 126; the frames over the plain ceiling (signal condition above
+/// the bound) are all lost.
 #[test]
 fn lost_on_the_ceiling_and_found_at_the_table() {
     use arlight::io::synthetic::CEILING_FRAMES;
     let out = common::temp_dir("kf-ceiling");
-    run_synthetic(
-        "ceiling",
-        CEILING_FRAMES,
-        &[
-            "--set",
-            "synthetic.noise=false",
-            "--set",
-            "tracking.max_condition=1e4",
-        ],
-        out.path(),
-    );
+    run_synthetic("ceiling", CEILING_FRAMES, &[], out.path());
     let rows = frame_rows(out.path());
     let csv = std::fs::read_to_string(out.path().join("frames.csv")).unwrap();
     let coverage: Vec<f64> = {
@@ -489,6 +481,23 @@ fn lost_on_the_ceiling_and_found_at_the_table() {
         .filter(|r| r.0 == "lost")
         .count();
     assert!(lost >= 20, "{lost} lost frames");
+    // Every frame that sees the plain ceiling alone is lost: those whose ground-truth view
+    // is pitched up by 65 degrees or more (from about 62 up it holds nothing else).
+    let truth = arlight::config::SyntheticPath::Ceiling.ground_truth(CEILING_FRAMES);
+    let plain: Vec<usize> = (0..truth.len())
+        .filter(|&i| {
+            let forward = truth[i].1.z_axis.truncate();
+            (-forward.y).asin().to_degrees() >= 65.0
+        })
+        .collect();
+    println!("{} frames see the plain ceiling alone", plain.len());
+    assert!(plain.len() >= 20, "{plain:?}");
+    for &i in &plain {
+        assert_eq!(
+            rows[i].0, "lost",
+            "frame {i} sees the plain ceiling: {states}"
+        );
+    }
     assert!(
         rows.iter()
             .all(|r| ["ok", "lost", "relocated"].contains(&r.0.as_str())),

@@ -154,6 +154,19 @@ fn tracking_system_matches_cpu_reference() {
                 <= 5e-3 * cpu.residual_photo.abs() + 1e-9
         );
         assert!((gpu.depth_sum - cpu.depth_sum).abs() <= 5e-3 * cpu.depth_sum);
+        // The cross information, against the largest term of H (X is no larger).
+        for a in 0..6 {
+            for b in 0..6 {
+                assert!(
+                    (gpu.x[a][b] - cpu.x[a][b]).abs() <= 5e-3 * hmax,
+                    "X[{a}][{b}]: gpu {} cpu {}",
+                    gpu.x[a][b],
+                    cpu.x[a][b]
+                );
+            }
+        }
+        let xmax = cpu.x.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(xmax > 0.1 * hmax, "X {:?} against H {:?}", cpu.x, cpu.h);
     }
     common::assert_no_validation_messages(&ctx);
 }
@@ -261,7 +274,8 @@ fn tracking_raw(t: &Tracking) -> Vec<u32> {
     v.extend(
         [s.residual_depth, s.residual_photo, s.inliers, s.depth_sum].map(|x| (x as f32).to_bits()),
     );
-    assert_eq!(TERMS, 36);
+    v.extend(s.x.iter().flatten().map(|x| (*x as f32).to_bits()));
+    assert_eq!(TERMS, 57);
     v
 }
 
@@ -733,4 +747,68 @@ fn colour_from_depth_is_the_velocity_over_the_colour_interval() {
     assert!(colour_from_depth(&velocity, 0.033, 0.0).is_none());
     assert!(colour_from_depth(&DMat4::IDENTITY, 0.033, 0.01).is_none());
     assert!(colour_from_depth(&velocity, 0.0, 0.01).is_none());
+}
+
+/// `capture` with the Kinect v1 axial noise (`depth_noise.glsl`, sigma(z) = 0.0012 + 0.0019
+/// (z - 0.4)^2 m), Gaussian, from `rng`.
+fn with_depth_noise(mut capture: Capture, rng: &mut common::Lcg) -> Capture {
+    for z in capture.depth.iter_mut().filter(|z| **z > 0.0) {
+        let zf = *z as f64;
+        let sigma = 0.0012 + 0.0019 * (zf - 0.4) * (zf - 0.4);
+        // Box-Muller.
+        let (u1, u2) = (1.0 - rng.unit(), rng.unit());
+        let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        *z = (zf + g * sigma) as f32;
+    }
+    capture
+}
+
+/// A plain plane with depth noise: the noise of its normals makes the 6x6 system look
+/// constrained along the plane (its condition within tracking.max_condition, which alone would
+/// call the frame tracked), but the cross information finds no structure there that the frame
+/// and the model share: lost, by the signal condition. The textured corner under the same
+/// noise stays tracked, its signal condition well within the bound.
+#[test]
+fn a_noisy_plane_is_lost_by_its_signal_condition() {
+    let ctx = common::context();
+    let (w, h) = (320u32, 240u32);
+    let k = intrinsics(w);
+    let config = Config::default();
+    let cfg = &config.tracking;
+    let mut rng = common::Lcg(7);
+    for (name, scene) in [("plane", Scene::Plane), ("corner", Scene::Corner)] {
+        let mut engine = Engine::new(&ctx, &config, w, h).unwrap();
+        for i in 0..4 {
+            let t = pose(
+                [0.2 * i as f64, -0.1 * i as f64, 0.0],
+                [0.004 * i as f64, 0.0, 0.0],
+            );
+            let f = with_depth_noise(render(scene, &t, w, h, &k, i), &mut rng);
+            let o = engine.process(&f, None, false).unwrap();
+            assert_finite(&o);
+            let Some(hl) = o.tracking.health else {
+                continue;
+            };
+            println!("{name} frame {i}: {:?}, {hl:?}", o.tracking.state);
+            match scene {
+                Scene::Plane => {
+                    assert!(
+                        hl.condition <= cfg.max_condition,
+                        "the noise should make the plane's system look conditioned: {hl:?}"
+                    );
+                    assert!(hl.signal_condition > cfg.max_signal_condition, "{hl:?}");
+                    assert_eq!(o.tracking.state, TrackingState::Lost, "{hl:?}");
+                    assert_eq!(o.pose(), DMat4::IDENTITY, "a lost frame holds the pose");
+                }
+                _ => {
+                    assert!(
+                        hl.signal_condition <= 0.1 * cfg.max_signal_condition,
+                        "{hl:?}"
+                    );
+                    assert_eq!(o.tracking.state, TrackingState::Ok, "{hl:?}");
+                }
+            }
+        }
+    }
+    common::assert_no_validation_messages(&ctx);
 }

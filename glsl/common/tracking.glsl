@@ -32,8 +32,9 @@ float depth_noise_weight(float z) {
 }
 
 // The reduced system: TERMS floats. 0..20 the upper triangle of H (row-major), 21..26 b =
-// sum w J r, then the sums below.
-const uint TERMS = 36;
+// sum w J r, then the sums below, then 36..56 the upper triangle of the cross information X
+// (T_CROSS).
+const uint TERMS = 57;
 const uint T_RES_DEPTH = 27;    // sum w r^2 of the point-to-plane residuals, m^2
 const uint T_RES_PHOTO = 28;    // sum lambda w r^2 of the photometric residuals
 const uint T_INLIERS = 29;      // pairs that passed both tests
@@ -43,3 +44,8 @@ const uint T_REJ_INVALID = 32;  // usable current pixels without a valid model p
 const uint T_SOURCE = 33;       // current pixels with depth in range
 const uint T_DEPTH_SUM = 34;    // sum of the inliers' depths (for the condition's scale), m
 const uint T_PHOTO_PAIRS = 35;  // pairs that gave a photometric residual
+// X = sum w (J_m J_c^T + J_c J_m^T) / 2: each row's Jacobian J_m (from the model's normal or
+// intensity gradient, as in H) against J_c, the same row's Jacobian from the frame's own normal
+// or intensity gradient at the point. Noise in the model and in the frame is independent, so it
+// adds to H but not, on average, to X: X holds the structure both see (stages::tracking::System).
+const uint T_CROSS = 36;

@@ -19,7 +19,7 @@ pub struct TrackingPush {
 }
 
 /// Floats in one reduced system (`TERMS` in `glsl/common/tracking.glsl`).
-pub const TERMS: usize = 36;
+pub const TERMS: usize = 57;
 
 /// A colour image's depth camera -> colour camera transform as push constants (the
 /// `colour_rot`, `colour_t`, `warp_colour` members of the tracking, accumulate and envbox

@@ -82,6 +82,31 @@ pub fn photometric(
     colour: Option<(&Mat4, f32)>,
     k: &Intrinsics,
 ) -> Option<(f32, [f32; 6])> {
+    photometric_row(frame, model, i, t_mc, colour, k).map(|r| (r.residual, r.jacobian))
+}
+
+/// A photometric row: [`photometric`]'s residual and Jacobian, and the two halves of its
+/// cross information (`T_CROSS` in `glsl/common/tracking.glsl`).
+pub struct PhotometricRow {
+    pub residual: f32,
+    pub jacobian: [f32; 6],
+    /// The model's part of the Jacobian, [p x g, g].
+    pub model: [f32; 6],
+    /// The frame's own intensity gradient at the point as a gradient in space, in the model
+    /// camera: at pixel `i` by forward differences (zero on the last row or column), or, with
+    /// a colour warp, of its bilinear patch at the colour's point, rotated back.
+    pub frame_gradient: Vec3,
+}
+
+/// [`photometric`] with the halves of the row's cross information.
+pub fn photometric_row(
+    frame: &LevelMaps,
+    model: &LevelMaps,
+    i: usize,
+    t_mc: &Mat4,
+    colour: Option<(&Mat4, f32)>,
+    k: &Intrinsics,
+) -> Option<PhotometricRow> {
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     let (w, h) = (model.width as f32, model.height as f32);
     let project = |q: Vec3| Vec2::new(fx * q.x / q.z + cx, fy * q.y / q.z + cy);
@@ -93,7 +118,8 @@ pub fn photometric(
     if p.z <= 0.0 || !inside(uv) {
         return None;
     }
-    let (ic, jr_c, jt_c) = match colour {
+    let rot = Mat3::from_mat4(*t_mc);
+    let (ic, jr_c, jt_c, gf) = match colour {
         Some((c, s)) => {
             let q = c.transform_point3(pcur);
             let m = project(q);
@@ -101,15 +127,47 @@ pub fn photometric(
                 return None;
             }
             let (ic, g) = bilinear_with_gradient(frame, m);
-            let gc = s * projected_gradient(g, k, q);
-            (ic, q.cross(gc), gc)
+            let gq = projected_gradient(g, k, q);
+            let gc = s * gq;
+            let gf = rot * (Mat3::from_mat4(*c).transpose() * gq);
+            (ic, q.cross(gc), gc, gf)
         }
-        None => (frame.intensity[i], Vec3::ZERO, Vec3::ZERO),
+        None => {
+            let ic = frame.intensity[i];
+            let (col, row) = (i % frame.width, i / frame.width);
+            let gf = if col + 1 < frame.width && row + 1 < frame.height {
+                let g = Vec2::new(
+                    frame.intensity[i + 1] - ic,
+                    frame.intensity[i + frame.width] - ic,
+                );
+                rot * projected_gradient(g, k, pcur)
+            } else {
+                Vec3::ZERO
+            };
+            (ic, Vec3::ZERO, Vec3::ZERO, gf)
+        }
     };
     let (im, g) = bilinear_with_gradient(model, uv);
     let gv = projected_gradient(g, k, p);
-    let (jr, jt) = (p.cross(gv) + jr_c, gv + jt_c);
-    Some((im - ic, [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z]))
+    let pg = p.cross(gv);
+    let (jr, jt) = (pg + jr_c, gv + jt_c);
+    Some(PhotometricRow {
+        residual: im - ic,
+        jacobian: [jr.x, jr.y, jr.z, jt.x, jt.y, jt.z],
+        model: [pg.x, pg.y, pg.z, gv.x, gv.y, gv.z],
+        frame_gradient: gf,
+    })
+}
+
+/// Adds w (a c^T + c a^T) / 2 to the cross information (`T_CROSS`, upper triangle).
+fn add_cross(acc: &mut [f64; TERMS], a: [f32; 6], c: [f32; 6], w: f32) {
+    let mut k = 36;
+    for i in 0..6 {
+        for j in i..6 {
+            acc[k] += (0.5 * w * (a[i] * c[j] + c[i] * a[j])) as f64;
+            k += 1;
+        }
+    }
 }
 
 /// The reduced system of `frame` against `model` at `t_mc` (current -> model camera), with the
@@ -177,14 +235,25 @@ pub fn system(
         } else {
             wd
         };
-        add_row(&mut acc, [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z], r, wn);
+        let jm = [pn.x, pn.y, pn.z, nmv.x, nmv.y, nmv.z];
+        add_row(&mut acc, jm, r, wn);
+        let pc = p.cross(n);
+        add_cross(&mut acc, jm, [pc.x, pc.y, pc.z, n.x, n.y, n.z], wn);
         acc[27] += (wd * r * r) as f64;
         if cfg.photometric_weight > 0.0 {
-            let Some((rp, j)) = photometric(frame, model, i, t_mc, colour, k) else {
+            let Some(row) = photometric_row(frame, model, i, t_mc, colour, k) else {
                 continue;
             };
+            let (rp, j) = (row.residual, row.jacobian);
             let wp = cfg.photometric_weight * huber(rp, cfg.photometric_huber);
             add_row(&mut acc, j, rp, wp);
+            let (gf, pg) = (row.frame_gradient, p.cross(row.frame_gradient));
+            add_cross(
+                &mut acc,
+                row.model,
+                [pg.x, pg.y, pg.z, gf.x, gf.y, gf.z],
+                wp,
+            );
             acc[28] += (wp * rp * rp) as f64;
             acc[35] += 1.0;
         }

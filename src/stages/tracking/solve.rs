@@ -163,6 +163,7 @@ impl Solve {
             inlier_share: s.inlier_share(),
             residual: s.rms_residual(),
             condition: s.condition(),
+            signal_condition: s.signal_condition(),
             rejected_distance: s.rejected_distance as u64,
             rejected_angle: s.rejected_angle as u64,
             rejected_invalid: s.rejected_invalid as u64,

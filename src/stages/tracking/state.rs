@@ -104,6 +104,10 @@ pub struct TrackingHealth {
     /// Condition number of the 6x6 system (translation scaled by the mean depth); infinite
     /// when singular.
     pub condition: f64,
+    /// The largest eigenvalue of the system over the smallest of its cross information
+    /// ([`super::System::signal_condition`]): how well the structure that both the frame and
+    /// the model see constrains the weakest direction; infinite when nothing does.
+    pub signal_condition: f64,
     pub rejected_distance: u64,
     pub rejected_angle: u64,
     pub rejected_invalid: u64,
@@ -218,6 +222,7 @@ impl PoseState {
         let pose = self.model_pose * t_mc;
         let ok = health.inlier_share >= cfg.min_inlier_share
             && health.condition <= cfg.max_condition
+            && health.signal_condition <= cfg.max_signal_condition
             && pose.is_finite();
         if ok {
             self.velocity = self.pose.inverse() * pose;

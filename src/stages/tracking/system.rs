@@ -23,6 +23,8 @@ pub struct System {
     /// Sum of the inliers' depths in the model camera, m.
     pub depth_sum: f64,
     pub photo_pairs: f64,
+    /// The cross information X (`T_CROSS` in `glsl/common/tracking.glsl`), laid out as `h`.
+    pub x: [[f64; 6]; 6],
 }
 
 impl System {
@@ -47,6 +49,14 @@ impl System {
         s.source = t[33];
         s.depth_sum = t[34];
         s.photo_pairs = t[35];
+        k = 36;
+        for a in 0..6 {
+            for b in a..6 {
+                s.x[a][b] = t[k];
+                s.x[b][a] = t[k];
+                k += 1;
+            }
+        }
         s
     }
 
@@ -87,6 +97,46 @@ impl System {
         let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
             (lo.min(x), hi.max(x))
         });
+        if lo.is_nan() || lo <= 0.0 || !hi.is_finite() {
+            f64::INFINITY
+        } else {
+            hi / lo
+        }
+    }
+
+    /// The signal condition: the largest eigenvalue of H over the smallest of the cross
+    /// information X, both with the rotation in metres of motion at the inliers' mean depth d
+    /// (its rows and columns over d); `f64::INFINITY` when X has no positive smallest
+    /// eigenvalue (or there are no inliers).
+    ///
+    /// Why X: every row's Jacobian J_m holds the model's normal (or intensity gradient), and
+    /// their spread is what constrains a direction. On a plane only tz, rx and ry are
+    /// constrained by the geometry; the noise of the normals (and of the image, for the
+    /// photometric rows) adds information in the other directions as well, so that H alone
+    /// looks well conditioned (cond 1.2e4-1.3e4 on the synthetic ceiling with Kinect noise):
+    /// the solve then has nothing real to correct the prediction with along them, and the pose
+    /// slides with the constant velocity. X pairs each J_m with the same row's Jacobian from
+    /// the frame's own normal or gradient, J_c: the structure both see adds to X as to H, but
+    /// the noise of the model and that of the frame are independent and zero-mean, so it adds
+    /// to X only a fluctuation about zero. A direction that only noise constrains has an X
+    /// eigenvalue near zero, of either sign.
+    pub fn signal_condition(&self) -> f64 {
+        if self.inliers < 1.0 {
+            return f64::INFINITY;
+        }
+        let d = self.depth_sum / self.inliers;
+        let eigen = |m: &[[f64; 6]; 6]| {
+            let m: [[f64; 6]; 6] = std::array::from_fn(|a| {
+                std::array::from_fn(|b| {
+                    let sa = if a < 3 { 1.0 / d } else { 1.0 };
+                    let sb = if b < 3 { 1.0 / d } else { 1.0 };
+                    m[a][b] * sa * sb
+                })
+            });
+            pose::symmetric_eigen(m).0
+        };
+        let hi = eigen(&self.h).iter().fold(0.0f64, |m, &x| m.max(x));
+        let lo = eigen(&self.x).iter().fold(f64::INFINITY, |m, &x| m.min(x));
         if lo.is_nan() || lo <= 0.0 || !hi.is_finite() {
             f64::INFINITY
         } else {
