@@ -22,6 +22,11 @@
 //   image gives no photometric residual. C is the estimated motion scaled by s =
 //   colour_scale, inverted, so an update x of the pose moves q by -s (w x q + t) to first
 //   order, and J gains s [q x g_c, g_c], g_c = d pi/dq^T grad I_c (the frame patch's gradient).
+// Each row also adds to the cross information X (T_CROSS in tracking.glsl) its model-side
+// Jacobian against the frame-side twin: [p x n, n] with the frame's own normal n (rotated into
+// the model camera), and [p x g_f, g_f] with g_f the frame's intensity gradient at the point
+// (forward differences at its pixel, or its colour patch's gradient rotated back), in space in
+// the model camera. The tracker's health test weighs the structure both see by it.
 //
 // Reduction (deterministic): each invocation sums its (at most PIXELS_PER_THREAD) pixels of
 // the workgroup's block of tracking_compact's list in order, then
