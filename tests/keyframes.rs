@@ -444,8 +444,8 @@ fn two_laps_revisit_and_ate() {
 /// but the cross information finds nothing there that the frame and the model both see: the
 /// signal condition is infinite or >= 3.2e5, against at most 2.4e3 on the views with
 /// structure (tracking.max_signal_condition 1e5). Measured here (320x240): lost from frame 65
-/// (60 frames), relocated at 126; the frames over the plain ceiling (signal condition above
-/// the bound) are all lost.
+/// (60 frames, the 59 pitched up by 80 degrees or more among them), relocated at 126 to
+/// keyframe 11; position RMSE after it 6.3 mm.
 #[test]
 fn lost_on_the_ceiling_and_found_at_the_table() {
     use arlight::io::synthetic::CEILING_FRAMES;
@@ -481,13 +481,15 @@ fn lost_on_the_ceiling_and_found_at_the_table() {
         .filter(|r| r.0 == "lost")
         .count();
     assert!(lost >= 20, "{lost} lost frames");
-    // Every frame that sees the plain ceiling alone is lost: those whose ground-truth view
-    // is pitched up by 65 degrees or more (from about 62 up it holds nothing else).
+    // Every frame that sees the plain ceiling far from anything else is lost: those whose
+    // ground-truth view is pitched up by 80 degrees or more (its far edge then stays ~0.25 m
+    // short of the panels; from about 62 up the view holds little else, but the frames up to
+    // ~75 still see the panels' edges and may be tracked).
     let truth = arlight::config::SyntheticPath::Ceiling.ground_truth(CEILING_FRAMES);
     let plain: Vec<usize> = (0..truth.len())
         .filter(|&i| {
             let forward = truth[i].1.z_axis.truncate();
-            (-forward.y).asin().to_degrees() >= 65.0
+            (-forward.y).clamp(-1.0, 1.0).asin().to_degrees() >= 80.0
         })
         .collect();
     println!("{} frames see the plain ceiling alone", plain.len());
