@@ -43,6 +43,10 @@
 
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
+// Whether this variant sums the cross information X (T_CROSS); without it those terms are 0.
+// The host runs it for the iterations at full size (stages::tracking::Solve; the health test
+// reads X of the last), the one without it at the coarser levels.
+layout(constant_id = 9) const bool CROSS = true;
 
 // Every map is one 32-bit word per pixel (packing.glsl): at most 12 words read per pixel (9
 // without a colour warp).
@@ -163,7 +167,9 @@ void pixel(uint i) {
     vec3 pn = cross(p, nm);
     float wn = DEPTH_NOISE ? wd * depth_noise_weight(p.z) : wd;
     add_row(pn, nm, r, wn);
-    add_cross(pn, nm, cross(p, n), n, wn);
+    if (CROSS) {
+        add_cross(pn, nm, cross(p, n), n, wn);
+    }
     res_depth += wd * r * r;
     if (PHOTO_WEIGHT > 0.0 && inside(uv, w, h)) {
         // The frame's intensity: its own pixel, or where the point was at the colour's time
@@ -193,12 +199,14 @@ void pixel(uint i) {
             vec3 gq = projected_gradient(gb, k, qc, izc);
             jt_c = pc.colour_scale * gq;
             jr_c = cross(qc, jt_c);
-            vec4 inv = vec4(-pc.colour_rot.xyz, pc.colour_rot.w);
-            gf = mat3(pc.t_mc) * rotate(inv, gq);
+            if (CROSS) {
+                vec4 inv = vec4(-pc.colour_rot.xyz, pc.colour_rot.w);
+                gf = mat3(pc.t_mc) * rotate(inv, gq);
+            }
         } else {
             ic = imageLoad(frame_intensity, int(i)).x;
             int col = int(i) - int(row) * w;
-            if (col + 1 < w && int(row) + 1 < h) {
+            if (CROSS && col + 1 < w && int(row) + 1 < h) {
                 float ix = imageLoad(frame_intensity, int(i) + 1).x;
                 float iy = imageLoad(frame_intensity, int(i) + w).x;
                 gf = mat3(pc.t_mc) * projected_gradient(vec2(ix - ic, iy - ic), k, pcur, 1.0 / zc);
@@ -218,7 +226,9 @@ void pixel(uint i) {
         vec3 g = projected_gradient(gi, k, p, 1.0 / p.z);
         float wp = PHOTO_WEIGHT * huber(rp, PHOTO_HUBER);
         add_row(cross(p, g) + jr_c, g + jt_c, rp, wp);
-        add_cross(cross(p, g), g, cross(p, gf), gf, wp);
+        if (CROSS) {
+            add_cross(cross(p, g), g, cross(p, gf), gf, wp);
+        }
         res_photo += wp * rp * rp;
         photo_pairs += 1.0;
     }
@@ -244,12 +254,14 @@ void subgroup_sums() {
     SUBGROUP_SUM4(24u, vec4(bt.x, bt.y, bt.z, res_depth))
     SUBGROUP_SUM4(28u, vec4(res_photo, inliers, rej_dist, rej_angle))
     SUBGROUP_SUM4(32u, vec4(rej_invalid, source, depth_sum, photo_pairs))
-    SUBGROUP_SUM4(36u, vec4(xrr[0][0], xrr[1][0], xrr[2][0], xrt[0][0]))
-    SUBGROUP_SUM4(40u, vec4(xrt[1][0], xrt[2][0], xrr[1][1], xrr[2][1]))
-    SUBGROUP_SUM4(44u, vec4(xrt[0][1], xrt[1][1], xrt[2][1], xrr[2][2]))
-    SUBGROUP_SUM4(48u, vec4(xrt[0][2], xrt[1][2], xrt[2][2], xtt[0][0]))
-    SUBGROUP_SUM4(52u, vec4(xtt[1][0], xtt[2][0], xtt[1][1], xtt[2][1]))
-    SUBGROUP_SUM1(56u, xtt[2][2])
+    if (CROSS) {
+        SUBGROUP_SUM4(36u, vec4(xrr[0][0], xrr[1][0], xrr[2][0], xrt[0][0]))
+        SUBGROUP_SUM4(40u, vec4(xrt[1][0], xrt[2][0], xrr[1][1], xrr[2][1]))
+        SUBGROUP_SUM4(44u, vec4(xrt[0][1], xrt[1][1], xrt[2][1], xrr[2][2]))
+        SUBGROUP_SUM4(48u, vec4(xrt[0][2], xrt[1][2], xrt[2][2], xtt[0][0]))
+        SUBGROUP_SUM4(52u, vec4(xtt[1][0], xtt[2][0], xtt[1][1], xtt[2][1]))
+        SUBGROUP_SUM1(56u, xtt[2][2])
+    }
 }
 
 void main() {
@@ -273,7 +285,7 @@ void main() {
     uint t = gl_LocalInvocationIndex;
     if (t < TERMS) {
         float s = 0.0;
-        for (uint g = 0; g < gl_NumSubgroups; ++g) {
+        for (uint g = 0; (CROSS || t < T_CROSS) && g < gl_NumSubgroups; ++g) {
             s += sub_sums[g * TERMS + t];
         }
         partials[gl_WorkGroupID.x * TERMS + t] = s;

@@ -467,11 +467,13 @@ fn lost_on_the_ceiling_and_found_at_the_table() {
         .iter()
         .position(|r| r.0 == "lost")
         .expect("no lost frame");
-    let found = rows
-        .iter()
-        .position(|r| r.0 == "relocated")
-        .expect("never relocated");
-    assert!(found > first_lost);
+    // (A frame at the edge of the ceiling may be lost by tracking and found at once by a
+    // keyframe before the run of lost frames: the relocation that counts ends that run.)
+    let found = first_lost
+        + rows[first_lost..]
+            .iter()
+            .position(|r| r.0 == "relocated")
+            .expect("never relocated");
     assert!(
         rows[found].1.is_some(),
         "the relocated frame names its keyframe"

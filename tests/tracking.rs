@@ -90,7 +90,7 @@ fn tracking_system_matches_cpu_reference() {
             ctx.submit(None, |rec| {
                 tracking.record_compact(rec, &fg.levels[0], &k);
                 let (f, m) = (&fg.levels[0], &mg.levels[0]);
-                tracking.record_system(rec, f, m, &t_mc, colour.as_ref(), &k);
+                tracking.record_system(rec, f, m, &t_mc, colour.as_ref(), &k, true);
                 Ok(())
             })
             .unwrap();

@@ -67,6 +67,14 @@ fn specialization(cfg: &TrackingConfig) -> Vec<(u32, u32)> {
     s
 }
 
+/// The specialization of the associate kernel, with or without the cross information (its
+/// constant 9, `CROSS`).
+fn associate_specialization(cfg: &TrackingConfig, cross: bool) -> Vec<(u32, u32)> {
+    let mut s = specialization(cfg);
+    s.push((9, u32::from(cross)));
+    s
+}
+
 /// The pyramid levels tracking runs: those that the frame, the model and the iteration
 /// counts all have.
 fn levels_of(frame: &MapSet, model: &MapSet, cfg: &TrackingConfig) -> usize {
@@ -86,6 +94,8 @@ pub fn associate_groups(pixels: u32) -> u32 {
 pub struct Tracking {
     compact: Kernel,
     associate: Kernel,
+    /// The associate kernel that also sums the cross information (`CROSS`).
+    associate_cross: Kernel,
     reduce: Kernel,
     /// The current level's usable pixels, per associate block (`glsl/tracking_compact.comp`).
     list: Buffer<u32>,
@@ -123,7 +133,16 @@ impl Tracking {
                 spirv!("tracking_associate"),
                 &[t, t, t, t, t, t, t, b, b],
                 push(),
-                &spec,
+                &associate_specialization(cfg, false),
+            )?
+            .with_local_size([LOCAL, 1, 1])?,
+            associate_cross: Kernel::new(
+                ctx,
+                "tracking_associate",
+                spirv!("tracking_associate"),
+                &[t, t, t, t, t, t, t, b, b],
+                push(),
+                &associate_specialization(cfg, true),
             )?
             .with_local_size([LOCAL, 1, 1])?,
             reduce: Kernel::new(
@@ -164,8 +183,10 @@ impl Tracking {
 
     /// Records one associate + reduce of `frame` against `model` at `t_mc` into the system
     /// buffer, and its copy to the host. With `colour`, the frame's intensity (its colour's,
-    /// taken at another time) is sampled where that warp moves each point. The level's
+    /// taken at another time) is sampled where that warp moves each point; with `cross`, the
+    /// system holds the cross information too ([`System::x`], else zero). The level's
     /// [`Tracking::record_compact`] must come first.
+    #[allow(clippy::too_many_arguments)]
     pub fn record_system(
         &self,
         rec: &mut Recorder,
@@ -174,12 +195,17 @@ impl Tracking {
         t_mc: &DMat4,
         colour: Option<&ColourWarp>,
         k: &Intrinsics,
+        cross: bool,
     ) {
         let mut push = TrackingPush::new(t_mc, colour, k, frame.width, frame.height);
         let groups = associate_groups(frame.width * frame.height);
         push.rows = groups;
         rec.dispatch(
-            &self.associate,
+            if cross {
+                &self.associate_cross
+            } else {
+                &self.associate
+            },
             &[
                 &frame.depth.texels(),
                 &frame.normal.texels(),
@@ -238,7 +264,7 @@ impl Tracking {
         if it.first {
             self.record_compact(rec, f, &kl);
         }
-        self.record_system(rec, f, m, &it.t_mc, it.colour.as_ref(), &kl);
+        self.record_system(rec, f, m, &it.t_mc, it.colour.as_ref(), &kl, it.cross);
     }
 
     /// Ends the frame taken at `timestamp` with its finished `solve` (see

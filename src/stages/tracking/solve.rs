@@ -21,6 +21,9 @@ pub struct Iteration {
     pub t_mc: DMat4,
     /// The frame's colour warp at that estimate, when its colour was taken at another time.
     pub colour: Option<ColourWarp>,
+    /// Whether its system is to hold the cross information: the iterations of the finest level
+    /// run (the health's signal condition is of the last of them).
+    pub cross: bool,
 }
 
 /// The state of one frame's solve.
@@ -43,6 +46,11 @@ pub struct Solve {
     level_done: bool,
     anderson: Anderson,
     last: Option<System>,
+    /// The finest level with iterations, and whether the last iteration returned is of it.
+    cross_level: Option<usize>,
+    cross_pending: bool,
+    /// The last system with the cross information.
+    cross: Option<System>,
     total: u32,
     full: u32,
 }
@@ -71,6 +79,9 @@ impl Solve {
             level_done: true,
             anderson: Anderson::default(),
             last: None,
+            cross_level: cfg.iterations[..levels].iter().position(|&n| n > 0),
+            cross_pending: false,
+            cross: None,
             total: 0,
             full: 0,
         }
@@ -93,11 +104,13 @@ impl Solve {
             let colour = self
                 .colour_dt
                 .and_then(|dt| ColourWarp::new(&self.t_mc, self.model_dt, dt));
+            self.cross_pending = self.cross_level == Some(level);
             return Some(Iteration {
                 level,
                 first: self.at_level == 0,
                 t_mc: self.t_mc,
                 colour,
+                cross: self.cross_pending,
             });
         }
     }
@@ -120,6 +133,9 @@ impl Solve {
         self.total += 1;
         self.full += u32::from(level == 0);
         self.last = Some(s);
+        if std::mem::take(&mut self.cross_pending) {
+            self.cross = Some(s);
+        }
         let condition = s.condition();
         if s.inliers < 6.0 || condition.is_nan() || condition > self.max_condition {
             self.level_done = true;
@@ -156,14 +172,19 @@ impl Solve {
         self.dt
     }
 
-    /// The health figures of the last system (of the finest level run).
+    /// The health figures of the last system (of the finest level run), the signal condition
+    /// with them. (Of the last system, at the converged estimate: the photometric rows' cross
+    /// terms pair gradients of the model and of the frame at the same point, which a
+    /// misalignment of a pixel or more decorrelates. Measured on tum_fr1_xyz_every3: taken at
+    /// the first full-size iteration instead, 6 frames' cross information had no positive
+    /// eigenvalue.)
     pub fn health(&self) -> TrackingHealth {
         let s = self.last.unwrap_or_default();
         TrackingHealth {
             inlier_share: s.inlier_share(),
             residual: s.rms_residual(),
             condition: s.condition(),
-            signal_condition: s.signal_condition(),
+            signal_condition: self.cross.map_or(f64::INFINITY, |c| c.signal_condition()),
             rejected_distance: s.rejected_distance as u64,
             rejected_angle: s.rejected_angle as u64,
             rejected_invalid: s.rejected_invalid as u64,
