@@ -72,9 +72,11 @@ mat3 rt = mat3(0.0);
 mat3 tt = mat3(0.0);
 vec3 br = vec3(0.0);
 vec3 bt = vec3(0.0);
-// The cross information X (T_CROSS), symmetric: [[xrr, xrt], [xrt^T, xtt]].
+// The cross information as summed, A = sum w J_m J_c^T (not symmetric): [[xrr, xrt], [xtr,
+// xtt]]; X = (A + A^T) / 2 is taken once per invocation, in subgroup_sums.
 mat3 xrr = mat3(0.0);
 mat3 xrt = mat3(0.0);
+mat3 xtr = mat3(0.0);
 mat3 xtt = mat3(0.0);
 // Residual sums and counts: T_RES_DEPTH .. T_PHOTO_PAIRS in order.
 float res_depth = 0.0, res_photo = 0.0, inliers = 0.0, rej_dist = 0.0, rej_angle = 0.0;
@@ -103,15 +105,15 @@ vec3 projected_gradient(vec2 gi, vec4 k, vec3 p, float iz) {
     return vec3(s, -(s.x * p.x + s.y * p.y) * iz);
 }
 
-// Adds w (J_m J_c^T + J_c J_m^T) / 2 to X for the row J_m = [jr, jt] and its twin J_c = [cr, ct].
+// Adds w J_m J_c^T to A for the row J_m = [jr, jt] and its twin J_c = [cr, ct] (4 outer
+// products; the symmetric form would take 6).
 void add_cross(vec3 jr, vec3 jt, vec3 cr, vec3 ct, float w) {
-    vec3 wr = 0.5 * w * jr;
-    vec3 wt = 0.5 * w * jt;
-    vec3 vr = 0.5 * w * cr;
-    vec3 vt = 0.5 * w * ct;
-    xrr += outerProduct(wr, cr) + outerProduct(vr, jr);
-    xrt += outerProduct(wr, ct) + outerProduct(vr, jt);
-    xtt += outerProduct(wt, ct) + outerProduct(vt, jt);
+    vec3 wr = w * jr;
+    vec3 wt = w * jt;
+    xrr += outerProduct(wr, cr);
+    xrt += outerProduct(wr, ct);
+    xtr += outerProduct(wt, cr);
+    xtt += outerProduct(wt, ct);
 }
 
 float huber(float r, float k) {
@@ -255,12 +257,17 @@ void subgroup_sums() {
     SUBGROUP_SUM4(28u, vec4(res_photo, inliers, rej_dist, rej_angle))
     SUBGROUP_SUM4(32u, vec4(rej_invalid, source, depth_sum, photo_pairs))
     if (CROSS) {
-        SUBGROUP_SUM4(36u, vec4(xrr[0][0], xrr[1][0], xrr[2][0], xrt[0][0]))
-        SUBGROUP_SUM4(40u, vec4(xrt[1][0], xrt[2][0], xrr[1][1], xrr[2][1]))
-        SUBGROUP_SUM4(44u, vec4(xrt[0][1], xrt[1][1], xrt[2][1], xrr[2][2]))
-        SUBGROUP_SUM4(48u, vec4(xrt[0][2], xrt[1][2], xrt[2][2], xtt[0][0]))
-        SUBGROUP_SUM4(52u, vec4(xtt[1][0], xtt[2][0], xtt[1][1], xtt[2][1]))
-        SUBGROUP_SUM1(56u, xtt[2][2])
+        // X = (A + A^T) / 2 ([col][row]: A's rotation-translation entry (i, j) is xrt[j][i],
+        // its translation-rotation entry (j, i) is xtr[i][j]).
+        mat3 srr = 0.5 * (xrr + transpose(xrr));
+        mat3 srt = 0.5 * (xrt + transpose(xtr));
+        mat3 stt = 0.5 * (xtt + transpose(xtt));
+        SUBGROUP_SUM4(36u, vec4(srr[0][0], srr[1][0], srr[2][0], srt[0][0]))
+        SUBGROUP_SUM4(40u, vec4(srt[1][0], srt[2][0], srr[1][1], srr[2][1]))
+        SUBGROUP_SUM4(44u, vec4(srt[0][1], srt[1][1], srt[2][1], srr[2][2]))
+        SUBGROUP_SUM4(48u, vec4(srt[0][2], srt[1][2], srt[2][2], stt[0][0]))
+        SUBGROUP_SUM4(52u, vec4(stt[1][0], stt[2][0], stt[1][1], stt[2][1]))
+        SUBGROUP_SUM1(56u, stt[2][2])
     }
 }
 
