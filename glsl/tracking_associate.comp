@@ -22,6 +22,11 @@
 //   image gives no photometric residual. C is the estimated motion scaled by s =
 //   colour_scale, inverted, so an update x of the pose moves q by -s (w x q + t) to first
 //   order, and J gains s [q x g_c, g_c], g_c = d pi/dq^T grad I_c (the frame patch's gradient).
+// Each row also adds to the cross information X (T_CROSS in tracking.glsl) its model-side
+// Jacobian against the frame-side twin: [p x n, n] with the frame's own normal n (rotated into
+// the model camera), and [p x g_f, g_f] with g_f the frame's intensity gradient at the point
+// (forward differences at its pixel, or its colour patch's gradient rotated back), in space in
+// the model camera. The tracker's health test weighs the structure both see by it.
 //
 // Reduction (deterministic): each invocation sums its (at most PIXELS_PER_THREAD) pixels of
 // the workgroup's block of tracking_compact's list in order, then
@@ -38,6 +43,10 @@
 
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
+// Whether this variant sums the cross information X (T_CROSS); without it those terms are 0.
+// The host runs it for the iterations at full size (stages::tracking::Solve; the health test
+// reads X of the last), the one without it at the coarser levels.
+layout(constant_id = 9) const bool CROSS = true;
 
 // Every map is one 32-bit word per pixel (packing.glsl): at most 12 words read per pixel (9
 // without a colour warp).
@@ -63,6 +72,12 @@ mat3 rt = mat3(0.0);
 mat3 tt = mat3(0.0);
 vec3 br = vec3(0.0);
 vec3 bt = vec3(0.0);
+// The cross information as summed, A = sum w J_m J_c^T (not symmetric): [[xrr, xrt], [xtr,
+// xtt]]; X = (A + A^T) / 2 is taken once per invocation, in subgroup_sums.
+mat3 xrr = mat3(0.0);
+mat3 xrt = mat3(0.0);
+mat3 xtr = mat3(0.0);
+mat3 xtt = mat3(0.0);
 // Residual sums and counts: T_RES_DEPTH .. T_PHOTO_PAIRS in order.
 float res_depth = 0.0, res_photo = 0.0, inliers = 0.0, rej_dist = 0.0, rej_angle = 0.0;
 float rej_invalid = 0.0, source = 0.0, depth_sum = 0.0, photo_pairs = 0.0;
@@ -88,6 +103,17 @@ bool inside(vec2 uv, int w, int h) {
 vec3 projected_gradient(vec2 gi, vec4 k, vec3 p, float iz) {
     vec2 s = gi * k.xy * iz;
     return vec3(s, -(s.x * p.x + s.y * p.y) * iz);
+}
+
+// Adds w J_m J_c^T to A for the row J_m = [jr, jt] and its twin J_c = [cr, ct] (4 outer
+// products; the symmetric form would take 6).
+void add_cross(vec3 jr, vec3 jt, vec3 cr, vec3 ct, float w) {
+    vec3 wr = w * jr;
+    vec3 wt = w * jt;
+    xrr += outerProduct(wr, cr);
+    xrt += outerProduct(wr, ct);
+    xtr += outerProduct(wt, cr);
+    xtt += outerProduct(wt, ct);
 }
 
 float huber(float r, float k) {
@@ -141,7 +167,11 @@ void pixel(uint i) {
     float r = dot(nm, d);
     float wd = huber(r, HUBER_K);
     vec3 pn = cross(p, nm);
-    add_row(pn, nm, r, DEPTH_NOISE ? wd * depth_noise_weight(p.z) : wd);
+    float wn = DEPTH_NOISE ? wd * depth_noise_weight(p.z) : wd;
+    add_row(pn, nm, r, wn);
+    if (CROSS) {
+        add_cross(pn, nm, cross(p, n), n, wn);
+    }
     res_depth += wd * r * r;
     if (PHOTO_WEIGHT > 0.0 && inside(uv, w, h)) {
         // The frame's intensity: its own pixel, or where the point was at the colour's time
@@ -149,6 +179,9 @@ void pixel(uint i) {
         float ic;
         vec3 jr_c = vec3(0.0);
         vec3 jt_c = vec3(0.0);
+        // The frame's own intensity gradient at the point, as a gradient in space in the model
+        // camera (for X; zero where the frame's patch leaves the image).
+        vec3 gf = vec3(0.0);
         if (pc.warp_colour != 0u) {
             vec3 qc = rotate(pc.colour_rot, pcur) + pc.colour_t;
             vec2 m = k.xy * qc.xy / qc.z + k.zw;
@@ -165,10 +198,21 @@ void pixel(uint i) {
             ic = mix(mix(b00, b01, fb.x), mix(b10, b11, fb.x), fb.y);
             vec2 gb = vec2(mix(b01 - b00, b11 - b10, fb.y), mix(b10 - b00, b11 - b01, fb.x));
             float izc = 1.0 / qc.z;
-            jt_c = pc.colour_scale * projected_gradient(gb, k, qc, izc);
+            vec3 gq = projected_gradient(gb, k, qc, izc);
+            jt_c = pc.colour_scale * gq;
             jr_c = cross(qc, jt_c);
+            if (CROSS) {
+                vec4 inv = vec4(-pc.colour_rot.xyz, pc.colour_rot.w);
+                gf = mat3(pc.t_mc) * rotate(inv, gq);
+            }
         } else {
             ic = imageLoad(frame_intensity, int(i)).x;
+            int col = int(i) - int(row) * w;
+            if (CROSS && col + 1 < w && int(row) + 1 < h) {
+                float ix = imageLoad(frame_intensity, int(i) + 1).x;
+                float iy = imageLoad(frame_intensity, int(i) + w).x;
+                gf = mat3(pc.t_mc) * projected_gradient(vec2(ix - ic, iy - ic), k, pcur, 1.0 / zc);
+            }
         }
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
@@ -184,6 +228,9 @@ void pixel(uint i) {
         vec3 g = projected_gradient(gi, k, p, 1.0 / p.z);
         float wp = PHOTO_WEIGHT * huber(rp, PHOTO_HUBER);
         add_row(cross(p, g) + jr_c, g + jt_c, rp, wp);
+        if (CROSS) {
+            add_cross(cross(p, g), g, cross(p, gf), gf, wp);
+        }
         res_photo += wp * rp * rp;
         photo_pairs += 1.0;
     }
@@ -194,6 +241,9 @@ void pixel(uint i) {
 // ms with these 9 vec4 sums, 9.5 ms with 36 scalar ones. Now (tum_fr3_teddy_48): 4.9 ms, of
 // which 0.5 ms with no pixel work at all (the list, the sums and the reduction).
 #define SUBGROUP_SUM4(T, V) { vec4 s_ = subgroupAdd(V); if (subgroupElect()) { uint o_ = gl_SubgroupID * TERMS + (T); sub_sums[o_] = s_.x; sub_sums[o_ + 1u] = s_.y; sub_sums[o_ + 2u] = s_.z; sub_sums[o_ + 3u] = s_.w; } }
+
+// The subgroup sum of one term, into slot T of this subgroup's row of sub_sums.
+#define SUBGROUP_SUM1(T, V) { float s_ = subgroupAdd(V); if (subgroupElect()) { sub_sums[gl_SubgroupID * TERMS + (T)] = s_; } }
 
 // The terms in the host's layout: the upper triangle of H row by row, b, then the sums.
 void subgroup_sums() {
@@ -206,6 +256,19 @@ void subgroup_sums() {
     SUBGROUP_SUM4(24u, vec4(bt.x, bt.y, bt.z, res_depth))
     SUBGROUP_SUM4(28u, vec4(res_photo, inliers, rej_dist, rej_angle))
     SUBGROUP_SUM4(32u, vec4(rej_invalid, source, depth_sum, photo_pairs))
+    if (CROSS) {
+        // X = (A + A^T) / 2 ([col][row]: A's rotation-translation entry (i, j) is xrt[j][i],
+        // its translation-rotation entry (j, i) is xtr[i][j]).
+        mat3 srr = 0.5 * (xrr + transpose(xrr));
+        mat3 srt = 0.5 * (xrt + transpose(xtr));
+        mat3 stt = 0.5 * (xtt + transpose(xtt));
+        SUBGROUP_SUM4(36u, vec4(srr[0][0], srr[1][0], srr[2][0], srt[0][0]))
+        SUBGROUP_SUM4(40u, vec4(srt[1][0], srt[2][0], srr[1][1], srr[2][1]))
+        SUBGROUP_SUM4(44u, vec4(srt[0][1], srt[1][1], srt[2][1], srr[2][2]))
+        SUBGROUP_SUM4(48u, vec4(srt[0][2], srt[1][2], srt[2][2], stt[0][0]))
+        SUBGROUP_SUM4(52u, vec4(stt[1][0], stt[2][0], stt[1][1], stt[2][1]))
+        SUBGROUP_SUM1(56u, stt[2][2])
+    }
 }
 
 void main() {
@@ -229,7 +292,7 @@ void main() {
     uint t = gl_LocalInvocationIndex;
     if (t < TERMS) {
         float s = 0.0;
-        for (uint g = 0; g < gl_NumSubgroups; ++g) {
+        for (uint g = 0; (CROSS || t < T_CROSS) && g < gl_NumSubgroups; ++g) {
             s += sub_sums[g * TERMS + t];
         }
         partials[gl_WorkGroupID.x * TERMS + t] = s;
