@@ -44,7 +44,7 @@ crate::push_constants!(ShadowsPush {
     lights,
     objects,
     spheres,
-    words,
+    stride,
     tiles_x,
     ray_lcm,
     flags,
@@ -77,7 +77,7 @@ pub fn union_lights(per_box: &[ObjectLights], cell_angle: f64) -> Vec<SceneLight
     out
 }
 
-/// The shadows stage: its two kernels, the objects, this frame's lights and the tiles' masks.
+/// The shadows stage: its two kernels, the objects, this frame's lights and the tiles' light lists.
 pub struct Shadows {
     ctx: Arc<Context>,
     cfg: ShadowsConfig,
@@ -91,14 +91,12 @@ pub struct Shadows {
     objects: Buffer<[f32; 4]>,
     object_count: u32,
     spheres: u32,
-    /// Staging of the lights (as texels) and their fixed-point weights, written by
+    /// Staging of the lights as texels (their fixed-point weights in them), written by
     /// `set_lights`.
     lights_upload: Buffer<[f32; 4]>,
-    weights_upload: Buffer<u32>,
     lights: Buffer<[f32; 4]>,
-    weights: Buffer<u32>,
-    /// Per tile, `words` words of one bit per light.
-    masks: Buffer<u32>,
+    /// Per tile, 1 + `capacity` words: the number of lights it keeps, then their indices.
+    lists: Buffer<u32>,
     /// (num, den) per pixel, when `write_sums`.
     sums: Buffer<[u32; 2]>,
     capacity: usize,
@@ -136,7 +134,7 @@ impl Shadows {
             ctx,
             "shadows",
             spirv!("shadows"),
-            &[t, t, t, t, t, t, b, b],
+            &[t, t, t, t, t, b, b],
             Push::of::<ShadowsPush>(),
             &[],
         )?;
@@ -153,8 +151,7 @@ impl Shadows {
         }
         let (tiles_x, tiles_y) = (width.div_ceil(TILE), height.div_ceil(TILE));
         let capacity = 32;
-        let (lights_upload, weights_upload, lights, weights, masks) =
-            Self::light_buffers(ctx, capacity, tiles_x * tiles_y)?;
+        let (lights_upload, lights, lists) = Self::light_buffers(ctx, capacity, tiles_x * tiles_y)?;
         Ok(Shadows {
             ctx: ctx.clone(),
             cfg: cfg.clone(),
@@ -168,10 +165,8 @@ impl Shadows {
             object_count: objects.len() as u32,
             spheres,
             lights_upload,
-            weights_upload,
             lights,
-            weights,
-            masks,
+            lists,
             sums: Buffer::new(ctx, "shadows.sums", 1, Memory::Device)?,
             capacity,
             count: 0,
@@ -180,28 +175,19 @@ impl Shadows {
         })
     }
 
-    #[allow(clippy::type_complexity)]
     fn light_buffers(
         ctx: &Arc<Context>,
         capacity: usize,
         tiles: u32,
-    ) -> Result<(
-        Buffer<[f32; 4]>,
-        Buffer<u32>,
-        Buffer<[f32; 4]>,
-        Buffer<u32>,
-        Buffer<u32>,
-    )> {
+    ) -> Result<(Buffer<[f32; 4]>, Buffer<[f32; 4]>, Buffer<u32>)> {
         let texels = TEXELS_PER_RECORD * capacity;
         Ok((
             Buffer::new(ctx, "shadows.lights.upload", texels, Memory::Upload)?,
-            Buffer::new(ctx, "shadows.weights.upload", capacity, Memory::Upload)?,
             Buffer::new(ctx, "shadows.lights", texels, Memory::Device)?.with_texels()?,
-            Buffer::new(ctx, "shadows.weights", capacity, Memory::Device)?.with_texels()?,
             Buffer::new(
                 ctx,
-                "shadows.masks",
-                tiles as usize * capacity.div_ceil(32),
+                "shadows.lists",
+                tiles as usize * (1 + capacity),
                 Memory::Device,
             )?
             .with_texels()?,
@@ -236,19 +222,12 @@ impl Shadows {
         }
         if lights.len() > self.capacity {
             let capacity = lights.len().next_power_of_two();
-            let (lu, wu, l, w, m) =
-                Self::light_buffers(&self.ctx, capacity, self.tiles_x * self.tiles_y)?;
-            (
-                self.lights_upload,
-                self.weights_upload,
-                self.lights,
-                self.weights,
-                self.masks,
-            ) = (lu, wu, l, w, m);
+            let (lu, l, m) = Self::light_buffers(&self.ctx, capacity, self.tiles_x * self.tiles_y)?;
+            (self.lights_upload, self.lights, self.lists) = (lu, l, m);
             self.capacity = capacity;
         }
-        self.lights_upload.write(&light_texels(lights))?;
-        self.weights_upload.write(&fixed.weights)?;
+        self.lights_upload
+            .write(&light_texels(lights, &fixed.weights))?;
         self.count = lights.len() as u32;
         self.ray_lcm = fixed.ray_lcm;
         Ok(())
@@ -305,7 +284,7 @@ impl Shadows {
             lights: self.count,
             objects: self.object_count,
             spheres: self.spheres,
-            words: self.count.div_ceil(32).max(1),
+            stride: 1 + self.capacity as u32,
             tiles_x: self.tiles_x,
             ray_lcm: self.ray_lcm,
             flags,
@@ -313,7 +292,6 @@ impl Shadows {
         };
         rec.scope("shadows", |rec| {
             rec.copy(&self.lights_upload, &self.lights);
-            rec.copy(&self.weights_upload, &self.weights);
             if self.cfg.cull {
                 rec.dispatch(
                     &self.tiles,
@@ -321,7 +299,7 @@ impl Shadows {
                         &depth.texels(),
                         &self.objects.texels(),
                         &self.lights.texels(),
-                        &self.masks,
+                        &self.lists,
                     ],
                     &push,
                     self.tiles.groups_for(self.tiles_x * self.tiles_y, 1),
@@ -334,8 +312,7 @@ impl Shadows {
                     &normal.texels(),
                     &self.objects.texels(),
                     &self.lights.texels(),
-                    &self.weights.texels(),
-                    &self.masks.texels(),
+                    &self.lists.texels(),
                     factor,
                     &self.sums,
                 ],
