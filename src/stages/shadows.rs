@@ -175,6 +175,7 @@ impl Shadows {
         })
     }
 
+    #[allow(clippy::type_complexity)]
     fn light_buffers(
         ctx: &Arc<Context>,
         capacity: usize,
