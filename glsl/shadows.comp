@@ -16,15 +16,8 @@
 // - The denominator loops over every light, but only where some ray was blocked: elsewhere the
 //   factor is 1 whatever it is.
 //
-// An 8x8 workgroup lies inside one 16x16 tile, so the tile's list is the same for all its
+// An 8x8 workgroup lies inside one 16x16 tile, so the tile's mask is the same for all its
 // invocations, and the light loop the same for a subgroup's.
-//
-// Where the time goes (synthetic room, 40-frame path, last frames, 164 lights; the kernel run 20
-// times a frame so that the process's CPU time measures it on the loaded machine): without the
-// march (shadows.glsl) it takes ~0.7 of its time; without the denominator's loop, the same within
-// the noise. Of 1200 tiles ~205 keep a light (~50 lights each); a subgroup keeps ~13 of those,
-// on ~7 of which some lane's rays can meet an object (10 lights: 64 tiles, ~8 lights each, ~1.2
-// per subgroup).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require

@@ -5,9 +5,8 @@
 // segment from the tile's centre c to the light L (R: the tile's radius, rho: the light's disc
 // radius), for some s in [0, 1]; within max(R, rho) of the segment, at most. It writes them as
 // a list (their count, then their indices in increasing order), so that shadows.comp walks only
-// those (one bit per light, which it scanned 32 bits a word, measured the same within the noise:
-// synthetic room, 164 lights, machine loaded 4 to 7 on 2 cores). A tile without a valid point
-// keeps none;
+// those (bit masks, which it scanned word by word, cost it 32 tests per word whatever the word
+// held: lavapipe runs a loop's masked lanes too). A tile without a valid point keeps none;
 // shadows.comp writes a factor of 1 over a tile that keeps none.
 //
 // Why culling changes no bit. Let the tile's points lie within R of c (the centre and half

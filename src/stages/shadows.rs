@@ -175,7 +175,6 @@ impl Shadows {
         })
     }
 
-    #[allow(clippy::type_complexity)]
     fn light_buffers(
         ctx: &Arc<Context>,
         capacity: usize,
