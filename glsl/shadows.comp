@@ -21,7 +21,6 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
-#extension GL_KHR_shader_subgroup_ballot : require
 #include "scene.glsl"
 #include "camera.glsl"
 #include "packing.glsl"
@@ -32,13 +31,14 @@ layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 // Packed camera-frame normals (packing.glsl), 0 = none: the maps stage's format.
 layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer normal;
 layout(set = 0, binding = 2, rgba32f) uniform readonly imageBuffer object_texels;
-// The lights: position and q_n (light n's weight in fixed point, exact as a float), ...
 layout(set = 0, binding = 3, rgba32f) uniform readonly imageBuffer light_texels;
-// shadows_tiles.comp's lists.
-layout(set = 0, binding = 4, r32ui) uniform readonly uimageBuffer lists;
-layout(std430, set = 0, binding = 5) writeonly buffer Factor { float factor[]; };
+// q_n, light n's weight in fixed point.
+layout(set = 0, binding = 4, r32ui) uniform readonly uimageBuffer weights;
+// shadows_tiles.comp's masks.
+layout(set = 0, binding = 5, r32ui) uniform readonly uimageBuffer masks;
+layout(std430, set = 0, binding = 6) writeonly buffer Factor { float factor[]; };
 // (num, den) per pixel, with FLAG_SUMS.
-layout(std430, set = 0, binding = 6) writeonly buffer Sums { uvec2 sums[]; };
+layout(std430, set = 0, binding = 7) writeonly buffer Sums { uvec2 sums[]; };
 
 #include "shadows.glsl"
 
@@ -54,10 +54,15 @@ void main() {
     bool inside = px.x < pc.width && px.y < pc.height;
     uint i = px.y * pc.width + px.x;
     bool cull = (pc.flags & FLAG_CULL) != 0u;
-    uint base = ((px.y / TILE) * pc.tiles_x + px.x / TILE) * pc.stride;
+    uint base = ((px.y / TILE) * pc.tiles_x + px.x / TILE) * pc.words;
     // The same for the whole workgroup (one tile).
-    uint count = cull ? imageLoad(lists, int(base)).x : pc.lights;
-    if (count == 0u) {
+    bool any = !cull && pc.lights > 0u;
+    if (cull) {
+        for (uint w = 0u; w < pc.words; ++w) {
+            any = any || imageLoad(masks, int(base + w)).x != 0u;
+        }
+    }
+    if (!any) {
         if (inside) {
             write(i, 1.0, 0u, 0u);
         }
@@ -73,9 +78,9 @@ void main() {
     vec3 n = has_normal ? mat3(pc.t_wc) * unpack_normal(packed) : vec3(0.0);
     // With FLAG_CULL, the subgroup culls the tile's lights again for its own points (centre sc,
     // radius sr: the same test and the same proof as shadows_tiles.comp's), its lanes testing
-    // the next gl_SubgroupSize lights of the tile's list side by side (every lane takes part,
-    // valid or not, so that every light is tested), and shares the result (subgroupBallot): the
-    // light loop below then runs for the lights that can shadow one of its pixels.
+    // the lights of a mask word side by side (every lane takes part, valid or not, so that every
+    // bit is tested), and shares the result (subgroupOr): the light loop below then runs for the
+    // lights that can shadow one of its pixels.
     vec3 lo = subgroupMin(valid ? p : vec3(3.0e38));
     vec3 hi = subgroupMax(valid ? p : vec3(-3.0e38));
     bool some = lo.x <= hi.x;
@@ -83,42 +88,47 @@ void main() {
     float sr = 0.5 * length(hi - lo) * 1.000001;
 
     uint num = 0u;
-    for (uint r = 0u; some && r < count; r += gl_SubgroupSize) {
-        uint k = r + gl_SubgroupInvocationID;
-        bool keep = k < count;
-        if (cull && keep) {
-            vec2 rot;
-            SceneLight l = load_light(imageLoad(lists, int(base + 1u + k)).x, rot);
-            keep = cone_near_objects(sc, l.position.xyz, sr, l.colour.w);
-        }
-        uvec4 ballot = subgroupBallot(keep);
-        // The ballot's words without indexing it (an index into a vector is a local array, and
-        // slow, on lavapipe: measured).
-        for (uint q = 0u; 32u * q < gl_SubgroupSize; ++q) {
-            uint bits = q == 0u ? ballot.x : q == 1u ? ballot.y : q == 2u ? ballot.z : ballot.w;
-            bits = valid ? bits : 0u;
-            while (bits != 0u) {
-                uint b = uint(findLSB(bits));
-                bits &= bits - 1u;
-                uint kb = r + 32u * q + b;
-                uint ln = cull ? imageLoad(lists, int(base + 1u + kb)).x : kb;
-                vec2 rot;
-                SceneLight l = load_light(ln, rot);
-                if (!in_front(has_normal, n, p, l.position.xyz)) {
-                    continue;
+    for (uint w = 0u; w < pc.words; ++w) {
+        uint bits;
+        if (cull) {
+            bits = imageLoad(masks, int(base + w)).x;
+            uint keep = 0u;
+            for (uint b = gl_SubgroupInvocationID; b < 32u; b += gl_SubgroupSize) {
+                if (some && (bits & (1u << b)) != 0u) {
+                    vec2 rot;
+                    SceneLight l = load_light(32u * w + b, rot);
+                    if (cone_near_objects(sc, l.position.xyz, sr, l.colour.w)) {
+                        keep |= 1u << b;
+                    }
                 }
-                uint hits = light_hits(p, pcam, px, l, rot);
-                num += hits * (pc.ray_lcm / (1u + l.rays)) * uint(l.position.w);
             }
+            bits = subgroupOr(keep);
+        } else {
+            uint left = pc.lights - 32u * w;
+            bits = left >= 32u ? 0xffffffffu : (1u << left) - 1u;
+        }
+        if (!valid) {
+            bits = 0u;
+        }
+        while (bits != 0u) {
+            uint b = uint(findLSB(bits));
+            bits &= bits - 1u;
+            uint ln = 32u * w + b;
+            vec2 rot;
+            SceneLight l = load_light(ln, rot);
+            if (!in_front(has_normal, n, p, l.position.xyz)) {
+                continue;
+            }
+            uint hits = light_hits(p, pcam, px, l, rot);
+            num += hits * (pc.ray_lcm / (1u + l.rays)) * imageLoad(weights, int(ln)).x;
         }
     }
     uint den = 0u;
     float f = 1.0;
     if (valid && (num > 0u || (pc.flags & FLAG_SUMS) != 0u)) {
         for (uint ln = 0u; ln < pc.lights; ++ln) {
-            vec4 t = imageLoad(light_texels, int(3u * ln));
-            if (in_front(has_normal, n, p, t.xyz)) {
-                den += uint(t.w);
+            if (in_front(has_normal, n, p, imageLoad(light_texels, int(3u * ln)).xyz)) {
+                den += imageLoad(weights, int(ln)).x;
             }
         }
     }

@@ -1,13 +1,11 @@
 #version 460
 // Stage 9, `shadows`: the lights each 16x16 tile keeps (the culling). One invocation per tile:
-// the bounds of the tile's world points (valid depth only), then the lights it keeps: light n
-// when some object's bounding sphere comes within (1 - s) R + s rho of the point at s of the
-// segment from the tile's centre c to the light L (R: the tile's radius, rho: the light's disc
-// radius), for some s in [0, 1]; within max(R, rho) of the segment, at most. It writes them as
-// a list (their count, then their indices in increasing order), so that shadows.comp walks only
-// those (bit masks, which it scanned word by word, cost it 32 tests per word whatever the word
-// held: lavapipe runs a loop's masked lanes too). A tile without a valid point keeps none;
-// shadows.comp writes a factor of 1 over a tile that keeps none.
+// the bounds of the tile's world points (valid depth only), then one bit per light in the
+// tile's mask, set when some object's bounding sphere comes within (1 - s) R + s rho of the
+// point at s of the segment from the tile's centre c to the light L (R: the tile's radius, rho:
+// the light's disc radius), for some s in [0, 1]; within max(R, rho) of the segment, at most.
+// A tile without a valid point keeps none. shadows.comp writes a factor of 1 over a tile that
+// keeps none.
 //
 // Why culling changes no bit. Let the tile's points lie within R of c (the centre and half
 // diagonal of their bounding box) and let a ray go from one of them, p (|p - c| <= R), to a
@@ -24,7 +22,7 @@
 // two kernels compute with the same formula.
 //
 // lavapipe (DESIGN.md): barriers are expensive, so there are none: an invocation walks its
-// tile's 256 pixels itself (gathers from the texel buffer) and writes all of its list.
+// tile's 256 pixels itself (gathers from the texel buffer) and writes all of its mask.
 #extension GL_GOOGLE_include_directive : require
 #include "scene.glsl"
 #include "camera.glsl"
@@ -35,8 +33,8 @@ layout(local_size_x = 64) in;
 layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 layout(set = 0, binding = 1, rgba32f) uniform readonly imageBuffer object_texels;
 layout(set = 0, binding = 2, rgba32f) uniform readonly imageBuffer light_texels;
-// Per tile (row-major), `stride` words: the number of lights it keeps, then their indices.
-layout(std430, set = 0, binding = 3) writeonly buffer Lists { uint lists[]; };
+// Per tile (row-major), `words` words: bit b of word w is light 32 w + b.
+layout(std430, set = 0, binding = 3) writeonly buffer Masks { uint masks[]; };
 
 #include "shadows.glsl"
 
@@ -64,18 +62,22 @@ void main() {
     vec3 c = 0.5 * (lo + hi);
     // Half the diagonal, and 1e-6 relative for its rounding (the slack adds more).
     float radius = 0.5 * length(hi - lo) * 1.000001;
-    // The tile's list: its count, then the kept lights' indices in increasing order.
-    uint base = index * pc.stride;
-    uint count = 0u;
-    if (!empty) {
-        for (uint n = 0u; n < pc.lights; ++n) {
-            vec2 rot;
-            SceneLight l = load_light(n, rot);
-            if (cone_near_objects(c, l.position.xyz, radius, l.colour.w)) {
-                lists[base + 1u + count] = n;
-                count += 1u;
+    uint base = index * pc.words;
+    for (uint w = 0u; w < pc.words; ++w) {
+        uint bits = 0u;
+        if (!empty) {
+            for (uint b = 0u; b < 32u; ++b) {
+                uint n = 32u * w + b;
+                if (n >= pc.lights) {
+                    break;
+                }
+                vec2 rot;
+                SceneLight l = load_light(n, rot);
+                if (cone_near_objects(c, l.position.xyz, radius, l.colour.w)) {
+                    bits |= 1u << b;
+                }
             }
         }
+        masks[base + w] = bits;
     }
-    lists[base] = count;
 }

@@ -60,14 +60,14 @@ layout(push_constant, std430) uniform ShadowsPush {
     uint lights;        // lights this frame (the union of every box's)
     uint objects;       // virtual objects
     uint spheres;       // of which the first `spheres` are spheres, the others cubes
-    uint stride;        // words of one tile's light list: 1 + lights
+    uint words;         // 32-bit words of one tile's light mask: ceil(lights / 32), at least 1
     uint tiles_x;       // 16x16 tiles per row
     uint ray_lcm;       // R: the least common multiple of every light's 1 + k
     uint flags;         // FLAG_*
     float floor_factor; // [shadows] floor: the factor of a pixel every light's rays are blocked from
 } pc;
 
-// Cull: shadows.comp reads the tiles' light lists and skips, per pixel, a light whose rays all
+// Cull: shadows.comp reads the tiles' light masks and skips, per pixel, a light whose rays all
 // pass clear of every object; without it every light is cast at every pixel (brute force).
 const uint FLAG_CULL = 1u;
 // shadows.comp also writes every pixel's (num, den) (the tests compare them with the reference).

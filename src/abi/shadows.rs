@@ -45,8 +45,8 @@ pub struct ShadowsPush {
     pub objects: u32,
     /// Of which the first `spheres` are spheres, the others cubes ([`sorted_objects`]).
     pub spheres: u32,
-    /// Words of one tile's light list (its count, then the kept lights' indices): 1 + lights.
-    pub stride: u32,
+    /// Words of one tile's light mask: ceil(lights / 32), at least 1.
+    pub words: u32,
     pub tiles_x: u32,
     /// R: the least common multiple of every light's ray count 1 + k.
     pub ray_lcm: u32,
@@ -94,16 +94,13 @@ pub fn sorted_objects(objects: &[SceneObject]) -> (Vec<SceneObject>, u32) {
 }
 
 /// `lights` as the kernels read them (`load_light` in shadows.glsl): per light its position
-/// and its fixed-point weight q_n (`weights`, [`fixed_weights`]; at most [`MAX_WEIGHT_SCALE`],
-/// exact as a float), its colour and disc radius, then (box, extra rays) as float values and
-/// the cosine and sine of 2 pi / k (of 2 pi for no extra rays).
-pub fn light_texels(lights: &[SceneLight], weights: &[u32]) -> Vec<[f32; 4]> {
+/// and weight, its colour and disc radius, then (box, extra rays) as float values and the
+/// cosine and sine of 2 pi / k (of 2 pi for no extra rays).
+pub fn light_texels(lights: &[SceneLight]) -> Vec<[f32; 4]> {
     lights
         .iter()
-        .zip(weights)
-        .flat_map(|(l, &q)| {
-            let p = l.position;
-            [[p[0], p[1], p[2], q as f32], l.colour, {
+        .flat_map(|l| {
+            [l.position, l.colour, {
                 let step = std::f64::consts::TAU / l.rays.max(1) as f64;
                 [
                     l.box_index as f32,

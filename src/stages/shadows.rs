@@ -44,7 +44,7 @@ crate::push_constants!(ShadowsPush {
     lights,
     objects,
     spheres,
-    stride,
+    words,
     tiles_x,
     ray_lcm,
     flags,
@@ -77,7 +77,7 @@ pub fn union_lights(per_box: &[ObjectLights], cell_angle: f64) -> Vec<SceneLight
     out
 }
 
-/// The shadows stage: its two kernels, the objects, this frame's lights and the tiles' light lists.
+/// The shadows stage: its two kernels, the objects, this frame's lights and the tiles' masks.
 pub struct Shadows {
     ctx: Arc<Context>,
     cfg: ShadowsConfig,
@@ -91,12 +91,14 @@ pub struct Shadows {
     objects: Buffer<[f32; 4]>,
     object_count: u32,
     spheres: u32,
-    /// Staging of the lights as texels (their fixed-point weights in them), written by
+    /// Staging of the lights (as texels) and their fixed-point weights, written by
     /// `set_lights`.
     lights_upload: Buffer<[f32; 4]>,
+    weights_upload: Buffer<u32>,
     lights: Buffer<[f32; 4]>,
-    /// Per tile, 1 + `capacity` words: the number of lights it keeps, then their indices.
-    lists: Buffer<u32>,
+    weights: Buffer<u32>,
+    /// Per tile, `words` words of one bit per light.
+    masks: Buffer<u32>,
     /// (num, den) per pixel, when `write_sums`.
     sums: Buffer<[u32; 2]>,
     capacity: usize,
@@ -134,7 +136,7 @@ impl Shadows {
             ctx,
             "shadows",
             spirv!("shadows"),
-            &[t, t, t, t, t, b, b],
+            &[t, t, t, t, t, t, b, b],
             Push::of::<ShadowsPush>(),
             &[],
         )?;
@@ -151,7 +153,8 @@ impl Shadows {
         }
         let (tiles_x, tiles_y) = (width.div_ceil(TILE), height.div_ceil(TILE));
         let capacity = 32;
-        let (lights_upload, lights, lists) = Self::light_buffers(ctx, capacity, tiles_x * tiles_y)?;
+        let (lights_upload, weights_upload, lights, weights, masks) =
+            Self::light_buffers(ctx, capacity, tiles_x * tiles_y)?;
         Ok(Shadows {
             ctx: ctx.clone(),
             cfg: cfg.clone(),
@@ -165,8 +168,10 @@ impl Shadows {
             object_count: objects.len() as u32,
             spheres,
             lights_upload,
+            weights_upload,
             lights,
-            lists,
+            weights,
+            masks,
             sums: Buffer::new(ctx, "shadows.sums", 1, Memory::Device)?,
             capacity,
             count: 0,
@@ -175,19 +180,28 @@ impl Shadows {
         })
     }
 
+    #[allow(clippy::type_complexity)]
     fn light_buffers(
         ctx: &Arc<Context>,
         capacity: usize,
         tiles: u32,
-    ) -> Result<(Buffer<[f32; 4]>, Buffer<[f32; 4]>, Buffer<u32>)> {
+    ) -> Result<(
+        Buffer<[f32; 4]>,
+        Buffer<u32>,
+        Buffer<[f32; 4]>,
+        Buffer<u32>,
+        Buffer<u32>,
+    )> {
         let texels = TEXELS_PER_RECORD * capacity;
         Ok((
             Buffer::new(ctx, "shadows.lights.upload", texels, Memory::Upload)?,
+            Buffer::new(ctx, "shadows.weights.upload", capacity, Memory::Upload)?,
             Buffer::new(ctx, "shadows.lights", texels, Memory::Device)?.with_texels()?,
+            Buffer::new(ctx, "shadows.weights", capacity, Memory::Device)?.with_texels()?,
             Buffer::new(
                 ctx,
-                "shadows.lists",
-                tiles as usize * (1 + capacity),
+                "shadows.masks",
+                tiles as usize * capacity.div_ceil(32),
                 Memory::Device,
             )?
             .with_texels()?,
@@ -222,12 +236,19 @@ impl Shadows {
         }
         if lights.len() > self.capacity {
             let capacity = lights.len().next_power_of_two();
-            let (lu, l, m) = Self::light_buffers(&self.ctx, capacity, self.tiles_x * self.tiles_y)?;
-            (self.lights_upload, self.lights, self.lists) = (lu, l, m);
+            let (lu, wu, l, w, m) =
+                Self::light_buffers(&self.ctx, capacity, self.tiles_x * self.tiles_y)?;
+            (
+                self.lights_upload,
+                self.weights_upload,
+                self.lights,
+                self.weights,
+                self.masks,
+            ) = (lu, wu, l, w, m);
             self.capacity = capacity;
         }
-        self.lights_upload
-            .write(&light_texels(lights, &fixed.weights))?;
+        self.lights_upload.write(&light_texels(lights))?;
+        self.weights_upload.write(&fixed.weights)?;
         self.count = lights.len() as u32;
         self.ray_lcm = fixed.ray_lcm;
         Ok(())
@@ -284,7 +305,7 @@ impl Shadows {
             lights: self.count,
             objects: self.object_count,
             spheres: self.spheres,
-            stride: 1 + self.capacity as u32,
+            words: self.count.div_ceil(32).max(1),
             tiles_x: self.tiles_x,
             ray_lcm: self.ray_lcm,
             flags,
@@ -292,6 +313,7 @@ impl Shadows {
         };
         rec.scope("shadows", |rec| {
             rec.copy(&self.lights_upload, &self.lights);
+            rec.copy(&self.weights_upload, &self.weights);
             if self.cfg.cull {
                 rec.dispatch(
                     &self.tiles,
@@ -299,7 +321,7 @@ impl Shadows {
                         &depth.texels(),
                         &self.objects.texels(),
                         &self.lights.texels(),
-                        &self.lists,
+                        &self.masks,
                     ],
                     &push,
                     self.tiles.groups_for(self.tiles_x * self.tiles_y, 1),
@@ -312,7 +334,8 @@ impl Shadows {
                     &normal.texels(),
                     &self.objects.texels(),
                     &self.lights.texels(),
-                    &self.lists.texels(),
+                    &self.weights.texels(),
+                    &self.masks.texels(),
                     factor,
                     &self.sums,
                 ],
