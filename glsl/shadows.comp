@@ -18,6 +18,16 @@
 //
 // An 8x8 workgroup lies inside one 16x16 tile, so the tile's mask is the same for all its
 // invocations, and the light loop the same for a subgroup's.
+//
+// Where the time goes (synthetic room, 40-frame path, last frames; counted with an instrumented
+// copy of this kernel): at 164 lights ~205 of the 1200 tiles keep a light (~50 lights each), a
+// subgroup keeps ~13 of those, and on ~7 some lane's rays can meet an object; at 10 lights 64
+// tiles keep ~8 each, a subgroup ~1.2. Without the march (shadows.glsl) the kernel takes ~0.7
+// of its time; without the denominator's loop, the same within the noise (the kernel run 20
+// times a frame, the process's CPU time compared, machine loaded 4 to 7 on 2 cores). The tiles'
+// lights as lists (count, indices) instead of bit masks, the subgroup re-culling 8 list entries
+// at a time, measured the same within the noise culled and 1.2 to 1.6 times slower brute force:
+// not kept.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
