@@ -389,6 +389,15 @@ pub struct TrackingConfig {
     /// smallest eigenvalue is <= 0 or the signal condition >= 3.2e5; on views with structure
     /// (synthetic room and the TUM recordings) it is at most 2.4e3.
     pub max_signal_condition: f64,
+    /// The signal condition is computed (its cross information summed at full size, which
+    /// costs a quarter of `maps` + `tracking`: measured on tum_fr3_teddy_48, lavapipe) only
+    /// when the half-size system's condition is above this, or no coarser level ran; a frame
+    /// it is not computed for is not lost by it. Measured at full size: the TUM recordings'
+    /// frames have conditions of at most 306 (tum_fr3_teddy_48; 153 on tum_fr1_xyz_37, 148 on
+    /// tum_fr1_xyz_every3), a noisy plain plane 2.2e3 and more (1.2e4 on the synthetic
+    /// ceiling); a coarser level, with fewer pixels whose noise adds information, sees a plane
+    /// as no better conditioned.
+    pub check_signal_above: f64,
     /// Re-initialise the model after this many lost frames in a row.
     pub reinit_after: u32,
 }
@@ -410,6 +419,7 @@ impl Default for TrackingConfig {
             min_inlier_share: 0.3,
             max_condition: 1e5,
             max_signal_condition: 1e5,
+            check_signal_above: 1e3,
             reinit_after: 10,
         }
     }
@@ -851,6 +861,9 @@ impl Config {
         }
         if !positive(t.max_signal_condition - 1.0) {
             return bad("tracking.max_signal_condition", "a condition > 1");
+        }
+        if !(t.check_signal_above >= 1.0) {
+            return bad("tracking.check_signal_above", "a condition >= 1");
         }
         self.keyframes.validate()?;
         if !positive(self.accumulate.delta as f64) || !(0.0..=1.0).contains(&self.accumulate.blend)

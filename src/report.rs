@@ -360,7 +360,7 @@ impl RunOutputs {
                     h.inlier_share,
                     finite(h.residual),
                     finite(h.condition),
-                    finite(h.signal_condition)
+                    h.signal_condition.map(finite).unwrap_or_default()
                 )
             }
             None => ",,,".to_string(),

@@ -796,13 +796,19 @@ fn a_noisy_plane_is_lost_by_its_signal_condition() {
                         hl.condition <= cfg.max_condition,
                         "the noise should make the plane's system look conditioned: {hl:?}"
                     );
-                    assert!(hl.signal_condition > cfg.max_signal_condition, "{hl:?}");
+                    assert!(
+                        hl.signal_condition
+                            .is_some_and(|c| c > cfg.max_signal_condition),
+                        "{hl:?}"
+                    );
                     assert_eq!(o.tracking.state, TrackingState::Lost, "{hl:?}");
                     assert_eq!(o.pose(), DMat4::IDENTITY, "a lost frame holds the pose");
                 }
                 _ => {
+                    // Not computed where the half-size system is well conditioned.
                     assert!(
-                        hl.signal_condition <= 0.1 * cfg.max_signal_condition,
+                        hl.signal_condition
+                            .is_none_or(|c| c <= 0.1 * cfg.max_signal_condition),
                         "{hl:?}"
                     );
                     assert_eq!(o.tracking.state, TrackingState::Ok, "{hl:?}");

@@ -327,7 +327,9 @@ impl Keyframes {
         let z = solve.t_mc();
         let ok = health.inlier_share >= self.align.min_inlier_share
             && health.condition <= self.align.max_condition
-            && health.signal_condition <= self.align.max_signal_condition
+            && health
+                .signal_condition
+                .is_none_or(|c| c <= self.align.max_signal_condition)
             && z.is_finite();
         let Some(s) = solve.last_system().filter(|_| ok) else {
             self.stats.refused += 1;

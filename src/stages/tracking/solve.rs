@@ -49,6 +49,10 @@ pub struct Solve {
     /// The finest level with iterations, and whether the last iteration returned is of it.
     cross_level: Option<usize>,
     cross_pending: bool,
+    /// Whether the cross level sums the cross information (`check_signal_above`), and above
+    /// what condition of the level before it does.
+    cross_wanted: bool,
+    check_above: f64,
     /// The last system with the cross information.
     cross: Option<System>,
     total: u32,
@@ -81,6 +85,8 @@ impl Solve {
             last: None,
             cross_level: cfg.iterations[..levels].iter().position(|&n| n > 0),
             cross_pending: false,
+            cross_wanted: true,
+            check_above: cfg.check_signal_above,
             cross: None,
             total: 0,
             full: 0,
@@ -104,7 +110,7 @@ impl Solve {
             let colour = self
                 .colour_dt
                 .and_then(|dt| ColourWarp::new(&self.t_mc, self.model_dt, dt));
-            self.cross_pending = self.cross_level == Some(level);
+            self.cross_pending = self.cross_wanted && self.cross_level == Some(level);
             return Some(Iteration {
                 level,
                 first: self.at_level == 0,
@@ -116,6 +122,12 @@ impl Solve {
     }
 
     fn start_level(&mut self, level: usize) -> usize {
+        if self.cross_level == Some(level) {
+            // The coarser level's last system (none: no level ran before).
+            self.cross_wanted = self
+                .last
+                .is_none_or(|s| !(s.condition() <= self.check_above));
+        }
         self.level = Some(level);
         self.at_level = 0;
         self.level_done = false;
@@ -184,7 +196,9 @@ impl Solve {
             inlier_share: s.inlier_share(),
             residual: s.rms_residual(),
             condition: s.condition(),
-            signal_condition: self.cross.map_or(f64::INFINITY, |c| c.signal_condition()),
+            signal_condition: self
+                .cross_wanted
+                .then(|| self.cross.map_or(f64::INFINITY, |c| c.signal_condition())),
             rejected_distance: s.rejected_distance as u64,
             rejected_angle: s.rejected_angle as u64,
             rejected_invalid: s.rejected_invalid as u64,

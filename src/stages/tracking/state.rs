@@ -107,7 +107,8 @@ pub struct TrackingHealth {
     /// The largest eigenvalue of the system over the smallest of its cross information
     /// ([`super::System::signal_condition`]): how well the structure that both the frame and
     /// the model see constrains the weakest direction; infinite when nothing does.
-    pub signal_condition: f64,
+    /// `None`: not computed (`tracking.check_signal_above`).
+    pub signal_condition: Option<f64>,
     pub rejected_distance: u64,
     pub rejected_angle: u64,
     pub rejected_invalid: u64,
@@ -222,7 +223,9 @@ impl PoseState {
         let pose = self.model_pose * t_mc;
         let ok = health.inlier_share >= cfg.min_inlier_share
             && health.condition <= cfg.max_condition
-            && health.signal_condition <= cfg.max_signal_condition
+            && health
+                .signal_condition
+                .is_none_or(|c| c <= cfg.max_signal_condition)
             && pose.is_finite();
         if ok {
             self.velocity = self.pose.inverse() * pose;
