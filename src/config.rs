@@ -862,7 +862,7 @@ impl Config {
         if !positive(t.max_signal_condition - 1.0) {
             return bad("tracking.max_signal_condition", "a condition > 1");
         }
-        if !(t.check_signal_above >= 1.0) {
+        if t.check_signal_above.is_nan() || t.check_signal_above < 1.0 {
             return bad("tracking.check_signal_above", "a condition >= 1");
         }
         self.keyframes.validate()?;

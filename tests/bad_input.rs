@@ -137,6 +137,14 @@ fn bad_options() {
         &["--set", "synthetic.frames=4000000000"],
         "synthetic.frames",
     );
+    expect_bad(
+        &["--set", "tracking.max_signal_condition=0.5"],
+        "tracking.max_signal_condition",
+    );
+    expect_bad(
+        &["--set", "tracking.check_signal_above=nan"],
+        "tracking.check_signal_above",
+    );
     expect_bad_command(&["bench", "--frames", "0"], "--frames");
     // bench needs more than its 5 warm-up frames.
     expect_bad_command(&["bench", "--frames", "5"], "at least 6");

@@ -126,7 +126,7 @@ impl Solve {
             // The coarser level's last system (none: no level ran before).
             self.cross_wanted = self
                 .last
-                .is_none_or(|s| !(s.condition() <= self.check_above));
+                .is_none_or(|s| s.condition().is_nan() || s.condition() > self.check_above);
         }
         self.level = Some(level);
         self.at_level = 0;
