@@ -432,20 +432,16 @@ impl Presenter {
                     Pixels::Host(&self.rgba)
                 }
             };
-        let shown = if self.app.ready || !self.app.wayland {
-            let drawable = self.drawable()?;
-            let fit = self.options.fit;
-            let window = self.window()?.clone();
-            let swapchain = self
-                .swapchain
-                .as_mut()
-                .ok_or_else(|| Error::Internal("present: no swapchain".into()))?;
-            presented(&window, &mut self.app, || {
-                swapchain.present(pixels, width, height, fit, drawable, Duration::ZERO)
-            })?
-        } else {
-            Shown::NoImage
-        };
+        let drawable = self.drawable()?;
+        let fit = self.options.fit;
+        let window = self.window()?.clone();
+        let swapchain = self
+            .swapchain
+            .as_mut()
+            .ok_or_else(|| Error::Internal("present: no swapchain".into()))?;
+        let shown = presented(&window, &mut self.app, || {
+            swapchain.present(pixels, width, height, fit, drawable, Duration::ZERO)
+        })?;
         self.last_shown = shown == Shown::Presented;
         if self.last_shown {
             self.frames += 1;
@@ -498,9 +494,6 @@ impl Presenter {
     /// scaled to the window as it is now; whether it was presented (false: none shown yet, no
     /// image free, or the window is minimised).
     fn present_again(&mut self, timeout: Duration) -> Result<bool> {
-        if self.app.wayland && !self.app.ready {
-            return Ok(false);
-        }
         let drawable = self.drawable()?;
         let fit = self.options.fit;
         let window = self.window()?.clone();
@@ -515,13 +508,17 @@ impl Presenter {
 }
 
 /// Runs `present` (one swapchain present to `window`) with what Wayland's pacing needs around
-/// it: a frame callback asked for on the commit (`pre_present_notify`), and once presented, a
-/// RedrawRequested asked for when it comes (`App::ready`).
+/// it: on Wayland nothing until the compositor took the last frame (`App::ready`; no image
+/// then), a frame callback asked for on the commit (`pre_present_notify`), and once presented,
+/// a RedrawRequested asked for when it comes.
 fn presented(
     window: &Window,
     app: &mut App,
     present: impl FnOnce() -> Result<Shown>,
 ) -> Result<Shown> {
+    if app.wayland && !app.ready {
+        return Ok(Shown::NoImage);
+    }
     window.pre_present_notify();
     let shown = present()?;
     if shown == Shown::Presented && app.wayland {

@@ -325,12 +325,7 @@ impl Keyframes {
         self.stats.alignments += 1;
         let health = solve.health();
         let z = solve.t_mc();
-        let ok = health.inlier_share >= self.align.min_inlier_share
-            && health.condition <= self.align.max_condition
-            && health
-                .signal_condition
-                .is_none_or(|c| c <= self.align.max_signal_condition)
-            && z.is_finite();
+        let ok = health.passes(&self.align) && z.is_finite();
         let Some(s) = solve.last_system().filter(|_| ok) else {
             self.stats.refused += 1;
             return Ok(None);

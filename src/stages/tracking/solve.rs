@@ -46,9 +46,8 @@ pub struct Solve {
     level_done: bool,
     anderson: Anderson,
     last: Option<System>,
-    /// The finest level with iterations, and whether the last iteration returned is of it.
+    /// The finest level with iterations.
     cross_level: Option<usize>,
-    cross_pending: bool,
     /// Whether the cross level sums the cross information (`check_signal_above`), and above
     /// what condition of the level before it does.
     cross_wanted: bool,
@@ -84,7 +83,6 @@ impl Solve {
             anderson: Anderson::default(),
             last: None,
             cross_level: cfg.iterations[..levels].iter().position(|&n| n > 0),
-            cross_pending: false,
             cross_wanted: true,
             check_above: cfg.check_signal_above,
             cross: None,
@@ -110,15 +108,19 @@ impl Solve {
             let colour = self
                 .colour_dt
                 .and_then(|dt| ColourWarp::new(&self.t_mc, self.model_dt, dt));
-            self.cross_pending = self.cross_wanted && self.cross_level == Some(level);
             return Some(Iteration {
                 level,
                 first: self.at_level == 0,
                 t_mc: self.t_mc,
                 colour,
-                cross: self.cross_pending,
+                cross: self.sums_cross(Some(level)),
             });
         }
+    }
+
+    /// Whether the iterations of `level` sum the cross information.
+    fn sums_cross(&self, level: Option<usize>) -> bool {
+        self.cross_wanted && level.is_some() && level == self.cross_level
     }
 
     fn start_level(&mut self, level: usize) -> usize {
@@ -145,7 +147,7 @@ impl Solve {
         self.total += 1;
         self.full += u32::from(level == 0);
         self.last = Some(s);
-        if std::mem::take(&mut self.cross_pending) {
+        if self.sums_cross(self.level) {
             self.cross = Some(s);
         }
         let condition = s.condition();

@@ -118,6 +118,18 @@ pub struct TrackingHealth {
     pub full_iterations: u32,
 }
 
+impl TrackingHealth {
+    /// Whether the system passes the health rules of `cfg` (DESIGN.md stage 4): enough pairs,
+    /// conditioned, and (where computed) constrained by structure both images see.
+    pub fn passes(&self, cfg: &TrackingConfig) -> bool {
+        self.inlier_share >= cfg.min_inlier_share
+            && self.condition <= cfg.max_condition
+            && self
+                .signal_condition
+                .is_none_or(|c| c <= cfg.max_signal_condition)
+    }
+}
+
 /// The pose state between frames.
 #[derive(Clone, Debug)]
 pub struct PoseState {
@@ -221,12 +233,7 @@ impl PoseState {
         let health = solve.health();
         let t_mc = solve.t_mc();
         let pose = self.model_pose * t_mc;
-        let ok = health.inlier_share >= cfg.min_inlier_share
-            && health.condition <= cfg.max_condition
-            && health
-                .signal_condition
-                .is_none_or(|c| c <= cfg.max_signal_condition)
-            && pose.is_finite();
+        let ok = health.passes(cfg) && pose.is_finite();
         if ok {
             self.velocity = self.pose.inverse() * pose;
             self.velocity_dt = solve.dt();

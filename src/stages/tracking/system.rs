@@ -81,22 +81,31 @@ impl System {
     /// The condition number of H with the translation scaled by the inliers' mean depth
     /// (DESIGN.md stage 4); `f64::INFINITY` for a singular or empty system.
     pub fn condition(&self) -> f64 {
+        self.condition_against(&self.h)
+    }
+
+    /// The largest eigenvalue of H over the smallest of `m` (H or X), both with the translation
+    /// scaled by the inliers' mean depth d (the rotation in metres of motion at d, up to the
+    /// common factor d^2, which the ratio drops); `f64::INFINITY` when `m` has no positive
+    /// smallest eigenvalue, or there are no inliers.
+    fn condition_against(&self, m: &[[f64; 6]; 6]) -> f64 {
         if self.inliers < 1.0 {
             return f64::INFINITY;
         }
         let d = self.depth_sum / self.inliers;
-        let mut m = self.h;
-        for (a, row) in m.iter_mut().enumerate() {
-            for (b, v) in row.iter_mut().enumerate() {
-                let sa = if a >= 3 { d } else { 1.0 };
-                let sb = if b >= 3 { d } else { 1.0 };
-                *v *= sa * sb;
+        let eigen = |m: &[[f64; 6]; 6]| {
+            let mut m = *m;
+            for (a, row) in m.iter_mut().enumerate() {
+                for (b, v) in row.iter_mut().enumerate() {
+                    let sa = if a >= 3 { d } else { 1.0 };
+                    let sb = if b >= 3 { d } else { 1.0 };
+                    *v *= sa * sb;
+                }
             }
-        }
-        let (e, _) = pose::symmetric_eigen(m);
-        let (lo, hi) = e.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
-            (lo.min(x), hi.max(x))
-        });
+            pose::symmetric_eigen(m).0
+        };
+        let hi = eigen(&self.h).iter().fold(0.0f64, |h, &x| h.max(x));
+        let lo = eigen(m).iter().fold(f64::INFINITY, |l, &x| l.min(x));
         if lo.is_nan() || lo <= 0.0 || !hi.is_finite() {
             f64::INFINITY
         } else {
@@ -121,27 +130,7 @@ impl System {
     /// to X only a fluctuation about zero. A direction that only noise constrains has an X
     /// eigenvalue near zero, of either sign.
     pub fn signal_condition(&self) -> f64 {
-        if self.inliers < 1.0 {
-            return f64::INFINITY;
-        }
-        let d = self.depth_sum / self.inliers;
-        let eigen = |m: &[[f64; 6]; 6]| {
-            let m: [[f64; 6]; 6] = std::array::from_fn(|a| {
-                std::array::from_fn(|b| {
-                    let sa = if a < 3 { 1.0 / d } else { 1.0 };
-                    let sb = if b < 3 { 1.0 / d } else { 1.0 };
-                    m[a][b] * sa * sb
-                })
-            });
-            pose::symmetric_eigen(m).0
-        };
-        let hi = eigen(&self.h).iter().fold(0.0f64, |m, &x| m.max(x));
-        let lo = eigen(&self.x).iter().fold(f64::INFINITY, |m, &x| m.min(x));
-        if lo.is_nan() || lo <= 0.0 || !hi.is_finite() {
-            f64::INFINITY
-        } else {
-            hi / lo
-        }
+        self.condition_against(&self.x)
     }
 
     /// The information of the solution (the Gauss-Newton covariance's inverse): H over the
