@@ -44,8 +44,9 @@
 layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint PIXELS_PER_THREAD = 8;
 // Whether this variant sums the cross information X (T_CROSS); without it those terms are 0.
-// The host runs it for the iterations at full size (stages::tracking::Solve; the health test
-// reads X of the last), the one without it at the coarser levels.
+// The host runs it for the iterations at full size where the half-size system's condition
+// asks for it (stages::tracking::Solve, tracking.check_signal_above; the health test reads X of
+// the last), the one without it elsewhere.
 layout(constant_id = 9) const bool CROSS = true;
 
 // Every map is one 32-bit word per pixel (packing.glsl): at most 12 words read per pixel (9

@@ -334,8 +334,10 @@ impl Engine {
             model_level0_current,
             ..
         } = self;
-        // Level 0 of the model as the last render wrote it: its depth and normals.
-        let current = *model_level0_current as usize;
+        // Level 0 of the model as the last render wrote it (its depth and normals): then only
+        // the normals from level 1 on are computed.
+        let current = *model_level0_current;
+        let first_normal = usize::from(current);
         ctx.submit(Some(profiler), |rec| {
             source.record(rec, &k, lens.as_ref());
             let filtered = &frame_maps.levels[0].depth;
@@ -348,13 +350,13 @@ impl Engine {
                     }
                     if has_model {
                         let l0 = &model_maps.levels[0];
-                        if current == 0 {
+                        if !current {
                             rec.copy(accumulate.depth(), &l0.depth);
                         }
                         if track {
                             rec.copy(accumulate.intensity(), &l0.intensity);
-                            maps.record_levels(rec, model_maps, &k, current);
-                        } else if current == 0 {
+                            maps.record_levels(rec, model_maps, &k, first_normal);
+                        } else if !current {
                             maps.record_normal(rec, l0, &k);
                         }
                     }
