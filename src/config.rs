@@ -395,8 +395,9 @@ pub struct TrackingConfig {
     /// it is not computed for is not lost by it. Measured at full size: the TUM recordings'
     /// frames have conditions of at most 306 (tum_fr3_teddy_48; 153 on tum_fr1_xyz_37, 148 on
     /// tum_fr1_xyz_every3), a noisy plain plane 2.2e3 and more (1.2e4 on the synthetic
-    /// ceiling); a coarser level, with fewer pixels whose noise adds information, sees a plane
-    /// as no better conditioned.
+    /// ceiling). That the half-size condition of a plain plane is above it too is shown by the
+    /// tests that need the signal condition to call such frames lost (tests/tracking.rs' noisy
+    /// plane, tests/keyframes.rs' ceiling), which pass with it.
     pub check_signal_above: f64,
     /// Re-initialise the model after this many lost frames in a row.
     pub reinit_after: u32,
