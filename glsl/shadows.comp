@@ -28,6 +28,14 @@
 // lights as lists (count, indices) instead of bit masks, the subgroup re-culling 8 list entries
 // at a time, measured the same within the noise culled and 1.2 to 1.6 times slower brute force:
 // not kept.
+// A light as 2 texels with its fixed-point weight in the first (2 gathers a kept light, 1 a
+// light of the denominator, in place of 4 and 2 from a light record of 3 texels and a weight
+// buffer): 0.91 of the time (median of 5 alternated rounds, 164 lights, the machine loaded by
+// another job; 88.7 -> 72.0 ms median). Not kept, measured the same day: the denominator's
+// lights read one per lane and shared by subgroupShuffle (76.6 ms); chunks of 4 march samples
+// skipped when the ends' depths lie under a per-tile bound of d + march_bias(d) (the tile's
+// least depth), read from 2x2 tiles (no faster: a chunk's test costs about what its samples
+// do, and near the surface, where most samples are, the bound rarely holds).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
@@ -41,14 +49,13 @@ layout(set = 0, binding = 0, r32f) uniform readonly imageBuffer depth;
 // Packed camera-frame normals (packing.glsl), 0 = none: the maps stage's format.
 layout(set = 0, binding = 1, r32ui) uniform readonly uimageBuffer normal;
 layout(set = 0, binding = 2, rgba32f) uniform readonly imageBuffer object_texels;
+// Each light's position and q_n (its weight in fixed point), then its disc and rays.
 layout(set = 0, binding = 3, rgba32f) uniform readonly imageBuffer light_texels;
-// q_n, light n's weight in fixed point.
-layout(set = 0, binding = 4, r32ui) uniform readonly uimageBuffer weights;
 // shadows_tiles.comp's masks.
-layout(set = 0, binding = 5, r32ui) uniform readonly uimageBuffer masks;
-layout(std430, set = 0, binding = 6) writeonly buffer Factor { float factor[]; };
+layout(set = 0, binding = 4, r32ui) uniform readonly uimageBuffer masks;
+layout(std430, set = 0, binding = 5) writeonly buffer Factor { float factor[]; };
 // (num, den) per pixel, with FLAG_SUMS.
-layout(std430, set = 0, binding = 7) writeonly buffer Sums { uvec2 sums[]; };
+layout(std430, set = 0, binding = 6) writeonly buffer Sums { uvec2 sums[]; };
 
 #include "shadows.glsl"
 
@@ -105,9 +112,8 @@ void main() {
             uint keep = 0u;
             for (uint b = gl_SubgroupInvocationID; b < 32u; b += gl_SubgroupSize) {
                 if (some && (bits & (1u << b)) != 0u) {
-                    vec2 rot;
-                    SceneLight l = load_light(32u * w + b, rot);
-                    if (cone_near_objects(sc, l.position.xyz, sr, l.colour.w)) {
+                    ShadowLight l = load_light(32u * w + b);
+                    if (cone_near_objects(sc, l.position, sr, l.rho)) {
                         keep |= 1u << b;
                     }
                 }
@@ -124,21 +130,21 @@ void main() {
             uint b = uint(findLSB(bits));
             bits &= bits - 1u;
             uint ln = 32u * w + b;
-            vec2 rot;
-            SceneLight l = load_light(ln, rot);
-            if (!in_front(has_normal, n, p, l.position.xyz)) {
+            ShadowLight l = load_light(ln);
+            if (!in_front(has_normal, n, p, l.position)) {
                 continue;
             }
-            uint hits = light_hits(p, pcam, px, l, rot);
-            num += hits * (pc.ray_lcm / (1u + l.rays)) * imageLoad(weights, int(ln)).x;
+            uint hits = light_hits(p, pcam, px, l);
+            num += hits * (pc.ray_lcm / (1u + l.rays)) * l.q;
         }
     }
     uint den = 0u;
     float f = 1.0;
     if (valid && (num > 0u || (pc.flags & FLAG_SUMS) != 0u)) {
         for (uint ln = 0u; ln < pc.lights; ++ln) {
-            if (in_front(has_normal, n, p, imageLoad(light_texels, int(3u * ln)).xyz)) {
-                den += imageLoad(weights, int(ln)).x;
+            vec4 l = light_position(ln);
+            if (in_front(has_normal, n, p, l.xyz)) {
+                den += uint(l.w);
             }
         }
     }

@@ -71,9 +71,8 @@ void main() {
                 if (n >= pc.lights) {
                     break;
                 }
-                vec2 rot;
-                SceneLight l = load_light(n, rot);
-                if (cone_near_objects(c, l.position.xyz, radius, l.colour.w)) {
+                ShadowLight l = load_light(n);
+                if (cone_near_objects(c, l.position, radius, l.rho)) {
                     bits |= 1u << b;
                 }
             }

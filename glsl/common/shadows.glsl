@@ -45,9 +45,9 @@
 // `depth` (r32f), `object_texels` and `light_texels` (rgba32f texel buffers), which its
 // functions read.
 //
-// The objects and lights come as texels, 3 vec4 per record (`abi::shadows::object_texels`,
-// `light_texels`: the record's vec4s, then its integers as float values), not as std430
-// records: on lavapipe a storage buffer's load in divergent code is a loop over the lanes, one
+// The objects and lights come as texels, 3 vec4 per object and 2 per light
+// (`abi::shadows::object_texels`, `light_texels`: vec4s, integers as float values), not as
+// std430 records: on lavapipe a storage buffer's load in divergent code is a loop over the lanes, one
 // word at a time, where a texel load is one gather (measured on the synthetic room's last
 // frames, 164 lights, the machine loaded ~10 on 2 cores: 1.3 s for the stage with std430
 // records, 0.37 s with texels).
@@ -88,13 +88,26 @@ SceneObject load_object(uint j) {
                        uint(c.x), uint(c.y), uint(c.z), uint(c.w));
 }
 
-// Light n, and in `rot` the cosine and sine of 2 pi / k.
-SceneLight load_light(uint n, out vec2 rot) {
-    vec4 c = imageLoad(light_texels, int(3u * n + 2u));
-    rot = c.zw;
-    return SceneLight(imageLoad(light_texels, int(3u * n)),
-                      imageLoad(light_texels, int(3u * n + 1u)),
-                      uint(c.x), uint(c.y), 0u, 0u);
+// A light as the shadows read it (`abi::shadows::light_texels`, 2 texels): its position, its
+// fixed-point weight q_n, its disc radius rho, its extra rays k and the cosine and sine of
+// 2 pi / k.
+struct ShadowLight {
+    vec3 position;
+    uint q;
+    float rho;
+    uint rays;
+    vec2 rot;
+};
+
+// The first texel of light n: its position and q_n (all the denominator needs).
+vec4 light_position(uint n) {
+    return imageLoad(light_texels, int(2u * n));
+}
+
+ShadowLight load_light(uint n) {
+    vec4 a = light_position(n);
+    vec4 b = imageLoad(light_texels, int(2u * n + 1u));
+    return ShadowLight(a.xyz, uint(a.w), b.x, uint(b.y), b.zw);
 }
 
 // The world point of pixel px at depth z (m): x and y the pixel's centre as `back_project`
@@ -234,9 +247,10 @@ bool real_occluder(vec3 pcam, uvec2 px, vec3 u, float len) {
 // ray 0 to the light's centre, ray i > 0 to the point at angle 2 pi (i - 1) / k of the circle
 // of radius rho across the ray (basis u, v; the angles by the rotation `rot`, whose cosine and
 // sine the host computes). Returns the rays that hit it, one bit each.
-uint object_rays(SceneObject obj, vec3 p, SceneLight l, vec2 rot, uint count) {
-    vec3 centre = l.position.xyz;
-    float rho = l.colour.w;
+uint object_rays(SceneObject obj, vec3 p, ShadowLight l, uint count) {
+    vec3 centre = l.position;
+    float rho = l.rho;
+    vec2 rot = l.rot;
     vec3 u, v;
     basis(normalize(centre - p), u, v);
     vec2 cs = vec2(1.0, 0.0);
@@ -280,31 +294,31 @@ float march_length(SceneObject obj, vec3 p, vec3 d) {
 // is not tried when every one of the rays passes clear of its bounding sphere; the hits are the
 // same (every ray that could hit it is tried). Then the real occluders (the header): if some
 // ray hits, one march along the ray to the light's centre, up to the nearest object hit; a
-// real surface there takes every hit of the light away. `rot`: the cosine and sine of 2 pi / k.
+// real surface there takes every hit of the light away.
 //
 // lavapipe runs both sides of a branch (masked) and a loop as often as its longest lane, so
 // the work is in loops and the kinds in loops of their own (the host puts the spheres first):
 // `intersect_object` is called with the kind fixed, and each copy keeps only its own half
 // (constant folding).
-uint light_hits(vec3 p, vec3 pcam, uvec2 px, SceneLight l, vec2 rot) {
+uint light_hits(vec3 p, vec3 pcam, uvec2 px, ShadowLight l) {
     bool cull = (pc.flags & FLAG_CULL) != 0u;
     uint rays = 1u + l.rays;
     uint blocked = 0u;
-    vec3 d = normalize(l.position.xyz - p);
+    vec3 d = normalize(l.position - p);
     float len = 3.0e38;
     for (uint j = 0u; j < pc.spheres; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_SPHERE;
-        bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        uint hits = object_rays(obj, p, l, rot, near ? rays : 0u);
+        bool near = !cull || cone_near_object(obj, p, l.position, 0.0, l.rho);
+        uint hits = object_rays(obj, p, l, near ? rays : 0u);
         blocked |= hits;
         len = hits != 0u ? min(len, march_length(obj, p, d)) : len;
     }
     for (uint j = pc.spheres; j < pc.objects; ++j) {
         SceneObject obj = load_object(j);
         obj.kind = KIND_CUBE;
-        bool near = !cull || cone_near_object(obj, p, l.position.xyz, 0.0, l.colour.w);
-        uint hits = object_rays(obj, p, l, rot, near ? rays : 0u);
+        bool near = !cull || cone_near_object(obj, p, l.position, 0.0, l.rho);
+        uint hits = object_rays(obj, p, l, near ? rays : 0u);
         blocked |= hits;
         len = hits != 0u ? min(len, march_length(obj, p, d)) : len;
     }

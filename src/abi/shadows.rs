@@ -66,8 +66,8 @@ pub struct FixedWeights {
     pub ray_lcm: u32,
 }
 
-/// Texels (rgba32f) per object or light record in the kernels' texel buffers.
-pub const TEXELS_PER_RECORD: usize = 3;
+/// Texels (rgba32f) per light record ([`light_texels`]).
+pub const TEXELS_PER_LIGHT: usize = 2;
 
 /// `objects` as the kernels read them (`load_object` in shadows.glsl): per object its centre,
 /// its colour, then (kind, material, box, flags) as float values.
@@ -93,22 +93,27 @@ pub fn sorted_objects(objects: &[SceneObject]) -> (Vec<SceneObject>, u32) {
     (spheres.into_iter().chain(cubes).collect(), n)
 }
 
-/// `lights` as the kernels read them (`load_light` in shadows.glsl): per light its position
-/// and weight, its colour and disc radius, then (box, extra rays) as float values and the
-/// cosine and sine of 2 pi / k (of 2 pi for no extra rays).
-pub fn light_texels(lights: &[SceneLight]) -> Vec<[f32; 4]> {
+/// `lights` as the kernels read them (`load_light` in shadows.glsl), with their fixed-point
+/// weights `q` ([`fixed_weights`]): per light its position and q_n (at most
+/// [`MAX_WEIGHT_SCALE`], so exact as a float value), then its disc radius, its extra rays (as a
+/// float value) and the cosine and sine of 2 pi / k (of 2 pi for no extra rays). What a pixel
+/// reads of a light is in one or two gathers (the denominator's loop reads the first only).
+pub fn light_texels(lights: &[SceneLight], q: &[u32]) -> Vec<[f32; 4]> {
+    assert_eq!(lights.len(), q.len(), "one fixed-point weight per light");
     lights
         .iter()
-        .flat_map(|l| {
-            [l.position, l.colour, {
-                let step = std::f64::consts::TAU / l.rays.max(1) as f64;
+        .zip(q)
+        .flat_map(|(l, &q)| {
+            let step = std::f64::consts::TAU / l.rays.max(1) as f64;
+            [
+                [l.position[0], l.position[1], l.position[2], q as f32],
                 [
-                    l.box_index as f32,
+                    l.colour[3],
                     l.rays as f32,
                     step.cos() as f32,
                     step.sin() as f32,
-                ]
-            }]
+                ],
+            ]
         })
         .collect()
 }

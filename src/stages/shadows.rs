@@ -27,7 +27,7 @@ use glam::{DMat4, DVec3};
 use crate::abi::scene::{SceneLight, SceneObject};
 use crate::abi::shadows::{
     fixed_weights, light_texels, object_texels, sorted_objects, ShadowsPush, FLAG_CULL, FLAG_SUMS,
-    MAX_EXTRA_RAYS, TEXELS_PER_RECORD, TILE,
+    MAX_EXTRA_RAYS, TEXELS_PER_LIGHT, TILE,
 };
 use crate::camera::Intrinsics;
 use crate::config::ShadowsConfig;
@@ -91,12 +91,10 @@ pub struct Shadows {
     objects: Buffer<[f32; 4]>,
     object_count: u32,
     spheres: u32,
-    /// Staging of the lights (as texels) and their fixed-point weights, written by
+    /// Staging of the lights as texels (with their fixed-point weights), written by
     /// `set_lights`.
     lights_upload: Buffer<[f32; 4]>,
-    weights_upload: Buffer<u32>,
     lights: Buffer<[f32; 4]>,
-    weights: Buffer<u32>,
     /// Per tile, `words` words of one bit per light.
     masks: Buffer<u32>,
     /// (num, den) per pixel, when `write_sums`.
@@ -136,7 +134,7 @@ impl Shadows {
             ctx,
             "shadows",
             spirv!("shadows"),
-            &[t, t, t, t, t, t, b, b],
+            &[t, t, t, t, t, b, b],
             Push::of::<ShadowsPush>(),
             &[],
         )?;
@@ -153,8 +151,7 @@ impl Shadows {
         }
         let (tiles_x, tiles_y) = (width.div_ceil(TILE), height.div_ceil(TILE));
         let capacity = 32;
-        let (lights_upload, weights_upload, lights, weights, masks) =
-            Self::light_buffers(ctx, capacity, tiles_x * tiles_y)?;
+        let (lights_upload, lights, masks) = Self::light_buffers(ctx, capacity, tiles_x * tiles_y)?;
         Ok(Shadows {
             ctx: ctx.clone(),
             cfg: cfg.clone(),
@@ -168,9 +165,7 @@ impl Shadows {
             object_count: objects.len() as u32,
             spheres,
             lights_upload,
-            weights_upload,
             lights,
-            weights,
             masks,
             sums: Buffer::new(ctx, "shadows.sums", 1, Memory::Device)?,
             capacity,
@@ -180,24 +175,17 @@ impl Shadows {
         })
     }
 
+    /// The lights' staging and device texels and the tiles' masks, for `capacity` lights.
     #[allow(clippy::type_complexity)]
     fn light_buffers(
         ctx: &Arc<Context>,
         capacity: usize,
         tiles: u32,
-    ) -> Result<(
-        Buffer<[f32; 4]>,
-        Buffer<u32>,
-        Buffer<[f32; 4]>,
-        Buffer<u32>,
-        Buffer<u32>,
-    )> {
-        let texels = TEXELS_PER_RECORD * capacity;
+    ) -> Result<(Buffer<[f32; 4]>, Buffer<[f32; 4]>, Buffer<u32>)> {
+        let texels = TEXELS_PER_LIGHT * capacity;
         Ok((
             Buffer::new(ctx, "shadows.lights.upload", texels, Memory::Upload)?,
-            Buffer::new(ctx, "shadows.weights.upload", capacity, Memory::Upload)?,
             Buffer::new(ctx, "shadows.lights", texels, Memory::Device)?.with_texels()?,
-            Buffer::new(ctx, "shadows.weights", capacity, Memory::Device)?.with_texels()?,
             Buffer::new(
                 ctx,
                 "shadows.masks",
@@ -236,19 +224,12 @@ impl Shadows {
         }
         if lights.len() > self.capacity {
             let capacity = lights.len().next_power_of_two();
-            let (lu, wu, l, w, m) =
+            (self.lights_upload, self.lights, self.masks) =
                 Self::light_buffers(&self.ctx, capacity, self.tiles_x * self.tiles_y)?;
-            (
-                self.lights_upload,
-                self.weights_upload,
-                self.lights,
-                self.weights,
-                self.masks,
-            ) = (lu, wu, l, w, m);
             self.capacity = capacity;
         }
-        self.lights_upload.write(&light_texels(lights))?;
-        self.weights_upload.write(&fixed.weights)?;
+        self.lights_upload
+            .write(&light_texels(lights, &fixed.weights))?;
         self.count = lights.len() as u32;
         self.ray_lcm = fixed.ray_lcm;
         Ok(())
@@ -313,7 +294,6 @@ impl Shadows {
         };
         rec.scope("shadows", |rec| {
             rec.copy(&self.lights_upload, &self.lights);
-            rec.copy(&self.weights_upload, &self.weights);
             if self.cfg.cull {
                 rec.dispatch(
                     &self.tiles,
@@ -334,7 +314,6 @@ impl Shadows {
                     &normal.texels(),
                     &self.objects.texels(),
                     &self.lights.texels(),
-                    &self.weights.texels(),
                     &self.masks.texels(),
                     factor,
                     &self.sums,
