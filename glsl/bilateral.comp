@@ -20,11 +20,28 @@
 // with pair sharing 0.42 to 0.6; 8-pixel strips 0.85 of that. A shared-memory tile with its
 // halo (one barrier per workgroup) made the previous kernel 2.6 to 3.2x slower (on lavapipe a
 // shared-memory load is a loop over the lanes); depth read through a 2D storage image: 0.87 for
-// the previous kernel, no change for the strips (loads are no longer what costs). Hand-written
-// exp2 without the clamp, and the cutoff tested on dz^2, were no faster; nor was packing the
-// weights of the pixels whose partner lies outside the strip (18 of the 44 lanes those pairs
-// compute) into 4.5 vec4s (tum_fr1, 6 runs each, quiet machine: median 3.03 ms before, 3.16
-// after): llvmpipe computes a vec4 component by component, so the unused lanes cost nothing.
+// the previous kernel, no change for the strips (loads are no longer what costs). A first
+// hand-written exp2 without the clamp, and the cutoff tested on dz^2, were no faster then; nor
+// was packing the weights of the pixels whose partner lies outside the strip (18 of the 44
+// lanes those pairs compute) into 4.5 vec4s (tum_fr1, 6 runs each, quiet machine: median
+// 3.03 ms before, 3.16 after): llvmpipe computes a vec4 component by component, so the unused
+// lanes cost nothing.
+//
+// 2026-12-24, on a 2-core AMD EPYC (lavapipe 256-bit; other jobs on the cores, load 1.5 to 4),
+// each kernel's SPIR-V loaded by one process and alternated with the one before, 20 dispatches
+// per submit timed by the host, 60 to 100 rounds over 6 depth frames, medians: removing exp2
+// made the kernel 0.58 of its time, the cutoff mask 0.86, so weight() was most of it. weight()
+// now evaluates 2^x itself (degree-5 polynomial, 2^n added to the exponent bits, no clamp):
+// 0.86 to 0.90 (1.02 in one short run); with the cutoff on dz^2 (the same test, bit-identical
+// output) 0.865; with the spatial factor in the polynomial's coefficients instead of added to
+// x, 0.94 and 0.97 of that: in all 0.86 and 0.85 of the kernel before on tum_fr1 and
+// tum_fr3_teddy (3.89 -> 3.33 ms and 3.85 -> 3.28 ms at load 2.8; 0.83 to 0.99, median 0.87,
+// in three more runs of each at load 2.7 to 3.5). No faster: a degree-6 polynomial (0.95 to
+// 0.99 against 0.86 to 0.90), the polynomial split in even and odd terms (1.01), the walk
+// unrolled by 4 rows (no rotation of the sums; 1.19), 160 or 480 rows (within 3 %); the strip
+// written as float arrays with loops (bit-identical, 2.7x slower: the arrays are not kept in
+// registers). Wider strips would only save part of the pairs recomputed at the strips' edges,
+// which cost 5 % in all (measured by dropping them). Against OpenCV: see ci/bench/README.md.
 #extension GL_GOOGLE_include_directive : require
 #include "bilateral.glsl"
 
@@ -54,11 +71,34 @@ float fetch(int x, int y) {
     return present(inside ? imageLoad(raw, y * int(pc.width) + x).x : 0.0);
 }
 
-// The weight of a neighbour dz away in depth and at squared distance r2 pixels:
-// exp(r2 ks + dz^2 kr) as one exp2 (the coefficients are in log2 units), 0 beyond the cutoff.
-vec4 weight(vec4 dz, float r2) {
-    vec4 w = exp2(dz * dz * pc.range_coeff + r2 * pc.space_coeff);
-    return mix(vec4(0.0), w, lessThanEqual(abs(dz), vec4(pc.range_cutoff)));
+// The spatial factor of the taps at squared distance r2 pixels, exp(-r2 / 2 sigma_space^2), and
+// no smaller than 2^-100 (7.9e-31): weight() adds to the exponent of its product with a
+// polynomial, which must stay a normal number. Beside the centre's weight of 1, a weight under
+// 2^-100 moves the result far less than its f32 rounding.
+float spatial(float r2) {
+    return max(exp2(r2 * pc.space_coeff), 7.8886091e-31);
+}
+
+// The weight of a neighbour dz away in depth, times the spatial factor s, 0 beyond the cutoff.
+// exp(dz^2 / -2 sigma_range^2) as 2^x, x = dz^2 range_coeff (log2 units): x = n + f, n an
+// integer, |f| <= 1/2; 2^f from the degree-5 minimax polynomial of 2^f on [-1/2, 1/2]
+// (relative error 7.5e-8; with f32 rounding at most 2.4e-7 over x in [-7, 0], about as
+// lavapipe's own exp2, a degree-5 polynomial on [0, 1) after a clamp), its coefficients scaled
+// by s; 2^n added to the exponent bits. Within the cutoff x >= -4.5 log2(e) = -6.5 whatever
+// the sigmas, so n >= -7; beyond it (missing depths included: x down to -1e23) the value is
+// garbage and dropped by the mask. The cutoff |dz| <= cutoff is tested as dz^2 <= cutoff^2
+// (both rounded to f32): the same test for every f32 dz, since rounding keeps order and the
+// square of the next float above the cutoff rounds above the cutoff's (checked for every f32
+// cutoff from 1e-4 m to 10 m).
+vec4 weight(vec4 dz, float s) {
+    vec4 dz2 = dz * dz;
+    vec4 x = dz2 * pc.range_coeff;
+    vec4 n = roundEven(x);
+    vec4 f = x - n;
+    vec4 p = (((((s * 1.3276472e-3) * f + s * 9.6755410e-3) * f + s * 5.5507131e-2) * f +
+               s * 2.4022120e-1) * f + s * 6.9314694e-1) * f + s * 1.0000001;
+    vec4 w = intBitsToFloat(floatBitsToInt(p) + (ivec4(n) << 23));
+    return mix(vec4(0.0), w, lessThanEqual(dz2, vec4(pc.range_cutoff * pc.range_cutoff)));
 }
 
 // Columns -3..10 of a strip's row (the strip is 0..7).
@@ -130,15 +170,15 @@ vec4 shift_in(vec4 a, vec4 p, int dx) {
     return a;
 }
 
-// The pairs (column k of row a, column k + dx of row b), at squared distance r2: each weight
+// The pairs (column k of row a, column k + dx of row b), of spatial factor s: each weight
 // goes to a's sums and, with -dz, to b's. b's pixels whose partner in row a is left (dx > 0) or
 // right (dx < 0) of the strip get theirs from `p` (only those lanes are used; the rest is dead
 // code).
-void pair(Row a, Row b, int dx, float r2, inout Sums sa, inout Sums sb) {
+void pair(Row a, Row b, int dx, float s, inout Sums sa, inout Sums sb) {
     vec4 dz0 = window(b, dx) - a.m0;
     vec4 dz1 = window(b, 4 + dx) - a.m1;
-    vec4 w0 = weight(dz0, r2);
-    vec4 w1 = weight(dz1, r2);
+    vec4 w0 = weight(dz0, s);
+    vec4 w1 = weight(dz1, s);
     vec4 wdz0 = w0 * dz0;
     vec4 wdz1 = w1 * dz1;
     sa.s0 += w0;
@@ -147,7 +187,7 @@ void pair(Row a, Row b, int dx, float r2, inout Sums sa, inout Sums sb) {
     sa.z1 += wdz1;
     if (dx > 0) {
         vec4 dn = window(a, -dx) - b.m0;
-        vec4 p = weight(dn, r2);
+        vec4 p = weight(dn, s);
         sb.s0 += shift_in(w0, p, dx);
         sb.z0 += shift_in(-wdz0, p * dn, dx);
         sb.s1 += lanes(w0, w1, 4 - dx);
@@ -156,7 +196,7 @@ void pair(Row a, Row b, int dx, float r2, inout Sums sa, inout Sums sb) {
         sb.s0 += lanes(w0, w1, -dx);
         sb.z0 -= lanes(wdz0, wdz1, -dx);
         vec4 dn = window(a, 4 - dx) - b.m1;
-        vec4 p = weight(dn, r2);
+        vec4 p = weight(dn, s);
         sb.s1 += shift_in(w1, p, dx);
         sb.z1 += shift_in(-wdz1, p * dn, dx);
     } else {
@@ -169,13 +209,13 @@ void pair(Row a, Row b, int dx, float r2, inout Sums sa, inout Sums sb) {
 
 // pair() within one row (GLSL copies inout arguments back one after the other, so one Sums
 // cannot be passed as both).
-void pair_in_row(Row a, int dx, float r2, inout Sums s) {
+void pair_in_row(Row a, int dx, float s, inout Sums sums) {
     Sums sb = Sums(vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
-    pair(a, a, dx, r2, s, sb);
-    s.s0 += sb.s0;
-    s.s1 += sb.s1;
-    s.z0 += sb.z0;
-    s.z1 += sb.z1;
+    pair(a, a, dx, s, sums, sb);
+    sums.s0 += sb.s0;
+    sums.s1 += sb.s1;
+    sums.z0 += sb.z0;
+    sums.z1 += sb.z1;
 }
 
 // Writes pixels x0..x0+3 of row y from their sums (the centre's weight, 1, included).
@@ -206,7 +246,7 @@ void any_radius(int x0, int y0, int y_end) {
                         vec4 z = vec4(fetch(x + dx, y + dy), fetch(x + dx + 1, y + dy),
                                       fetch(x + dx + 2, y + dy), fetch(x + dx + 3, y + dy));
                         vec4 dz = z - centre;
-                        vec4 w = weight(dz, float(r2));
+                        vec4 w = weight(dz, spatial(float(r2)));
                         s += w;
                         s_dz += w * dz;
                     }
@@ -228,6 +268,13 @@ void main() {
         any_radius(x0, y0, y_end);
         return;
     }
+    // The spatial factors, by squared distance.
+    float sp1 = spatial(1.0);
+    float sp2 = spatial(2.0);
+    float sp4 = spatial(4.0);
+    float sp5 = spatial(5.0);
+    float sp8 = spatial(8.0);
+    float sp9 = spatial(9.0);
     bool x_interior = x0 >= 4 && x0 + 12 <= int(pc.width);
     // Rows y .. y+3 of the window, and the sums of rows y .. y+3 so far.
     Row w0 = load_row(x0, y0 - 3, x_interior);
@@ -245,20 +292,20 @@ void main() {
         // (-2..2, 2), (0, 3); the centre's own weight is exp(0) = 1.
         s0.s0 += 1.0;
         s0.s1 += 1.0;
-        pair_in_row(w0, 1, 1.0, s0);
-        pair_in_row(w0, 2, 4.0, s0);
-        pair_in_row(w0, 3, 9.0, s0);
-        pair(w0, w1, -2, 5.0, s0, s1);
-        pair(w0, w1, -1, 2.0, s0, s1);
-        pair(w0, w1, 0, 1.0, s0, s1);
-        pair(w0, w1, 1, 2.0, s0, s1);
-        pair(w0, w1, 2, 5.0, s0, s1);
-        pair(w0, w2, -2, 8.0, s0, s2);
-        pair(w0, w2, -1, 5.0, s0, s2);
-        pair(w0, w2, 0, 4.0, s0, s2);
-        pair(w0, w2, 1, 5.0, s0, s2);
-        pair(w0, w2, 2, 8.0, s0, s2);
-        pair(w0, w3, 0, 9.0, s0, s3);
+        pair_in_row(w0, 1, sp1, s0);
+        pair_in_row(w0, 2, sp4, s0);
+        pair_in_row(w0, 3, sp9, s0);
+        pair(w0, w1, -2, sp5, s0, s1);
+        pair(w0, w1, -1, sp2, s0, s1);
+        pair(w0, w1, 0, sp1, s0, s1);
+        pair(w0, w1, 1, sp2, s0, s1);
+        pair(w0, w1, 2, sp5, s0, s1);
+        pair(w0, w2, -2, sp8, s0, s2);
+        pair(w0, w2, -1, sp5, s0, s2);
+        pair(w0, w2, 0, sp4, s0, s2);
+        pair(w0, w2, 1, sp5, s0, s2);
+        pair(w0, w2, 2, sp8, s0, s2);
+        pair(w0, w3, 0, sp9, s0, s3);
         // Row y has all its pairs now: those with the rows above came in s1..s3 earlier.
         if (y >= y0) {
             store4(x0, y, w0.m0, s0.s0, s0.z0);
