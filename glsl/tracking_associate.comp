@@ -15,7 +15,12 @@
 //   al. 2011; Kerl et al. 2013), bilinear in the model intensity, with J = [p x g, g],
 //   g = d pi/dp^T grad I_m where grad I_m is the bilinear patch's own gradient (the exact
 //   derivative of the sampled residual, from the same 4 loads), and a Huber weight times
-//   PHOTO_WEIGHT. I_c is the frame's intensity where the current point was when the colour
+//   PHOTO_WEIGHT, times the point-to-plane row's depth-noise factor with DEPTH_NOISE (the
+//   ratio of the two terms is PHOTO_WEIGHT at every depth, not only at 1 m: without it, at
+//   2.5 m the point-to-plane rows weigh 1/25 of theirs at 1 m and the photometric term
+//   decides alone; measured, two laps of the synthetic room: ATE 6.3 mm without, 5.3 mm
+//   with; tum_fr1_xyz_every3 13.6 / 13.3 mm, tum_fr1_xyz_37 5.5 / 5.3, tum_fr3_teddy_48 2.4 /
+//   2.5). I_c is the frame's intensity where the current point was when the colour
 //   was taken: with warp_colour, the point moved by the depth -> colour camera transform C
 //   (the camera's motion over the depth-colour interval at this iteration's estimate, set by
 //   the host) to q = C p_c and projected, sampled bilinearly; a point that leaves the colour
@@ -228,9 +233,12 @@ void pixel(uint i) {
         float rp = im - ic;
         vec3 g = projected_gradient(gi, k, p, 1.0 / p.z);
         float wp = PHOTO_WEIGHT * huber(rp, PHOTO_HUBER);
-        add_row(cross(p, g) + jr_c, g + jt_c, rp, wp);
+        // With DEPTH_NOISE the row takes the point-to-plane row's depth-noise factor too, so
+        // that the two terms keep PHOTO_WEIGHT's ratio at every depth (see the header).
+        float wpn = DEPTH_NOISE ? wp * depth_noise_weight(p.z) : wp;
+        add_row(cross(p, g) + jr_c, g + jt_c, rp, wpn);
         if (CROSS) {
-            add_cross(cross(p, g), g, cross(p, gf), gf, wp);
+            add_cross(cross(p, g), g, cross(p, gf), gf, wpn);
         }
         res_photo += wp * rp * rp;
         photo_pairs += 1.0;

@@ -356,7 +356,8 @@ pub struct TrackingConfig {
     /// relative to 1 m; false weighs every depth alike.
     pub depth_noise: bool,
     /// Weight of the photometric residual (intensity 0..1, squared) against the point-to-plane
-    /// residual (metres, squared; with `depth_noise`, as at 1 m); 0 = depth-only ICP.
+    /// residual (metres, squared); with `depth_noise` both rows take the depth-noise factor of
+    /// their point, so the ratio holds at every depth. 0 = depth-only ICP.
     pub photometric_weight: f32,
     /// Huber threshold of the photometric residual, in intensity units (0..1).
     pub photometric_huber: f32,

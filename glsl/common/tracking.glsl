@@ -20,7 +20,7 @@ layout(constant_id = 4) const float PHOTO_WEIGHT = 0.005; // weight of the photo
 layout(constant_id = 5) const float PHOTO_HUBER = 0.1;   // Huber threshold of the photometric residual, in intensity (0..1)
 layout(constant_id = 6) const float DEPTH_MIN = 0.3;     // m: depths outside [DEPTH_MIN, DEPTH_MAX] are not used
 layout(constant_id = 7) const float DEPTH_MAX = 4.0;     // m
-layout(constant_id = 8) const bool DEPTH_NOISE = true;   // weight point-to-plane rows by the depth noise (depth_noise_weight)
+layout(constant_id = 8) const bool DEPTH_NOISE = true;   // weight the rows (point-to-plane and photometric) by the depth noise at their point (depth_noise_weight)
 
 #include "depth_noise.glsl"
 

@@ -246,13 +246,19 @@ pub fn system(
             };
             let (rp, j) = (row.residual, row.jacobian);
             let wp = cfg.photometric_weight * huber(rp, cfg.photometric_huber);
-            add_row(&mut acc, j, rp, wp);
+            // As the point-to-plane row: the two terms keep their ratio at every depth.
+            let wpn = if cfg.depth_noise {
+                wp * depth_noise_weight(p.z)
+            } else {
+                wp
+            };
+            add_row(&mut acc, j, rp, wpn);
             let (gf, pg) = (row.frame_gradient, p.cross(row.frame_gradient));
             add_cross(
                 &mut acc,
                 row.model,
                 [pg.x, pg.y, pg.z, gf.x, gf.y, gf.z],
-                wp,
+                wpn,
             );
             acc[28] += (wp * rp * rp) as f64;
             acc[35] += 1.0;
