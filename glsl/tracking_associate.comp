@@ -18,10 +18,13 @@
 //   PHOTO_WEIGHT, times the point-to-plane row's depth-noise factor with DEPTH_NOISE (the
 //   ratio of the two terms is PHOTO_WEIGHT at every depth, not only at 1 m: without it, at
 //   2.5 m the point-to-plane rows weigh 1/25 of theirs at 1 m and the photometric term
-//   decides alone; measured, two laps of the synthetic room: ATE 6.3 mm without, 5.3 mm
-//   with; tum_fr1_xyz_every3 13.6 / 13.3 mm, tum_fr1_xyz_37 5.5 / 5.3, tum_fr3_teddy_48 2.4 /
-//   2.5). I_c is the frame's intensity where the current point was when the colour
-//   was taken: with warp_colour, the point moved by the depth -> colour camera transform C
+//   decides alone; measured, two laps of the synthetic room: ATE 6.3 mm without, 5.4 mm
+//   with; tum_fr1_xyz_every3 13.6 / 13.2 mm, tum_fr1_xyz_37 5.5 / 5.3, tum_fr3_teddy_48 2.4 /
+//   2.5). The model patch's 4 pixels must all have depth within DIST_MAX of the point's:
+//   across an occluding edge the patch mixes two surfaces' intensities, which no pose
+//   explains (two laps of the synthetic room: ATE 5.4 mm without the test, 2.5 mm with it;
+//   the TUM sequences' ATE the same to 0.1 mm). I_c is the frame's intensity where the
+//   current point was when the colour was taken: with warp_colour, the point moved by the depth -> colour camera transform C
 //   (the camera's motion over the depth-colour interval at this iteration's estimate, set by
 //   the host) to q = C p_c and projected, sampled bilinearly; a point that leaves the colour
 //   image gives no photometric residual. C is the estimated motion scaled by s =
@@ -223,6 +226,16 @@ void pixel(uint i) {
         ivec2 a = min(ivec2(floor(uv)), ivec2(w - 2, h - 2));
         vec2 f = uv - vec2(a);
         uint j00 = uint(a.y * w + a.x);
+        // The patch's 4 model pixels must hold the point's surface: one without depth, or
+        // more than DIST_MAX (the pairs' rejection distance) from the point's depth, lies
+        // across an occluding edge, and its intensity would be mixed into the residual.
+        vec4 tz = vec4(imageLoad(model_depth, int(j00)).x, imageLoad(model_depth, int(j00) + 1).x,
+                       imageLoad(model_depth, int(j00) + w).x,
+                       imageLoad(model_depth, int(j00) + w + 1).x);
+        if (any(lessThanEqual(tz, vec4(0.0))) ||
+            any(greaterThan(abs(tz - vec4(p.z)), vec4(DIST_MAX)))) {
+            return;
+        }
         float a00 = imageLoad(model_intensity, int(j00)).x;
         float a01 = imageLoad(model_intensity, int(j00) + 1).x;
         float a10 = imageLoad(model_intensity, int(j00) + w).x;

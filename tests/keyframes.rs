@@ -267,7 +267,7 @@ fn ate(seq: &str) -> f64 {
 
 /// `tum_fr1_xyz_every3` (134 frames, 13 s over one desk): frame-to-model tracking alone gives
 /// 0.0161 m here; with keyframes 0.0132 m is measured (lavapipe; 0.0139 m before the
-/// photometric rows took the depth-noise factor). The bound is the
+/// photometric rows took the depth-noise factor and left out occluding edges). The bound is the
 /// frame-to-model figure less 1 mm: the keyframes must pay for themselves. (The issue's
 /// 0.010 m is not reached.)
 #[test]
@@ -283,7 +283,7 @@ fn keyframes_ate_tum_fr1_xyz_37() {
     assert!(a <= 0.0055, "ATE {a} m");
 }
 
-/// `tum_fr3_teddy_48`: target 0.0030 m (measured 0.00248 m).
+/// `tum_fr3_teddy_48`: target 0.0030 m (measured 0.00247 m).
 #[test]
 fn keyframes_ate_tum_fr3_teddy_48() {
     let a = ate("tum_fr3_teddy_48");
@@ -373,12 +373,11 @@ fn eval_ate(out: &std::path::Path) -> f64 {
 
 /// Two laps around the table (655 frames): on the second lap the camera re-anchors to a
 /// keyframe of the first (a revisit edge), and the second lap is no worse than the first.
-/// Measured (lavapipe, 320x240): ATE RMSE 0.0054 m (arlight eval); unaligned position RMSE
-/// lap 1 9.6 mm (it drifts to about 20 mm on the far side of the table), lap 2 8.8 mm (the
-/// revisit at its start brings it back; it drifts again where it makes new keyframes on the
-/// far side); 37 revisit edges. Before the photometric rows took the depth-noise factor:
-/// 0.0063 m, laps 12.4 and 9.7 mm. The bound is the measurement plus 1.2 mm: the issue's
-/// 0.005 m is not reached.
+/// Measured (lavapipe, 320x240): ATE RMSE 0.00253 m (arlight eval); unaligned position RMSE
+/// lap 1 3.6 mm, lap 2 2.6 mm, largest 8.2 mm; 37 revisit edges, the first at frame 346.
+/// Before the photometric rows took the depth-noise factor and left out the patches across
+/// occluding edges: 0.0063 m, laps 12.4 and 9.7 mm (drifting to 20-30 mm on the far side of
+/// the table). The bound is the measurement plus 1.2 mm, within the 0.005 m.
 #[test]
 fn two_laps_revisit_and_ate() {
     use arlight::io::synthetic::{lap_of, TWO_LAPS_FRAMES};
@@ -433,7 +432,7 @@ fn two_laps_revisit_and_ate() {
         errors.iter().cloned().fold(0.0, f64::max)
     );
     assert!(second <= first, "lap 2 {second} m > lap 1 {first} m");
-    assert!(ate <= 0.0066, "ATE {ate} m");
+    assert!(ate <= 0.0038, "ATE {ate} m");
 }
 
 /// The "ceiling" path: the frames that see the ceiling alone are lost with held poses; back at
@@ -441,15 +440,14 @@ fn two_laps_revisit_and_ate() {
 /// after it match the ground truth, and the object's box goes on filling where it was.
 ///
 /// The default configuration, with the Kinect depth noise: on the plane alone the 6x6
-/// system's condition is 9.3e3-1.3e4, within tracking.max_condition (the noisy normals make it
+/// system's condition is 3.1e3-1.1e4, within tracking.max_condition (the noisy normals make it
 /// look constrained; by that rule alone the tracker slid 1.15 m along the ceiling as `ok`),
 /// but the cross information finds nothing there that the frame and the model both see: the
-/// signal condition is infinite or >= 2.3e5, against at most 1.2e4 on the views with
-/// structure, and 1.0e5 on the last frame before the loss, pitching up to the ceiling
-/// (tracking.max_signal_condition 1e5; 3.2e5 and 2.4e3 before the photometric rows took the
-/// depth-noise factor). Measured here (320x240): lost from frame 65 to 125 (the frames
-/// pitched up by 80 degrees or more among them), relocated at 126 to keyframe 10; position
-/// RMSE after it 6.7 mm.
+/// signal condition is infinite or >= 1.2e5, against at most 1.4e4 on the views with
+/// structure (tracking.max_signal_condition 1e5; 3.2e5 and 2.4e3 before the photometric rows
+/// took the depth-noise factor and left out occluding edges). Measured here (320x240): lost
+/// from frame 64 to 125 (the frames pitched up by 80 degrees or more among them), relocated at
+/// 126 to keyframe 10; position RMSE after it 7.2 mm.
 #[test]
 fn lost_on_the_ceiling_and_found_at_the_table() {
     use arlight::io::synthetic::CEILING_FRAMES;

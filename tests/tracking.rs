@@ -200,7 +200,16 @@ fn photometric_jacobian_matches_finite_differences() {
             c.from_depth.as_mat4(),
             if keep_scale { c.scale as f32 } else { 0.0 },
         );
-        cpu::tracking::photometric(&frame, &model, i, &t.as_mat4(), Some((&m, s)), &k)
+        // No occlusion test (infinite distance): the derivative is what is checked.
+        cpu::tracking::photometric(
+            &frame,
+            &model,
+            i,
+            &t.as_mat4(),
+            Some((&m, s)),
+            &k,
+            f32::INFINITY,
+        )
     };
     let eps = [1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4];
     let (mut with, mut without) = (Vec::new(), Vec::new());
@@ -321,14 +330,12 @@ fn recovers_a_known_rigid_motion() {
             dt * 1e3,
             o1.tracking.health
         );
-        // Measured on lavapipe (a8debe3): depth only 0.030 mm, 0.0005 deg (f32 rounding: a
-        // floor, not a margin, for another device); with the photometric term 0.695 mm,
-        // 0.0103 deg, with or without Anderson. Bounds: the depth-only floor, and +30 %.
-        let (max_dt, max_dr) = if weight == 0.0 {
-            (0.1e-3, 0.002)
-        } else {
-            (0.9e-3, 0.0134)
-        };
+        // Measured on lavapipe: depth only 0.030 mm, 0.0005 deg (f32 rounding: a floor, not a
+        // margin, for another device); with the photometric term the same, with or without
+        // Anderson, since no photometric row is sampled across an occluding edge (0.695 mm,
+        // 0.0103 deg before, at a8debe3: the corner's edges pulled the pose). Bound: the
+        // depth-only floor for both.
+        let (max_dt, max_dr) = (0.1e-3, 0.002);
         assert!(
             dt < max_dt && dr < max_dr,
             "weight {weight}: {dt} m, {dr} deg"
@@ -384,14 +391,14 @@ fn tracks_a_colour_taken_at_another_time() {
     }
     let (with, without) = (worst[0], worst[1]);
     // Measured on lavapipe, since the photometric rows take the depth-noise factor as the
-    // point-to-plane rows do (the colour, which the warp is about, weighs less against the
-    // depth beyond 1 m than before): with the warp 0.502 mm, 0.0096 deg; without 0.639 mm,
-    // 0.0217 deg (before: 0.800 mm, 0.0228 deg with, 2.634 mm, 0.2508 deg without). Bounds:
-    // with the warp the earlier +25 % and +30 %; without it worse in both, its rotation error
-    // (0.44 of it with the warp) by 0.6.
+    // point-to-plane rows do and none is sampled across an occluding edge (the colour, which
+    // the warp is about, weighs less against the depth beyond 1 m than before): with the warp
+    // 0.503 mm, 0.0096 deg; without 0.520 mm, 0.0185 deg (before: 0.800 mm, 0.0228 deg with,
+    // 2.634 mm, 0.2508 deg without). Bounds: with the warp the earlier +25 % and +30 %; without
+    // it worse in both, its rotation error (0.52 of it with the warp) + 35 %.
     assert!(with.0 < 1e-3 && with.1 < 0.03, "with the warp: {with:?}");
     assert!(
-        with.0 < without.0 && with.1 < 0.6 * without.1,
+        with.0 < without.0 && with.1 < 0.7 * without.1,
         "with {with:?}, without {without:?}"
     );
     common::assert_no_validation_messages(&ctx);
@@ -647,16 +654,17 @@ fn synthetic_room_trajectory_ate() {
 // The bounds the tests hold the tracker to, in metres: regression guards at the measured ATE
 // RMSE plus 15 %, rounded up to 0.1 mm, so that a regression of a fifth fails. Measured on
 // lavapipe (deterministic for a given input; 2 shared cores, validation on) since the
-// photometric rows take the depth-noise factor too (2026-12-24), with the defaults (the
-// depth-noise weight, photometric weight 0.005, the colour sampled at the depth's time and
-// registered through freiburg1's lens): fr1/xyz 0.005312 m, fr3/teddy 0.002476 m, the
-// synthetic room 0.001362 m, fr1 at half rate 0.005402 m, fr3 at a third 0.002241 m (before,
-// at a8debe3 and 6ad9f34: 0.005462, 0.002490, 0.002605, 0.005491, 0.002445). Issue 11's targets are 0.004 (fr1), 0.010 (fr3) and 0.01 (synthetic): fr1 misses
+// photometric rows take the depth-noise factor too and none is sampled across an occluding
+// edge (2026-12-24), with the defaults (the depth-noise weight, photometric weight 0.005, the
+// colour sampled at the depth's time and registered through freiburg1's lens): fr1/xyz
+// 0.005313 m, fr3/teddy 0.002472 m, the synthetic room 0.000838 m, fr1 at half rate
+// 0.005410 m, fr3 at a third 0.002244 m (before, at a8debe3 and 6ad9f34: 0.005462, 0.002490,
+// 0.002605, 0.005491, 0.002445). Issue 11's targets are 0.004 (fr1), 0.010 (fr3) and 0.01 (synthetic): fr1 misses
 // its target (0.00556 m without the noise weight at photometric weight 0.05; 0.0052 m
 // depth-only); fr3 measured 0.00365 m without the noise weight.
 const ATE_FR1: f64 = 0.0062;
 const ATE_FR3: f64 = 0.0029;
-const ATE_SYNTHETIC: f64 = 0.0016;
+const ATE_SYNTHETIC: f64 = 0.0010;
 const ATE_FR1_HALF_RATE: f64 = 0.0063;
 const ATE_FR3_THIRD_RATE: f64 = 0.0026;
 

@@ -41,14 +41,20 @@ fn add_row(acc: &mut [f64; TERMS], j: [f32; 6], r: f32, w: f32) {
     }
 }
 
+/// The index of the top-left pixel of the bilinear patch at `uv` (within the image).
+fn patch(level: &LevelMaps, uv: Vec2) -> usize {
+    let ax = (uv.x.floor() as usize).min(level.width - 2);
+    let ay = (uv.y.floor() as usize).min(level.height - 2);
+    ay * level.width + ax
+}
+
 /// A level's intensity sampled bilinearly at `uv` (within the image), with the bilinear
 /// patch's own gradient (per pixel).
 fn bilinear_with_gradient(level: &LevelMaps, uv: Vec2) -> (f32, Vec2) {
     let w = level.width;
-    let ax = (uv.x.floor() as usize).min(w - 2);
-    let ay = (uv.y.floor() as usize).min(level.height - 2);
+    let j = patch(level, uv);
+    let (ax, ay) = (j % w, j / w);
     let f = uv - Vec2::new(ax as f32, ay as f32);
-    let j = ay * w + ax;
     let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
     let (a00, a01) = (level.intensity[j], level.intensity[j + 1]);
     let (a10, a11) = (level.intensity[j + w], level.intensity[j + w + 1]);
@@ -73,7 +79,9 @@ fn projected_gradient(g: Vec2, k: &Intrinsics, p: Vec3) -> Vec3 {
 /// [rotation, translation] for the left update of `t_mc`; `None` where p or the colour's point
 /// leaves its image. I_c is the frame's intensity at pixel `i`, or with `colour` = (C, s)
 /// where C moves `pcur` (then J gains s [q x g_c, g_c]: C follows the update to first order,
-/// q -> q - s (w x q + t)).
+/// q -> q - s (w x q + t)). `None` too where one of the model's 4 pixels of the bilinear patch
+/// has no depth or one more than `max_distance` from p's (`tracking.max_distance`: the patch
+/// would mix two surfaces across an occluding edge).
 pub fn photometric(
     frame: &LevelMaps,
     model: &LevelMaps,
@@ -81,8 +89,10 @@ pub fn photometric(
     t_mc: &Mat4,
     colour: Option<(&Mat4, f32)>,
     k: &Intrinsics,
+    max_distance: f32,
 ) -> Option<(f32, [f32; 6])> {
-    photometric_row(frame, model, i, t_mc, colour, k).map(|r| (r.residual, r.jacobian))
+    photometric_row(frame, model, i, t_mc, colour, k, max_distance)
+        .map(|r| (r.residual, r.jacobian))
 }
 
 /// A photometric row: [`photometric`]'s residual and Jacobian, and the two halves of its
@@ -106,6 +116,7 @@ pub fn photometric_row(
     t_mc: &Mat4,
     colour: Option<(&Mat4, f32)>,
     k: &Intrinsics,
+    max_distance: f32,
 ) -> Option<PhotometricRow> {
     let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
     let (w, h) = (model.width as f32, model.height as f32);
@@ -147,6 +158,14 @@ pub fn photometric_row(
             (ic, Vec3::ZERO, Vec3::ZERO, gf)
         }
     };
+    let j = patch(model, uv);
+    let taps = [j, j + 1, j + model.width, j + model.width + 1].map(|t| model.depth[t]);
+    if taps
+        .iter()
+        .any(|&z| z <= 0.0 || (z - p.z).abs() > max_distance)
+    {
+        return None;
+    }
     let (im, g) = bilinear_with_gradient(model, uv);
     let gv = projected_gradient(g, k, p);
     let pg = p.cross(gv);
@@ -241,7 +260,8 @@ pub fn system(
         add_cross(&mut acc, jm, [pc.x, pc.y, pc.z, n.x, n.y, n.z], wn);
         acc[27] += (wd * r * r) as f64;
         if cfg.photometric_weight > 0.0 {
-            let Some(row) = photometric_row(frame, model, i, t_mc, colour, k) else {
+            let Some(row) = photometric_row(frame, model, i, t_mc, colour, k, cfg.max_distance)
+            else {
                 continue;
             };
             let (rp, j) = (row.residual, row.jacobian);
