@@ -30,12 +30,19 @@
 // not kept.
 // A light as 2 texels with its fixed-point weight in the first (2 gathers a kept light, 1 a
 // light of the denominator, in place of 4 and 2 from a light record of 3 texels and a weight
-// buffer): 0.91 of the time (median of 5 alternated rounds, 164 lights, the machine loaded by
-// another job; 88.7 -> 72.0 ms median). Not kept, measured the same day: the denominator's
-// lights read one per lane and shared by subgroupShuffle (76.6 ms); chunks of 4 march samples
-// skipped when the ends' depths lie under a per-tile bound of d + march_bias(d) (the tile's
-// least depth), read from 2x2 tiles (no faster: a chunk's test costs about what its samples
-// do, and near the surface, where most samples are, the bound rarely holds).
+// buffer): 0.97 of the time on a quiet machine (5 alternated rounds, 164 lights: median 66.5
+// -> 64.5 ms; 0.91 measured under load). Where the time goes now (2026-12-24, quiet, 164
+// lights, 63-64 ms; copies of this kernel with parts taken out): the tiles kernel and the
+// dispatch 4-5 ms, the per-pixel set-up (depth, normal, world point, subgroup bounds, masks)
+// ~7.5, the subgroup's re-cull ~12, the light loop with one ray and no march ~13, the 12
+// extra rays ~9, the march ~12, the denominator under 3. Not kept, measured the same day: the
+// denominator's lights read one per lane and shared by subgroupShuffle (76.6 against 72.0 ms,
+// loaded); chunks of 4 march samples skipped when the ends' depths lie under a per-tile bound
+// of d + march_bias(d) (the tile's least depth), read from 2x2 tiles (no faster: a chunk's
+// test costs about what its samples do, and near the surface, where most samples are, the
+// bound rarely holds); 8x8 block masks from a third kernel in place of the subgroup's re-cull
+// (64-75 against 61-67 ms, quiet: a block keeps more lights than a row of 8); the re-cull
+// spread over the set bits only (60-66 against 61-67 ms: within the noise).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
