@@ -24,12 +24,13 @@
 //   across an occluding edge the patch mixes two surfaces' intensities, which no pose
 //   explains (two laps of the synthetic room: ATE 5.4 mm without the test, 2.5 mm with it;
 //   the TUM sequences' ATE the same to 0.1 mm). I_c is the frame's intensity where the
-//   current point was when the colour was taken: with warp_colour, the point moved by the depth -> colour camera transform C
-//   (the camera's motion over the depth-colour interval at this iteration's estimate, set by
-//   the host) to q = C p_c and projected, sampled bilinearly; a point that leaves the colour
-//   image gives no photometric residual. C is the estimated motion scaled by s =
-//   colour_scale, inverted, so an update x of the pose moves q by -s (w x q + t) to first
-//   order, and J gains s [q x g_c, g_c], g_c = d pi/dq^T grad I_c (the frame patch's gradient).
+//   current point was when the colour was taken: with warp_colour, the point moved by the
+//   depth -> colour camera transform C (the camera's motion over the depth-colour interval
+//   at this iteration's estimate, set by the host) to q = C p_c and projected, sampled
+//   bilinearly; a point that leaves the colour image gives no photometric residual. C is the
+//   estimated motion scaled by s = colour_scale, inverted, so an update x of the pose moves q
+//   by -s (w x q + t) to first order, and J gains s [q x g_c, g_c], g_c = d pi/dq^T grad I_c
+//   (the frame patch's gradient).
 // Each row also adds to the cross information X (T_CROSS in tracking.glsl) its model-side
 // Jacobian against the frame-side twin: [p x n, n] with the frame's own normal n (rotated into
 // the model camera), and [p x g_f, g_f] with g_f the frame's intensity gradient at the point

@@ -47,8 +47,8 @@
 //
 // The objects and lights come as texels, 3 vec4 per object and 2 per light
 // (`abi::shadows::object_texels`, `light_texels`: vec4s, integers as float values), not as
-// std430 records: on lavapipe a storage buffer's load in divergent code is a loop over the lanes, one
-// word at a time, where a texel load is one gather (measured on the synthetic room's last
+// std430 records: on lavapipe a storage buffer's load in divergent code is a loop over the
+// lanes, one word at a time, where a texel load is one gather (measured on the synthetic room's last
 // frames, 164 lights, the machine loaded ~10 on 2 cores: 1.3 s for the stage with std430
 // records, 0.37 s with texels).
 
